@@ -1,0 +1,134 @@
+"""Environment presets: one name -> one highway-env configuration.
+
+Presets
+-------
+``tiny``  highway-fast dynamics, 3 lanes, 8 vehicles, 8 s: for tests.
+``fast``  highway-fast-v0 as shipped (3 lanes, 20 vehicles, 30 s, 5 Hz simulation): the default
+          for training and benchmarks.
+``full``  highway-v0 as shipped (4 lanes, 50 vehicles, 40 s, 15 Hz simulation): final evaluation
+          and transfer.
+
+Observation types
+-----------------
+``kinematics`` highway-env Kinematics (5 vehicles x [presence, x, y, vx, vy]).
+``ttc``        highway-env TimeToCollision (3 speeds x 3 relative lanes x horizon).
+``features``   drive-il's hand-crafted vector, :func:`drive_il.features.observation_features`.
+
+Rendering is always off-screen (``offscreen_rendering=True``); ``SDL_VIDEODRIVER=dummy`` is never
+set, since highway-env then draws black frames.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from collections.abc import Mapping
+from types import MappingProxyType
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+OBS_TYPES = ("kinematics", "ttc", "features")
+
+
+class DriveILError(ValueError):
+    """A user-facing error: bad input, reported by the CLI as one line with exit code 2."""
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvPreset:
+    """A named highway-env configuration."""
+
+    name: str
+    env_id: str
+    overrides: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+
+    def config(self, obs_type: str = "features", render: bool = False) -> dict[str, Any]:
+        """Full highway-env config dict for this preset and observation type."""
+        cfg: dict[str, Any] = dict(self.overrides)
+        if obs_type == "kinematics":
+            cfg["observation"] = {"type": "Kinematics"}
+        elif obs_type == "ttc":
+            cfg["observation"] = {"type": "TimeToCollision", "horizon": 10}
+        elif obs_type == "features":
+            # The feature vector is computed from the simulator state by a wrapper; the cheapest
+            # native observation underneath.
+            cfg["observation"] = {"type": "TimeToCollision", "horizon": 10}
+        else:
+            raise DriveILError(f"unknown observation type {obs_type!r}; choose from {OBS_TYPES}")
+        cfg["offscreen_rendering"] = True
+        if render:
+            cfg.update({"screen_width": 600, "screen_height": 150, "scaling": 5.5})
+        return cfg
+
+
+PRESETS: Mapping[str, EnvPreset] = MappingProxyType(
+    {
+        "tiny": EnvPreset(
+            "tiny", "highway-fast-v0", MappingProxyType({"vehicles_count": 8, "duration": 8})
+        ),
+        "fast": EnvPreset("fast", "highway-fast-v0", MappingProxyType({})),
+        "full": EnvPreset("full", "highway-v0", MappingProxyType({})),
+    }
+)
+
+
+def get_preset(preset: str | EnvPreset) -> EnvPreset:
+    """Look a preset up by name (an :class:`EnvPreset` passes through)."""
+    if isinstance(preset, EnvPreset):
+        return preset
+    try:
+        return PRESETS[preset]
+    except KeyError:
+        raise DriveILError(f"unknown preset {preset!r}; choose from {', '.join(PRESETS)}") from None
+
+
+class FeatureObservation(gym.ObservationWrapper):
+    """Replace the native observation by :func:`drive_il.features.observation_features`."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        from drive_il.features import OBS_DIM
+
+        self.observation_space = gym.spaces.Box(-1.0, 1.0, shape=(OBS_DIM,), dtype=np.float32)
+
+    def observation(self, observation: Any) -> np.ndarray:
+        from drive_il.features import observation_features
+
+        return observation_features(self.env.unwrapped)
+
+
+def make_env(
+    preset: str | EnvPreset = "fast", *, obs_type: str = "features", render: bool = False
+) -> gym.Env:
+    """Create the environment of a preset.
+
+    ``render=True`` gives ``render_mode="rgb_array"`` with off-screen rendering.
+    """
+    p = get_preset(preset)
+    import highway_env  # noqa: F401  (registers the environments)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = gym.make(
+            p.env_id,
+            config=p.config(obs_type, render),
+            render_mode="rgb_array" if render else None,
+        )
+    if obs_type == "features":
+        env = FeatureObservation(env)
+    env.drive_il_obs_type = obs_type  # type: ignore[attr-defined]  # labels trajectories
+    env.drive_il_preset = p.name  # type: ignore[attr-defined]
+    return env
+
+
+def obs_shape(preset: str | EnvPreset, obs_type: str) -> tuple[int, ...]:
+    """Observation shape of a preset and observation type (without stepping)."""
+    env = make_env(preset, obs_type=obs_type)
+    try:
+        shape = env.observation_space.shape
+        assert shape is not None
+        return tuple(shape)
+    finally:
+        env.close()

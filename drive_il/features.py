@@ -1,0 +1,256 @@
+"""Hand-crafted driving features.
+
+Two maps share one vocabulary:
+
+* ``phi(s, a)`` -- :func:`reward_features`, the reward basis. It is evaluated on the state reached
+  after taking action ``a`` (as highway-env evaluates its own reward):
+  ``R(s, a) = w . phi(s, a)``.
+  The same names are given on the TTC grid by :func:`grid_features`, so a planner can value any
+  weight vector ``w`` (expert styles, apprenticeship learning, IRL reward networks).
+* :func:`observation_features` -- the policy input: the state part of ``phi`` plus what the expert
+  decides on (neighbours' gaps and relative speeds, a lane-relative TTC grid).
+
+Reward features (``REWARD_FEATURES``), all in [0, 1]:
+
+==================  ===========================================================================
+collision           1 if the ego vehicle has crashed
+on_road             1 if the ego vehicle is on the road
+speed               forward speed mapped linearly from ``reward_speed_range`` [20, 30] m/s to [0, 1]
+speed_low/mid/high  one-hot of the target-speed index (20, 25, 30 m/s)
+right_lane          target lane index / (lanes - 1): 0 leftmost, 1 rightmost (highway-env's term)
+lane_leftmost       1 in the leftmost lane
+lane_middle         1 in any lane that is neither leftmost nor rightmost
+lane_rightmost      1 in the rightmost lane
+lane_change         1 if the action moved the target lane
+ttc_risk            time-to-collision risk with the leader of the current lane,
+                    ``clip(1 - TTC / TTC_HORIZON, 0, 1)`` (0: not closing in, 1: overlapping)
+ttc_risk_left/right the same risk for the adjacent lanes (0 where there is no lane)
+==================  ===========================================================================
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from highway_env import utils
+from highway_env.envs.common.finite_mdp import compute_ttc_grid
+
+REWARD_FEATURES: tuple[str, ...] = (
+    "collision",
+    "on_road",
+    "speed",
+    "speed_low",
+    "speed_mid",
+    "speed_high",
+    "right_lane",
+    "lane_leftmost",
+    "lane_middle",
+    "lane_rightmost",
+    "lane_change",
+    "ttc_risk",
+    "ttc_risk_left",
+    "ttc_risk_right",
+)
+N_FEATURES = len(REWARD_FEATURES)
+FEATURE_INDEX = {name: i for i, name in enumerate(REWARD_FEATURES)}
+
+ACTIONS: tuple[str, ...] = ("LANE_LEFT", "IDLE", "LANE_RIGHT", "FASTER", "SLOWER")
+N_ACTIONS = len(ACTIONS)
+LANE_CHANGE_ACTIONS = (0, 2)
+
+TTC_HORIZON = 6.0
+"""[s] TTC at or above which the risk feature is 0."""
+GRID_DT = 1.0
+"""[s] time quantization of the TTC grid."""
+GRID_HORIZON = 10.0
+"""[s] horizon of the TTC grid."""
+GAP_SCALE = 100.0
+"""[m] gaps are divided by this and clipped to [0, 1]."""
+SPEED_SCALE = 10.0
+"""[m/s] relative speeds are divided by this and clipped to [-1, 1]."""
+
+N_GRID_TIMES = int(GRID_HORIZON / GRID_DT)
+N_SPEEDS = 3
+OBS_DIM = 11 + 3 * 7 + N_SPEEDS * 3 * N_GRID_TIMES + 3
+"""Length of :func:`observation_features`."""
+
+
+def ttc_risk(ttc: np.ndarray | float) -> np.ndarray:
+    """Risk of a time to collision: ``clip(1 - TTC / TTC_HORIZON, 0, 1)``; negative TTC (already
+    overlapping) is risk 1, infinite TTC (not closing in) risk 0."""
+    ttc = np.asarray(ttc, dtype=float)
+    risk = np.clip(1.0 - ttc / TTC_HORIZON, 0.0, 1.0)
+    return np.where(ttc < 0, 1.0, risk)
+
+
+def _lanes(env: Any) -> list:
+    return env.road.network.all_side_lanes(env.vehicle.lane_index)
+
+
+def _leader_gap_speed(env: Any, vehicle: Any, lane_id: int) -> tuple[float, float, float, float]:
+    """(front gap, front speed, rear gap, rear speed) of ``vehicle`` projected on lane ``lane_id``;
+    gaps are bumper to bumper, ``inf`` where there is no vehicle."""
+    lane_index = (vehicle.lane_index[0], vehicle.lane_index[1], lane_id)
+    front, rear = env.road.neighbour_vehicles(vehicle, lane_index)
+    lane = env.road.network.get_lane(lane_index)
+    s = lane.local_coordinates(vehicle.position)[0]
+    out = []
+    for other in (front, rear):
+        if other is None:
+            out += [np.inf, vehicle.speed]
+        else:
+            gap = abs(lane.local_coordinates(other.position)[0] - s) - vehicle.LENGTH
+            out += [gap, other.speed * float(np.cos(other.heading))]
+    return out[0], out[1], out[2], out[3]
+
+
+def lane_ttc(env: Any, ego_speeds: np.ndarray | None = None) -> np.ndarray:
+    """Time to collision [s] with the leader of every lane, for each ego speed: array
+    (speeds, lanes); ``inf`` when not closing in, -1 when already overlapping.
+
+    With ``ego_speeds=None`` the current forward speed is used (shape (1, lanes))."""
+    vehicle = env.vehicle
+    speeds = (
+        np.array([vehicle.speed * np.cos(vehicle.heading)])
+        if ego_speeds is None
+        else np.asarray(ego_speeds, dtype=float)
+    )
+    n_lanes = len(_lanes(env))
+    ttcs = np.zeros((speeds.size, n_lanes))
+    for lane_id in range(n_lanes):
+        gap, v_front, _, _ = _leader_gap_speed(env, vehicle, lane_id)
+        closing = speeds - v_front
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ttc = np.where(closing > 1e-6, gap / np.maximum(closing, 1e-6), np.inf)
+        ttcs[:, lane_id] = np.where(gap <= 0, -1.0, ttc)
+    return ttcs
+
+
+def reward_features(env: Any, action: int, prev_target_lane: int) -> np.ndarray:
+    """phi(s, a) of the current simulator state (reached by ``action``), shape (N_FEATURES,)."""
+    v = env.vehicle
+    n_lanes = len(_lanes(env))
+    lane = int(v.target_lane_index[2])
+    forward = v.speed * np.cos(v.heading)
+    phi = np.zeros(N_FEATURES)
+    phi[0] = float(v.crashed)
+    phi[1] = float(v.on_road)
+    phi[2] = float(np.clip(utils.lmap(forward, env.config["reward_speed_range"], [0, 1]), 0, 1))
+    phi[3 + int(np.clip(v.speed_index, 0, 2))] = 1.0
+    phi[6] = lane / max(n_lanes - 1, 1)
+    phi[7:10] = _lane_onehot(lane, n_lanes)
+    phi[10] = float(action in LANE_CHANGE_ACTIONS and lane != prev_target_lane)
+    risks = ttc_risk(lane_ttc(env)[0])
+    phi[11:14] = _relative(risks, lane)
+    return phi
+
+
+def _lane_onehot(lane: int, n_lanes: int) -> np.ndarray:
+    if lane == 0:
+        return np.array([1.0, 0.0, 0.0])
+    if lane == n_lanes - 1:
+        return np.array([0.0, 0.0, 1.0])
+    return np.array([0.0, 1.0, 0.0])
+
+
+def _relative(per_lane: np.ndarray, lane: int, missing: float = 0.0) -> np.ndarray:
+    """Values of lanes (lane, lane - 1, lane + 1), ``missing`` where a lane does not exist."""
+    n = per_lane.shape[-1]
+    out = []
+    for d in (0, -1, 1):
+        j = lane + d
+        out.append(per_lane[..., j] if 0 <= j < n else np.full(per_lane.shape[:-1], missing))
+    return np.stack(out, axis=-1)
+
+
+def ttc_grid(env: Any) -> np.ndarray:
+    """highway-env's TTC grid (speeds x lanes x time) of the current state, cached per sim step."""
+    key = (id(env.road), env.steps, env.time)
+    cached = getattr(env, "_drive_il_ttc", None)
+    if cached is not None and cached[0] == key:
+        return cached[1]
+    grid = compute_ttc_grid(env, time_quantization=GRID_DT, horizon=GRID_HORIZON)
+    env._drive_il_ttc = (key, grid)
+    return grid
+
+
+def grid_features(env: Any, grid: np.ndarray, next_state: np.ndarray) -> np.ndarray:
+    """phi on the TTC-grid MDP: array (speeds, lanes, times, actions, N_FEATURES).
+
+    Entry ``[h, l, t, a]`` describes arriving in ``next_state[h, l, t, a]`` (a raveled grid index)
+    by action ``a`` from grid state (h, l, t). ``collision`` is the grid's collision likelihood;
+    ``ttc_risk`` uses the leader's TTC at the cell's speed, shortened by the cell's time.
+    """
+    n_v, n_l, n_t = grid.shape
+    h2, l2, t2 = np.unravel_index(next_state, grid.shape)
+    l0 = np.arange(n_l)[None, :, None, None]
+    speeds = env.vehicle.target_speeds
+    speed_frac = np.clip(utils.lmap(speeds, env.config["reward_speed_range"], [0, 1]), 0, 1)
+    # TTC at each (speed, lane) at time 0, shortened by the cell's elapsed time.
+    ttc0 = lane_ttc(env, speeds)
+    ttc_t = ttc0[:, :, None] - GRID_DT * np.arange(n_t)[None, None, :]
+    risk = ttc_risk(np.where(ttc0[:, :, None] < 0, -1.0, ttc_t))  # (speeds, lanes, times)
+    phi = np.zeros((n_v, n_l, n_t, N_ACTIONS, N_FEATURES))
+    phi[..., 0] = grid[h2, l2, t2]
+    phi[..., 1] = 1.0
+    phi[..., 2] = speed_frac[h2]
+    for b in range(3):
+        phi[..., 3 + b] = h2 == min(b, n_v - 1) if n_v >= 3 else 0.0
+    phi[..., 6] = l2 / max(n_l - 1, 1)
+    phi[..., 7] = l2 == 0
+    phi[..., 9] = l2 == n_l - 1
+    phi[..., 8] = (l2 != 0) & (l2 != n_l - 1)
+    phi[..., 10] = l2 != l0
+    risk_rel = np.zeros((n_v, n_l, n_t, 3))
+    for lane in range(n_l):
+        risk_rel[:, lane, :, :] = _relative(risk.transpose(0, 2, 1), lane)
+    phi[..., 11:14] = risk_rel[h2, l2, t2]
+    return phi
+
+
+def observation_features(env: Any) -> np.ndarray:
+    """Policy input, shape (OBS_DIM,), values in [-1, 1]:
+
+    * [0:11]   the state part of phi: speed, speed bins (3), right_lane, lane one-hot (3),
+               ttc_risk (current, left, right);
+    * [11:32]  for the current, left and right lane: lane exists, leader present, leader gap /
+               GAP_SCALE, leader relative speed / SPEED_SCALE, follower present, follower gap,
+               follower relative speed (gaps 1 and speeds 0 where absent);
+    * [32:122] the TTC grid relative to the current lane (speeds x (current, left, right) x time),
+               1 where a lane does not exist;
+    * [122:125] lateral offset from the target lane's centre / lane width, heading, and whether a
+               lane change is under way.
+    """
+    v = env.vehicle
+    n_lanes = len(_lanes(env))
+    lane = int(v.target_lane_index[2])
+    phi = reward_features(env, action=1, prev_target_lane=lane)
+    out = np.zeros(OBS_DIM, dtype=np.float32)
+    out[0:11] = np.concatenate([phi[2:10], phi[11:14]])
+    i = 11
+    for d in (0, -1, 1):
+        j = lane + d
+        if 0 <= j < n_lanes:
+            fg, fv, rg, rv = _leader_gap_speed(env, v, j)
+            out[i : i + 7] = [
+                1.0,
+                float(np.isfinite(fg)),
+                min(max(fg, 0.0) / GAP_SCALE, 1.0) if np.isfinite(fg) else 1.0,
+                np.clip((fv - v.speed) / SPEED_SCALE, -1, 1),
+                float(np.isfinite(rg)),
+                min(max(rg, 0.0) / GAP_SCALE, 1.0) if np.isfinite(rg) else 1.0,
+                np.clip((rv - v.speed) / SPEED_SCALE, -1, 1),
+            ]
+        i += 7
+    grid = ttc_grid(env)
+    rel = _relative(grid.transpose(0, 2, 1), lane, missing=1.0)  # (speeds, time, 3)
+    rel = rel.transpose(0, 2, 1)  # (speeds, 3, time)
+    out[i : i + rel.size] = rel.reshape(-1)[: N_SPEEDS * 3 * N_GRID_TIMES]
+    i += N_SPEEDS * 3 * N_GRID_TIMES
+    target_lane = env.road.network.get_lane(v.target_lane_index)
+    _, lat = target_lane.local_coordinates(v.position)
+    out[i] = np.clip(lat / target_lane.width_at(0), -1, 1)
+    out[i + 1] = np.clip(v.heading * 5.0, -1, 1)
+    out[i + 2] = float(v.lane_index[2] != v.target_lane_index[2])
+    return out

@@ -1,0 +1,340 @@
+"""TTC-grid value iteration plus a short lookahead on simulator copies.
+
+One planner, parameterized by a reward over :data:`drive_il.features.REWARD_FEATURES`:
+
+1. **Value iteration on the TTC grid** (Leurent's highway-env finite MDP): states (speed index,
+   lane, time) with highway-env's deterministic ``transition_model`` (FASTER/SLOWER act at time 0,
+   lane changes move one lane, time advances one cell). The reward of arriving in a cell is
+   ``R(s, a) = r(phi_grid(s, a))``, where the grid's ``collision`` feature is the cell's collision
+   likelihood. The backup is hard,
+   ``Q(s,a) = R(s,a) + gamma (1 - done(s')) V(s')``, ``V(s) = max_a Q(s,a)``,
+   or soft (Ziebart 2008), ``V(s) = tau log sum_a exp(Q(s,a) / tau)``. The time index grows every
+   step, so ``T`` sweeps are exact.
+2. **Lookahead**: each distinct candidate action is simulated for ``lookahead_steps`` policy steps
+   (the candidate, then IDLE) on a copy of the road that holds only vehicles within
+   ``lookahead_radius``. The candidate's value is the planner's *own* reward on the simulated
+   states plus the grid value of where it ends,
+   ``Q_look(a) = sum_k gamma^k r(phi(s_{k+1}, a_k)) + gamma^K (1 - crashed) V_grid(h_K, l_K, K)``;
+   a crash ends the sum (the episode terminates). There is no crash veto: whatever the reward
+   says about the ``collision`` feature is all the planner knows about collisions.
+
+Action probabilities are one-hot on ``argmax Q_look`` (``temperature == 0``) or
+``softmax(Q_look / temperature)``.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import functools
+import time
+from collections.abc import Callable
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+from highway_env.envs.common.finite_mdp import transition_model
+from highway_env.road.lane import StraightLane
+from highway_env.road.road import Road
+
+from drive_il.envs import DriveILError
+from drive_il.features import (
+    ACTIONS,
+    N_ACTIONS,
+    REWARD_FEATURES,
+    grid_features,
+    reward_features,
+    ttc_grid,
+)
+
+RewardFn = Callable[[np.ndarray], np.ndarray]
+"""Maps features (..., N_FEATURES) to rewards (...)."""
+
+IDLE = 1
+
+
+@dataclasses.dataclass(frozen=True)
+class LinearReward:
+    """``r(phi) = w . phi`` with ``w`` given by feature name (missing names weigh 0)."""
+
+    weights: tuple[float, ...]
+
+    @classmethod
+    def from_dict(cls, weights: dict[str, float]) -> LinearReward:
+        unknown = set(weights) - set(REWARD_FEATURES)
+        if unknown:
+            raise DriveILError(
+                f"unknown reward feature(s) {sorted(unknown)}; known: {', '.join(REWARD_FEATURES)}"
+            )
+        return cls(tuple(float(weights.get(n, 0.0)) for n in REWARD_FEATURES))
+
+    @property
+    def w(self) -> np.ndarray:
+        return np.asarray(self.weights)
+
+    def __call__(self, phi: np.ndarray) -> np.ndarray:
+        return phi @ self.w
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannerConfig:
+    gamma: float = 0.9
+    """Discount of the value iteration and the lookahead."""
+    lookahead_steps: int = 3
+    """Policy steps simulated per candidate action (0: value iteration alone)."""
+    lookahead_radius: float = 80.0
+    """[m] only vehicles within this longitudinal distance of the ego are simulated."""
+    temperature: float = 0.0
+    """0: greedy one-hot; > 0: softmax(Q / temperature) action probabilities."""
+    soft_vi: float = 0.0
+    """0: hard value iteration; > 0: soft (Boltzmann) value iteration with this temperature."""
+
+
+@functools.lru_cache(maxsize=16)
+def grid_transitions(shape: tuple[int, int, int]) -> np.ndarray:
+    """Next raveled grid state for every (speed, lane, time, action): array shape + (N_ACTIONS,)."""
+    grid = np.zeros(shape)
+    nxt = np.fromfunction(
+        functools.partial(transition_model, grid=grid), shape + (N_ACTIONS,), dtype=int
+    )
+    nxt.setflags(write=False)
+    return nxt
+
+
+def value_iteration(
+    rewards: np.ndarray,
+    next_state: np.ndarray,
+    done: np.ndarray,
+    gamma: float,
+    n_sweeps: int,
+    soft: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Q, V of a deterministic finite MDP.
+
+    ``rewards`` (S, A) is R(s, a), ``next_state`` (S, A) the successor index, ``done`` (S,) marks
+    absorbing successors. ``Q = R + gamma (1 - done[s']) V[s']`` with ``V = max_a Q`` or, for
+    ``soft > 0``, ``V = soft * logsumexp(Q / soft)``.
+    """
+    v = np.zeros(rewards.shape[0])
+    cont = gamma * (1.0 - done[next_state])
+    q = rewards
+    for _ in range(n_sweeps):
+        q = rewards + cont * v[next_state]
+        if soft > 0:
+            m = q.max(axis=1)
+            v = m + soft * np.log(np.exp((q - m[:, None]) / soft).sum(axis=1))
+        else:
+            v = q.max(axis=1)
+    return q, v
+
+
+def _network_memo(network: Any) -> dict[int, Any]:
+    memo: dict[int, Any] = {id(network): network}
+    for _from, tos in network.graph.items():
+        for _to, lanes in tos.items():
+            for lane in lanes:
+                memo[id(lane)] = lane
+    return memo
+
+
+class StraightRoad(Road):
+    """A :class:`Road` whose ``neighbour_vehicles`` uses float arithmetic on straight lanes.
+
+    Same result as highway-env's (which projects with numpy per vehicle pair), several times
+    faster on the handful of vehicles of a lookahead copy. Falls back to the parent on other lanes.
+    """
+
+    def neighbour_vehicles(self, vehicle: Any, lane_index: Any = None) -> tuple[Any, Any]:
+        lane_index = lane_index or vehicle.lane_index
+        if not lane_index:
+            return None, None
+        lane = self.network.get_lane(lane_index)
+        if not isinstance(lane, StraightLane) or self.objects:
+            return super().neighbour_vehicles(vehicle, lane_index)
+        sx, sy = float(lane.start[0]), float(lane.start[1])
+        dx, dy = float(lane.direction[0]), float(lane.direction[1])
+        lx, ly = float(lane.direction_lateral[0]), float(lane.direction_lateral[1])
+        half_width = lane.width_at(0) / 2 + 1.0
+        lo, hi = -lane.VEHICLE_LENGTH, lane.length + lane.VEHICLE_LENGTH
+        px, py = vehicle.position
+        s = (px - sx) * dx + (py - sy) * dy
+        s_front = s_rear = None
+        v_front = v_rear = None
+        for v in self.vehicles:
+            if v is vehicle:
+                continue
+            qx, qy = v.position
+            s_v = (qx - sx) * dx + (qy - sy) * dy
+            lat_v = (qx - sx) * lx + (qy - sy) * ly
+            if not (abs(lat_v) <= half_width and lo <= s_v < hi):
+                continue
+            if s <= s_v and (s_front is None or s_v <= s_front):
+                s_front, v_front = s_v, v
+            if s_v < s and (s_rear is None or s_v > s_rear):
+                s_rear, v_rear = s_v, v
+        return v_front, v_rear
+
+
+def nearby_vehicles(road: Any, ego: Any, radius: float) -> list:
+    """The ego, every vehicle within ``radius`` metres of it (longitudinally), and in each lane the
+    first vehicle ahead of that window, so that every simulated vehicle near the ego keeps its
+    leader (an IDM vehicle without its leader would accelerate freely)."""
+    x = ego.position[0]
+    near: list[Any] = []
+    beyond: dict[int, tuple[float, Any]] = {}
+    for v in road.vehicles:
+        dx = v.position[0] - x
+        if v is ego or abs(dx) < radius:
+            near.append(v)
+        elif dx >= radius:
+            lane = v.lane_index[2]
+            if lane not in beyond or dx < beyond[lane][0]:
+                beyond[lane] = (dx, v)
+    return near + [v for _, v in beyond.values()]
+
+
+def light_copy(env: Any, radius: float) -> SimpleNamespace:
+    """A copy of the road holding only :func:`nearby_vehicles`.
+
+    The road network is shared (read-only); the env itself and its random generator are untouched.
+    Returns a namespace with ``road``, ``vehicle`` and ``config`` (what the features read).
+    """
+    road, ego = env.road, env.vehicle
+    new_road = StraightRoad(network=road.network, vehicles=[], np_random=np.random.RandomState(0))
+    memo = _network_memo(road.network)
+    memo[id(road)] = new_road
+    new_road.vehicles = copy.deepcopy(nearby_vehicles(road, ego, radius), memo)
+    new_road.objects = []
+    return SimpleNamespace(road=new_road, vehicle=memo[id(ego)], config=env.config)
+
+
+def simulate_policy_step(sim: SimpleNamespace, action: int, frames: int, dt: float) -> None:
+    """One policy step on a light copy, as ``AbstractEnv._simulate`` does it."""
+    sim.vehicle.act(ACTIONS[action])
+    for _ in range(frames):
+        sim.road.act()
+        sim.road.step(dt)
+        if sim.vehicle.crashed:
+            return
+
+
+@dataclasses.dataclass
+class PlanTimings:
+    vi: float = 0.0
+    lookahead: float = 0.0
+    decisions: int = 0
+
+
+class TTCPlanner:
+    """Value iteration on the TTC grid plus lookahead, for any reward; see the module doc."""
+
+    def __init__(
+        self, reward: RewardFn, cfg: PlannerConfig = PlannerConfig(), name: str = "planner"
+    ):
+        self.reward = reward
+        self.cfg = cfg
+        self.name = name
+        self.timings = PlanTimings()
+
+    # -- value iteration -----------------------------------------------------------------
+    def grid_values(self, env: Any) -> tuple[np.ndarray, np.ndarray, tuple[int, int, int]]:
+        """(Q (S, A), V (S,), grid shape) of the TTC-grid MDP at the current state."""
+        grid = ttc_grid(env)
+        shape = grid.shape
+        nxt = grid_transitions(shape)
+        phi = grid_features(env, grid, nxt)
+        r = np.asarray(self.reward(phi), dtype=float).reshape(-1, N_ACTIONS)
+        n_v, n_l, n_t = shape
+        t_idx = np.broadcast_to(np.arange(n_t), shape).reshape(-1)
+        done = (grid.reshape(-1) >= 1.0) | (t_idx == n_t - 1)
+        q, v = value_iteration(
+            r, nxt.reshape(-1, N_ACTIONS), done, self.cfg.gamma, n_t, soft=self.cfg.soft_vi
+        )
+        return q, v, shape
+
+    # -- lookahead -----------------------------------------------------------------------
+    def candidates(self, env: Any) -> dict[int, list[int]]:
+        """Distinct candidate actions: {representative: [equivalent actions]} (e.g. LANE_LEFT in
+        the leftmost lane is IDLE)."""
+        v = env.vehicle
+        lane = v.target_lane_index[2]
+        n_lanes = len(env.road.network.all_side_lanes(v.lane_index))
+        n_speeds = v.target_speeds.size
+        noop = {
+            0: lane == 0,
+            2: lane == n_lanes - 1,
+            3: v.speed_index >= n_speeds - 1,
+            4: v.speed_index <= 0,
+        }
+        groups: dict[int, list[int]] = {IDLE: [IDLE]}
+        for a, is_noop in noop.items():
+            groups.setdefault(IDLE if is_noop else a, []).append(a)
+        return groups
+
+    def lookahead_q(self, env: Any, v_grid: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
+        cfg = self.cfg
+        frames = int(env.config["simulation_frequency"] // env.config["policy_frequency"])
+        dt = 1.0 / env.config["simulation_frequency"]
+        n_v, n_l, n_t = shape
+        q = np.zeros(N_ACTIONS)
+        for a, same in self.candidates(env).items():
+            sim = light_copy(env, cfg.lookahead_radius)
+            total, disc = 0.0, 1.0
+            crashed = False
+            for k in range(cfg.lookahead_steps):
+                act = a if k == 0 else IDLE
+                prev_lane = int(sim.vehicle.target_lane_index[2])
+                simulate_policy_step(sim, act, frames, dt)
+                phi = reward_features(sim, act, prev_lane)
+                total += disc * float(self.reward(phi))
+                disc *= cfg.gamma
+                if sim.vehicle.crashed:
+                    crashed = True
+                    break
+            if not crashed:
+                h = int(np.clip(sim.vehicle.speed_index, 0, n_v - 1))
+                lane = int(np.clip(sim.vehicle.target_lane_index[2], 0, n_l - 1))
+                t = min(cfg.lookahead_steps, n_t - 1)
+                total += disc * v_grid[np.ravel_multi_index((h, lane, t), shape)]
+            q[same] = total
+        return q
+
+    # -- policy interface -----------------------------------------------------------------
+    def q_values(self, env: Any) -> np.ndarray:
+        """Q(s, .) of the current state: lookahead values, or grid values without lookahead."""
+        env = getattr(env, "unwrapped", env)
+        t0 = time.perf_counter()
+        q_grid, v_grid, shape = self.grid_values(env)
+        t1 = time.perf_counter()
+        if self.cfg.lookahead_steps > 0:
+            q = self.lookahead_q(env, v_grid, shape)
+        else:
+            s0 = np.ravel_multi_index(
+                (env.vehicle.speed_index, env.vehicle.target_lane_index[2], 0), shape
+            )
+            q = q_grid[s0]
+        t2 = time.perf_counter()
+        self.timings.vi += t1 - t0
+        self.timings.lookahead += t2 - t1
+        self.timings.decisions += 1
+        return q
+
+    def action_probs(self, obs: np.ndarray, env: Any) -> np.ndarray:
+        return q_to_probs(self.q_values(env), self.cfg.temperature)
+
+    def act(self, obs: np.ndarray, env: Any, rng: np.random.Generator) -> int:
+        p = self.action_probs(obs, env)
+        if self.cfg.temperature <= 0:
+            return int(p.argmax())
+        return int(rng.choice(N_ACTIONS, p=p))
+
+
+def q_to_probs(q: np.ndarray, temperature: float) -> np.ndarray:
+    """One-hot argmax (first maximum) if ``temperature <= 0``, else ``softmax(q / temperature)``."""
+    if temperature <= 0:
+        p = np.zeros_like(q, dtype=float)
+        p[int(np.argmax(q))] = 1.0
+        return p
+    z = (q - q.max()) / temperature
+    e = np.exp(z)
+    return e / e.sum()
