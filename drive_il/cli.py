@@ -1,0 +1,230 @@
+"""``drive-il`` command line: collect | eval | video (and the commands later issues add).
+
+Bad input (unknown expert or preset, missing or corrupt file, ...) prints one line
+``drive-il: error: ...`` on stderr and exits with code 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from drive_il.envs import OBS_TYPES, PRESETS, DriveILError
+
+EXIT_USAGE = 2
+
+
+def _common_rollout(p: argparse.ArgumentParser, *, seed_default: int | None) -> None:
+    p.add_argument("--preset", default="fast", help=f"environment preset: {', '.join(PRESETS)}")
+    p.add_argument("--episodes", type=int, default=10, help="number of episodes")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=seed_default,
+        help="first seed; episode i uses seed + i",
+    )
+    p.add_argument("--workers", type=int, default=1, help="worker processes")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _positive(name: str, value: int) -> None:
+    if value < 1:
+        raise DriveILError(f"{name} must be >= 1, got {value}")
+
+
+# -- collect -------------------------------------------------------------------------------------
+def cmd_collect(args: argparse.Namespace) -> dict[str, Any]:
+    from drive_il.data import save_dataset
+    from drive_il.data.rollout import collect
+    from drive_il.envs import get_preset
+    from drive_il.eval import EVAL_SEED_BASE
+    from drive_il.experts import load_expert
+
+    _positive("--episodes", args.episodes)
+    get_preset(args.preset)
+    expert = load_expert(args.expert, temperature=args.temperature)
+    seeds = list(range(args.seed, args.seed + args.episodes))
+    if seeds[-1] >= EVAL_SEED_BASE:
+        raise DriveILError(
+            f"demonstration seeds must stay below {EVAL_SEED_BASE} (the evaluation range)"
+        )
+    from pathlib import Path
+
+    if Path(args.out).exists() and not args.overwrite:
+        raise DriveILError(f"{args.out} exists; pass --overwrite to replace it")
+    t0 = time.perf_counter()
+    eps = collect(
+        expert,
+        args.preset,
+        seeds,
+        obs_type=args.obs_type,
+        workers=args.workers,
+        progress=not args.quiet,
+        desc=f"collect {expert.name}",
+    )
+    wall = time.perf_counter() - t0
+    meta = {
+        "expert": args.expert,
+        "policy": expert.name,
+        "temperature": args.temperature,
+        "preset": args.preset,
+        "obs_type": args.obs_type,
+        "seeds": seeds,
+        "workers": args.workers,
+        "wall_time_s": wall,
+    }
+    path = save_dataset(args.out, [e.trajectory for e in eps], meta, overwrite=args.overwrite)
+    rets = [e.stats["return"] for e in eps]
+    crashes = sum(bool(e.stats["crashed"]) for e in eps)
+    return {
+        "out": str(path),
+        "episodes": len(eps),
+        "steps": int(sum(e.stats["length"] for e in eps)),
+        "mean_return": sum(rets) / len(rets),
+        "crash_rate": crashes / len(eps),
+        "wall_time_s": wall,
+    }
+
+
+# -- eval ----------------------------------------------------------------------------------------
+def cmd_eval(args: argparse.Namespace) -> dict[str, Any]:
+    from drive_il.envs import get_preset
+    from drive_il.eval import evaluate, summarize
+    from drive_il.policies import load_policy
+
+    _positive("--episodes", args.episodes)
+    get_preset(args.preset)
+    policy = load_policy(args.policy)
+    obs_type = getattr(policy, "obs_type", args.obs_type)
+    t0 = time.perf_counter()
+    df = evaluate(
+        policy,
+        args.preset,
+        args.episodes,
+        args.seed,
+        obs_type=obs_type,
+        workers=args.workers,
+        progress=not args.quiet,
+    )
+    wall = time.perf_counter() - t0
+    s = summarize(df).iloc[0].to_dict()
+    out = {
+        "policy": policy.name,
+        "preset": args.preset,
+        "episodes": int(s["episodes"]),
+        "first_seed": args.seed,
+        "return": s["return"],
+        "return_ci": [s["return_lo"], s["return_hi"]],
+        "crash_rate": s["crashed"],
+        "crash_rate_ci": [s["crashed_lo"], s["crashed_hi"]],
+        "mean_speed": s["mean_speed"],
+        "lane_changes": s["lane_changes"],
+        "right_lane_share": s["right_lane_share"],
+        "distance": s["distance"],
+        "wall_time_s": wall,
+    }
+    timings = getattr(policy, "timings", None)
+    if timings is not None and timings.decisions > 0 and args.workers <= 1:
+        out["vi_ms"] = 1000 * timings.vi / timings.decisions
+        out["lookahead_ms"] = 1000 * timings.lookahead / timings.decisions
+    if args.csv:
+        df.to_csv(args.csv, index=False)
+        out["csv"] = args.csv
+    return out
+
+
+# -- video ---------------------------------------------------------------------------------------
+def cmd_video(args: argparse.Namespace) -> dict[str, Any]:
+    from drive_il.envs import get_preset
+    from drive_il.policies import load_policy
+    from drive_il.video import render_policy_video
+
+    get_preset(args.preset)
+    policy = load_policy(args.policy)
+    obs_type = getattr(policy, "obs_type", "features")
+    return render_policy_video(
+        policy,
+        args.out,
+        args.preset,
+        seed=args.seed,
+        obs_type=obs_type,
+        max_steps=args.max_steps,
+    )
+
+
+# -- parser --------------------------------------------------------------------------------------
+Command = Callable[[argparse.Namespace], dict[str, Any]]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from drive_il.eval import EVAL_SEED_BASE
+
+    parser = argparse.ArgumentParser(
+        prog="drive-il", description="Autonomous-driving imitation benchmark on highway-env."
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("collect", help="record expert demonstrations to a dataset")
+    p.add_argument("--expert", default="fast", help="expert name (experts/NAME.toml)")
+    _common_rollout(p, seed_default=0)
+    p.add_argument("--obs-type", default="features", choices=OBS_TYPES, help="observation stored")
+    p.add_argument(
+        "--temperature", type=float, default=0.0, help="0: greedy expert; > 0: softmax over Q"
+    )
+    p.add_argument("--out", required=True, help="dataset directory (Minari format)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing dataset")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_collect)
+
+    p = sub.add_parser("eval", help="evaluate a policy on held-out seeds")
+    p.add_argument("policy", metavar="POLICY", help="random | expert:NAME[@T] | model path")
+    _common_rollout(p, seed_default=EVAL_SEED_BASE)
+    p.add_argument("--obs-type", default="features", choices=OBS_TYPES)
+    p.add_argument("--csv", default=None, help="also write one row per episode to this CSV")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_eval)
+
+    p = sub.add_parser("video", help="render a browser-playable video of one episode")
+    p.add_argument("policy", metavar="POLICY", help="random | expert:NAME[@T] | model path")
+    p.add_argument("--out", required=True, help="output .mp4 (H.264) or .webm (VP9)")
+    p.add_argument("--preset", default="fast")
+    p.add_argument("--seed", type=int, default=EVAL_SEED_BASE)
+    p.add_argument("--max-steps", type=int, default=None)
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_video)
+    return parser
+
+
+def _print(result: dict[str, Any], as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(result, default=float))
+        return
+    for k, v in result.items():
+        if isinstance(v, float):
+            v = f"{v:.4g}"
+        elif isinstance(v, list) and v and isinstance(v[0], float):
+            v = "[" + ", ".join(f"{x:.4g}" for x in v) + "]"
+        print(f"{k:>18}: {v}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        result = args.func(args)
+    except DriveILError as e:
+        print(f"drive-il: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("drive-il: interrupted", file=sys.stderr)
+        return 130
+    _print(result, getattr(args, "json", False))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,187 @@
+"""Seeded rollouts of any :class:`~drive_il.types.Policy`, in parallel worker processes.
+
+Episode ``i`` is a pure function of ``(policy, preset, obs_type, seed_i)``: the env is reset with
+``seed_i`` and actions are sampled from ``np.random.default_rng(seed_i)``. Episodes are collected
+in seed order whatever the worker count, so the same seeds give byte-identical datasets with 1
+or N workers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing as mp
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
+
+import numpy as np
+
+from drive_il.envs import EnvPreset, get_preset, make_env
+from drive_il.features import N_ACTIONS, N_FEATURES, reward_features
+from drive_il.types import Policy, Trajectory
+
+
+@dataclasses.dataclass(frozen=True)
+class Episode:
+    """A trajectory, its summary statistics, and (when asked) the labeler's action distributions."""
+
+    trajectory: Trajectory
+    stats: dict[str, Any]
+    labels: np.ndarray | None = None
+    """(T, N_ACTIONS) action distributions of the labeling policy at each visited state."""
+
+
+def validate_probs(p: np.ndarray, where: str) -> np.ndarray:
+    p = np.asarray(p, dtype=float)
+    if p.shape != (N_ACTIONS,) or not np.isfinite(p).all() or (p < 0).any():
+        raise ValueError(f"{where}: invalid action distribution {p!r}")
+    if abs(p.sum() - 1.0) > 1e-6:
+        raise ValueError(f"{where}: action probabilities sum to {p.sum():.6f}, not 1")
+    return p
+
+
+def run_episode(
+    policy: Policy,
+    env: Any,
+    seed: int,
+    *,
+    labeler: Policy | None = None,
+    max_steps: int | None = None,
+) -> Episode:
+    """Roll ``policy`` out for one episode from ``env.reset(seed=seed)``."""
+    rng = np.random.default_rng(seed)
+    obs, _ = env.reset(seed=seed)
+    u = env.unwrapped
+    obs_l: list[Any] = [obs]
+    acts: list[int] = []
+    rews: list[float] = []
+    feats: list[np.ndarray] = []
+    probs: list[np.ndarray] = []
+    labels: list[np.ndarray] = []
+    speeds, lane_changes, right_share, x0 = [], 0, [], float(u.vehicle.position[0])
+    terminated = truncated = False
+    while not (terminated or truncated):
+        if max_steps is not None and len(acts) >= max_steps:
+            truncated = True
+            break
+        if labeler is not None:
+            labels.append(validate_probs(labeler.action_probs(obs, env), f"seed {seed} labeler"))
+        p = validate_probs(policy.action_probs(obs, env), f"{policy.name} at seed {seed}")
+        a = int(p.argmax()) if p.max() >= 1.0 - 1e-12 else int(rng.choice(N_ACTIONS, p=p))
+        prev_lane = int(u.vehicle.target_lane_index[2])
+        obs, r, terminated, truncated, info = env.step(a)
+        phi = reward_features(u, a, prev_lane)
+        obs_l.append(obs)
+        acts.append(a)
+        rews.append(float(r))
+        feats.append(phi)
+        probs.append(p)
+        speeds.append(float(info.get("speed", u.vehicle.speed)))
+        lane_changes += int(phi[10] > 0)
+        right_share.append(float(phi[9]))
+    traj = Trajectory(
+        obs=np.asarray(obs_l, dtype=np.float32),
+        acts=np.asarray(acts, dtype=np.int64),
+        rews=np.asarray(rews, dtype=np.float64),
+        features=np.asarray(feats, dtype=np.float64).reshape(-1, N_FEATURES),
+        behavior_probs=np.asarray(probs, dtype=np.float64).reshape(-1, N_ACTIONS),
+        terminated=bool(terminated),
+        truncated=bool(truncated),
+        seed=int(seed),
+        obs_type=_obs_type(env),
+    )
+    stats = {
+        "policy": policy.name,
+        "seed": int(seed),
+        "return": traj.ret,
+        "length": len(traj),
+        "crashed": traj.crashed,
+        "mean_speed": float(np.mean(speeds)) if speeds else float("nan"),
+        "lane_changes": lane_changes,
+        "right_lane_share": float(np.mean(right_share)) if right_share else float("nan"),
+        "distance": float(u.vehicle.position[0]) - x0,
+    }
+    lab = np.asarray(labels).reshape(-1, N_ACTIONS) if labeler is not None else None
+    return Episode(traj, stats, lab)
+
+
+def _obs_type(env: Any) -> str:
+    return getattr(env, "drive_il_obs_type", "features")
+
+
+# -- parallel collection ------------------------------------------------------------------------
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(preset: EnvPreset, obs_type: str) -> None:
+    if "torch" in sys.modules:  # one thread per worker process; never import torch just for this
+        sys.modules["torch"].set_num_threads(1)
+    _WORKER["env"] = make_env(preset, obs_type=obs_type)
+
+
+def _work(job: tuple[Policy, int, Policy | None, int | None]) -> Episode:
+    policy, seed, labeler, max_steps = job
+    return run_episode(policy, _WORKER["env"], seed, labeler=labeler, max_steps=max_steps)
+
+
+def iter_episodes(
+    policy: Policy,
+    preset: str | EnvPreset,
+    seeds: Sequence[int],
+    *,
+    obs_type: str = "features",
+    workers: int = 1,
+    labeler: Policy | None = None,
+    max_steps: int | None = None,
+) -> Iterator[Episode]:
+    """Yield one :class:`Episode` per seed, in seed order, from ``workers`` processes."""
+    p = get_preset(preset)
+    jobs = [(policy, int(s), labeler, max_steps) for s in seeds]
+    if workers <= 1 or len(jobs) <= 1:
+        _init_worker(p, obs_type)
+        try:
+            for job in jobs:
+                yield _work(job)
+        finally:
+            _WORKER.pop("env").close()
+        return
+    ctx = mp.get_context("fork")
+    with ctx.Pool(
+        min(workers, len(jobs)), initializer=_init_worker, initargs=(p, obs_type)
+    ) as pool:
+        yield from pool.imap(_work, jobs, chunksize=1)
+
+
+def collect(
+    policy: Policy,
+    preset: str | EnvPreset,
+    seeds: Sequence[int],
+    *,
+    obs_type: str = "features",
+    workers: int = 1,
+    labeler: Policy | None = None,
+    max_steps: int | None = None,
+    progress: bool = False,
+    desc: str | None = None,
+    on_episode: Callable[[Episode], None] | None = None,
+) -> list[Episode]:
+    """All episodes of :func:`iter_episodes` as a list, with an optional tqdm progress bar."""
+    it = iter_episodes(
+        policy,
+        preset,
+        seeds,
+        obs_type=obs_type,
+        workers=workers,
+        labeler=labeler,
+        max_steps=max_steps,
+    )
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(it, total=len(seeds), desc=desc or policy.name, unit="ep", leave=False)
+    out = []
+    for ep in it:
+        if on_episode is not None:
+            on_episode(ep)
+        out.append(ep)
+    return out
