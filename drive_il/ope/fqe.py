@@ -1,0 +1,155 @@
+"""Fitted Q evaluation (FQE) of a stochastic target policy with a linear model per action.
+
+Model: Q(s, a) = phi(s) . W_a (phi with an appended constant when ``fit_intercept``). Starting
+from W = 0, each of K iterations regresses, separately for every action a, the targets
+
+    y_t = r_t + gamma (1 - done_t) sum_{a'} pi_e(a' | s_{t+1}) Q(s_{t+1}, a')
+
+on phi(s_t) over the logged steps with a_t = a, by ridge regression in closed form:
+W_a = (X_a^T X_a + ridge I)^{-1} X_a^T y_a. The backup is the expectation under the target's
+full distribution, never the greedy max (that would evaluate a different policy). Le, Voloshin
+& Yue (2019) analyse FQE; it supplies the Q of doubly robust estimators (Jiang & Li, 2016).
+
+A step with no next state (the last row of an episode whose states are given as (T, d)) backs up
+0, as does a step with done_t. For the finite-horizon return that :func:`estimate` targets, give
+(T, d) states (or mark the last step done) and include the time step in the features; a
+stationary Q fitted on (T+1, d) states bootstraps past the logged horizon.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+from drive_il.ope.estimators import (
+    OPEInputError,
+    _check_finite,
+    _check_probabilities,
+    _check_same_shape,
+    _fail_at,
+    _ragged,
+)
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class FQEResult:
+    """Fitted Q and its values along the logged episodes, ready for ``estimate(..., "dr")``."""
+
+    q_values: list[FloatArray]
+    """Per episode (T,): Q(s_t, a_t) of the logged actions."""
+    v_values: list[FloatArray]
+    """Per episode (T,): V(s_t) = sum_a pi_e(a | s_t) Q(s_t, a)."""
+    weights: FloatArray
+    """(n_actions, d [+ 1]) linear weights W_a, the intercept last when fitted."""
+    fit_intercept: bool
+
+    def q(self, features: npt.ArrayLike) -> FloatArray:
+        """Q(s, .) for states features (m, d): array (m, n_actions)."""
+        x = np.asarray(features, dtype=np.float64)
+        return _design(x, self.fit_intercept) @ self.weights.T
+
+
+def _design(x: FloatArray, fit_intercept: bool) -> FloatArray:
+    return np.hstack([x, np.ones((len(x), 1))]) if fit_intercept else x
+
+
+def _ridge_hat(x: FloatArray, ridge: float) -> np.ndarray:
+    """(X^T X + ridge I)^{-1} X^T, the pseudo-inverse when ridge = 0."""
+    if ridge == 0:
+        return np.linalg.pinv(x)
+    return np.linalg.solve(x.T @ x + ridge * np.eye(x.shape[1]), x.T)
+
+
+def fit_fqe(
+    states: Sequence[npt.ArrayLike],
+    actions: Sequence[npt.ArrayLike],
+    rewards: Sequence[npt.ArrayLike],
+    dones: Sequence[npt.ArrayLike],
+    target_dists: Sequence[npt.ArrayLike],
+    *,
+    gamma: float = 1.0,
+    n_iterations: int = 50,
+    ridge: float = 1e-3,
+    fit_intercept: bool = True,
+) -> FQEResult:
+    """Fit Q of the target policy by K = n_iterations ridge-regression backups.
+
+    Args:
+        states: per episode, state features phi(s_t) as (T+1, d) (final state included) or
+            (T, d) (no final state: the last step backs up 0).
+        actions: per episode, (T,) integer logged actions.
+        rewards: per episode, (T,) rewards.
+        dones: per episode, (T,) termination flags (true terminal, not time-limit truncation).
+        target_dists: per episode, pi_e(. | s) at the same rows as ``states``: (T+1, n_actions)
+            or (T, n_actions).
+        gamma: discount in [0, 1].
+        n_iterations: K backups; with time in the features, K >= horizon reaches the fixed point.
+        ridge: L2 penalty (absolute, added to X^T X; 0 uses the pseudo-inverse); actions
+            never logged get W_a = 0.
+        fit_intercept: append a constant feature.
+    """
+    if not 0.0 <= gamma <= 1.0:
+        raise OPEInputError(f"gamma must be in [0, 1], got {gamma!r}")
+    if n_iterations < 1 or ridge < 0:
+        raise OPEInputError(f"need n_iterations >= 1 and ridge >= 0, got {n_iterations}, {ridge}")
+    acts = _ragged("actions", actions)
+    xs = _ragged("states", states, ndim=2)
+    pis = _ragged("target_dists", target_dists, ndim=2)
+    rs, ds = _ragged("rewards", rewards), _ragged("dones", dones)
+    for name, eps in (("rewards", rs), ("dones", ds), ("states", xs), ("target_dists", pis)):
+        if len(eps) != len(acts):
+            raise OPEInputError(f"{name} has {len(eps)} episodes but actions has {len(acts)}")
+    _check_same_shape("actions", acts, "rewards", rs)
+    _check_same_shape("actions", acts, "dones", ds)
+    n_actions = pis[0].shape[1]
+    for i, (a, x, pi) in enumerate(zip(acts, xs, pis)):
+        if x.shape[0] not in (len(a), len(a) + 1) or pi.shape != (x.shape[0], n_actions):
+            raise OPEInputError(
+                f"episode {i}: states {x.shape} must be (T, d) or (T+1, d) with T={len(a)}, "
+                f"and target_dists {pi.shape} must be ({x.shape[0]}, {n_actions})"
+            )
+    _check_finite("states", xs)
+    _check_finite("rewards", rs)
+    _check_probabilities("target_dists", pis, distributions=True)
+    a_all = np.concatenate(acts)
+    if a_all.dtype.kind not in "iu":
+        raise OPEInputError(f"actions must be integers, got dtype {a_all.dtype}")
+    _fail_at("actions", acts, (a_all < 0) | (a_all >= n_actions), f"not in [0, {n_actions})")
+
+    # row of s_t and of s_{t+1} in the concatenated states; no next row -> backup 0
+    lengths = np.array([len(a) for a in acts])
+    n_rows = np.array([len(x) for x in xs])
+    episode = np.repeat(np.arange(len(acts)), lengths)
+    t = np.arange(len(a_all)) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+    cur = np.repeat(np.cumsum(n_rows) - n_rows, lengths) + t
+    has_next = t + 1 < n_rows[episode]
+    nxt = np.where(has_next, cur + 1, cur)
+    x_rows, pi_rows = np.concatenate(xs).astype(np.float64), np.concatenate(pis)
+    x_all = _design(x_rows[cur], fit_intercept)
+    x_next = _design(x_rows[nxt], fit_intercept)
+    pi_all, pi_n = pi_rows[cur], pi_rows[nxt]
+    r_all = np.concatenate(rs).astype(np.float64)
+    cont = gamma * (has_next & ~np.concatenate(ds).astype(bool))
+    # per action, the ridge "hat" map y_a -> W_a; the design never changes across iterations
+    masks = [a_all == a for a in range(n_actions)]
+    hats = [_ridge_hat(x_all[m], ridge) if m.any() else None for m in masks]
+    dim = x_all.shape[1]
+    weights = np.zeros((n_actions, dim))
+    for _ in range(n_iterations):
+        y = r_all + cont * np.sum(pi_n * (x_next @ weights.T), axis=1)
+        weights = np.stack([np.zeros(dim) if h is None else h @ y[m] for h, m in zip(hats, masks)])
+    q_all = x_all @ weights.T
+    q_logged = q_all[np.arange(len(a_all)), a_all]
+    v_all = np.sum(pi_all * q_all, axis=1)
+    splits = np.cumsum(lengths)[:-1]
+    return FQEResult(
+        q_values=np.split(q_logged, splits),
+        v_values=np.split(v_all, splits),
+        weights=weights,
+        fit_intercept=fit_intercept,
+    )
