@@ -11,6 +11,7 @@ import json
 import sys
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 from drive_il.envs import OBS_TYPES, PRESETS, DriveILError
@@ -52,8 +53,6 @@ def cmd_collect(args: argparse.Namespace) -> dict[str, Any]:
         raise DriveILError(
             f"demonstration seeds must stay below {EVAL_SEED_BASE} (the evaluation range)"
         )
-    from pathlib import Path
-
     if Path(args.out).exists() and not args.overwrite:
         raise DriveILError(f"{args.out} exists; pass --overwrite to replace it")
     t0 = time.perf_counter()
@@ -156,6 +155,39 @@ def cmd_video(args: argparse.Namespace) -> dict[str, Any]:
     )
 
 
+# -- bench ---------------------------------------------------------------------------------------
+def cmd_bench(args: argparse.Namespace) -> dict[str, Any]:
+    from drive_il.bench.report import write_report
+    from drive_il.bench.runner import run_sweep
+    from drive_il.bench.sweeps import SWEEPS, build_sweep, skipped_learners
+
+    specs = build_sweep(args.preset)
+    _positive("--workers", args.workers)
+    out = args.out or f"reports/{args.preset}"
+    t0 = time.perf_counter()
+    rows = run_sweep(specs, out, backend=args.backend, workers=args.workers, quiet=args.quiet)
+    wall = time.perf_counter() - t0
+    notes = [
+        f"learners not in this version (left out): {', '.join(s)}"
+        for s in [skipped_learners(args.preset)]
+        if s
+    ]
+    summary = write_report(
+        rows,
+        out,
+        sweep=args.preset,
+        wall=wall,
+        videos=not args.no_videos,
+        video_preset=SWEEPS[args.preset].eval_presets[0],
+        notes=notes,
+    )
+    summary["wall_time_s"] = wall
+    if not args.json:
+        summary = {k: v for k, v in summary.items() if k != "main_table"}
+        summary["summary"] = str(Path(out) / "summary.md")
+    return summary
+
+
 # -- parser --------------------------------------------------------------------------------------
 Command = Callable[[argparse.Namespace], dict[str, Any]]
 
@@ -196,6 +228,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=None)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_video)
+    p = sub.add_parser("bench", help="run a benchmark sweep and write its report")
+    p.add_argument("--preset", default="smoke", help="smoke | quick | full")
+    p.add_argument("--backend", default="local", help="local (process pool) | ray")
+    p.add_argument("--workers", type=int, default=2, help="parallel runs")
+    p.add_argument("--out", default=None, help="report folder (default reports/PRESET)")
+    p.add_argument("--no-videos", action="store_true", help="skip the videos")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_bench)
     return parser
 
 

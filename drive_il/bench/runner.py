@@ -1,0 +1,240 @@
+"""Sweep runner: a sweep is a list of independent runs, each a pure function returning a row.
+
+* A :class:`RunSpec` names the algorithm, its options, the seed and the demonstration budget.
+  Its ``run_id`` is derived from all of that, so the same spec always maps to the same file.
+* Runs execute on a local process pool (default) or as Ray tasks (``backend="ray"``; local
+  ``ray.init()`` unless ``RAY_ADDRESS`` is set). Runs come in phases (demonstrations and references
+  first, learners next, off-policy evaluation of the learned policies last); a phase starts when the
+  previous one is done.
+* Each finished run's row is written atomically to ``OUT/runs/<run_id>.json``. Rerunning the same
+  command skips finished runs, so a killed sweep resumes and loses nothing. A failed run is recorded
+  with its error (and retried on the next invocation); it does not stop the sweep.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import dataclasses
+import hashlib
+import json
+import multiprocessing as mp
+import os
+import time
+import traceback
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+from drive_il import __version__
+from drive_il.envs import DriveILError
+
+BENCH_FORMAT = 1
+BACKENDS = ("local", "ray")
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSpec:
+    """One run of a sweep."""
+
+    algo: str
+    """Registered algorithm name (see :data:`drive_il.bench.algos.ALGOS`)."""
+    seed: int
+    """Training seed; also selects the demonstration seeds."""
+    budget: int
+    """Expert demonstration episodes (0 where none are used)."""
+    preset: str
+    """Training preset."""
+    eval_preset: str
+    """Evaluation preset."""
+    eval_episodes: int
+    """Evaluation episodes (on seeds from EVAL_SEED_BASE)."""
+    phase: int = 1
+    """0: data and references, 1: learners, 2: evaluation of learned policies (OPE)."""
+    options: tuple[tuple[str, Any], ...] = ()
+    """Algorithm options as sorted (key, value) pairs (hashable)."""
+
+    @property
+    def opts(self) -> dict[str, Any]:
+        return dict(self.options)
+
+    @property
+    def run_id(self) -> str:
+        payload = json.dumps(dataclasses.asdict(self), sort_keys=True, default=str)
+        digest = hashlib.sha1(payload.encode()).hexdigest()[:8]
+        label = self.opts.get("label")
+        name = f"{self.algo}-{label}" if label else self.algo
+        return f"{name}-b{self.budget}-s{self.seed}-{digest}"
+
+
+def make_spec(algo: str, *, phase: int = 1, **kw: Any) -> RunSpec:
+    options = kw.pop("options", {})
+    return RunSpec(algo=algo, phase=phase, options=tuple(sorted(options.items())), **kw)
+
+
+@dataclasses.dataclass(frozen=True)
+class RunContext:
+    """What a run may touch: its output folder (for caches, models, artifacts)."""
+
+    out: str
+
+    @property
+    def root(self) -> Path:
+        return Path(self.out)
+
+    def model_path(self, run_id: str) -> Path:
+        return self.root / "models" / f"{run_id}.pt"
+
+
+def atomic_write_json(path: Path, obj: Any) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(obj, indent=1, default=_json_default))
+    tmp.replace(path)
+
+
+def _json_default(x: Any) -> Any:
+    import numpy as np
+
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return str(x)
+
+
+def execute(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
+    """Run one spec: ``{"run_id", "spec", "status", "wall_time_s", ...algorithm row}``."""
+    from drive_il.bench.algos import ALGOS
+
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover
+        pass
+    t0 = time.perf_counter()
+    row: dict[str, Any] = {"run_id": spec.run_id, "spec": dataclasses.asdict(spec)}
+    try:
+        fn = ALGOS[spec.algo]
+        row.update(fn(spec, ctx))
+        row["status"] = "ok"
+    except Exception as e:  # a failed run is recorded, never fatal to the sweep
+        row["status"] = "failed"
+        row["error"] = f"{type(e).__name__}: {e}"
+        row["traceback"] = traceback.format_exc(limit=8)
+    row["wall_time_s"] = time.perf_counter() - t0
+    return row
+
+
+class RowStore:
+    """Finished rows under ``OUT/runs/``; the folder's manifest pins the drive-il version."""
+
+    def __init__(self, out: Path) -> None:
+        self.out = Path(out)
+        self.runs = self.out / "runs"
+
+    def check_version(self) -> None:
+        stamp = self.out / "bench.json"
+        if stamp.exists():
+            try:
+                info = json.loads(stamp.read_text())
+            except (OSError, json.JSONDecodeError):
+                raise DriveILError(f"{stamp} is corrupt; use a new --out folder") from None
+            if info.get("format") != BENCH_FORMAT or info.get("drive_il") != __version__:
+                raise DriveILError(
+                    f"{self.out} holds results of drive-il {info.get('drive_il')} (bench format "
+                    f"{info.get('format')}); this is {__version__} (format {BENCH_FORMAT}): "
+                    "use a new --out folder"
+                )
+        else:
+            atomic_write_json(stamp, {"format": BENCH_FORMAT, "drive_il": __version__})
+
+    def done(self, spec: RunSpec) -> dict[str, Any] | None:
+        p = self.runs / f"{spec.run_id}.json"
+        if not p.exists():
+            return None
+        try:
+            row = json.loads(p.read_text())
+        except (OSError, json.JSONDecodeError):
+            return None
+        return row if row.get("status") == "ok" else None
+
+    def put(self, row: dict[str, Any]) -> None:
+        atomic_write_json(self.runs / f"{row['run_id']}.json", row)
+
+    def all_rows(self) -> list[dict[str, Any]]:
+        rows = []
+        for p in sorted(self.runs.glob("*.json")):
+            try:
+                rows.append(json.loads(p.read_text()))
+            except (OSError, json.JSONDecodeError):
+                continue
+        return rows
+
+
+def _local_map(specs: Sequence[RunSpec], ctx: RunContext, workers: int) -> Iterable[dict[str, Any]]:
+    if workers <= 1:
+        for s in specs:
+            yield execute(s, ctx)
+        return
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork")) as pool:
+        futures = [pool.submit(execute, s, ctx) for s in specs]
+        for f in cf.as_completed(futures):
+            yield f.result()
+
+
+def _ray_map(specs: Sequence[RunSpec], ctx: RunContext, workers: int) -> Iterable[dict[str, Any]]:
+    try:
+        import ray
+    except ImportError:
+        raise DriveILError("--backend ray needs Ray: pip install 'drive-il[ray]'") from None
+    if not ray.is_initialized():
+        try:
+            ray.init(address=os.environ.get("RAY_ADDRESS"), log_to_driver=False)
+        except Exception as e:  # unreachable cluster, bad address, ...
+            addr = os.environ.get("RAY_ADDRESS", "local")
+            raise DriveILError(f"cannot start or reach Ray at {addr}: {e}") from None
+    remote = ray.remote(num_cpus=1)(execute)
+    pending = [remote.remote(s, ctx) for s in specs]
+    while pending:
+        ready, pending = ray.wait(pending, num_returns=1)
+        yield ray.get(ready[0])
+
+
+def run_sweep(
+    specs: Sequence[RunSpec],
+    out: str | Path,
+    *,
+    backend: str = "local",
+    workers: int = 1,
+    quiet: bool = False,
+    on_row: Callable[[dict[str, Any]], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Execute the unfinished specs, phase by phase; return the rows of every spec."""
+    if backend not in BACKENDS:
+        raise DriveILError(f"unknown backend {backend!r}; choose from {', '.join(BACKENDS)}")
+    store = RowStore(Path(out))
+    store.check_version()
+    ctx = RunContext(str(out))
+    mapper = _local_map if backend == "local" else _ray_map
+    todo = [s for s in specs if store.done(s) is None]
+    bar = None
+    if not quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc="sweep", unit="run")
+    for phase in sorted({s.phase for s in todo}):
+        batch = [s for s in todo if s.phase == phase]
+        if bar is not None:
+            bar.set_postfix_str(f"phase {phase}: {batch[0].run_id} ...")
+        for row in mapper(batch, ctx, workers):
+            store.put(row)
+            if on_row is not None:
+                on_row(row)
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix_str(f"{row['run_id']} {row['status']}")
+    if bar is not None:
+        bar.close()
+    rows = {r["run_id"]: r for r in store.all_rows()}
+    return [rows[s.run_id] for s in specs if s.run_id in rows]

@@ -1,0 +1,159 @@
+"""Sweep presets: ``smoke`` (CI, < 3 min on 2 cores), ``quick`` (< 20 min), ``full`` (a cluster).
+
+A sweep is built from the algorithms registered in :data:`drive_il.bench.algos.ALGOS`; learners
+that are not registered (not yet part of this version) are left out, never faked.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+from drive_il.bench.runner import RunSpec, make_spec
+from drive_il.envs import DriveILError
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepPreset:
+    name: str
+    preset: str
+    """Training preset."""
+    eval_presets: tuple[str, ...]
+    """Evaluation presets (the first is the main one; others test transfer)."""
+    seeds: tuple[int, ...]
+    budgets: tuple[int, ...]
+    """Expert demonstration episodes for the learners."""
+    eval_episodes: int
+    transfer_eval_episodes: int
+    learners: tuple[str, ...]
+    styles: tuple[str, ...] = ("fast",)
+    """Expert styles evaluated as references."""
+
+
+SWEEPS: dict[str, SweepPreset] = {
+    "smoke": SweepPreset(
+        name="smoke",
+        preset="tiny",
+        eval_presets=("tiny",),
+        seeds=(0,),
+        budgets=(4,),
+        eval_episodes=6,
+        transfer_eval_episodes=0,
+        learners=("bc", "dagger", "imitation-bc", "apprenticeship", "maxent"),
+    ),
+    "quick": SweepPreset(
+        name="quick",
+        preset="fast",
+        eval_presets=("fast",),
+        seeds=(0, 1, 2),
+        budgets=(2, 10, 25),
+        eval_episodes=30,
+        transfer_eval_episodes=0,
+        learners=(
+            "bc",
+            "dagger",
+            "imitation-bc",
+            "imitation-dagger",
+            "apprenticeship",
+            "maxent",
+            "maxent-linear",
+        ),
+        styles=("fast", "right_lane", "cautious"),
+    ),
+    "full": SweepPreset(
+        name="full",
+        preset="fast",
+        eval_presets=("fast", "full"),
+        seeds=(0, 1, 2, 3, 4),
+        budgets=(1, 2, 5, 10, 25, 50),
+        eval_episodes=100,
+        transfer_eval_episodes=30,
+        learners=(
+            "bc",
+            "dagger",
+            "imitation-bc",
+            "imitation-dagger",
+            "apprenticeship",
+            "maxent",
+            "maxent-linear",
+            "gail",
+        ),
+        styles=("fast", "right_lane", "cautious", "middle_lane", "nasty"),
+    ),
+}
+
+
+def build_sweep(name: str) -> list[RunSpec]:
+    """The runs of a sweep preset, phase by phase."""
+    from drive_il.bench.algos import ALGOS
+
+    if name not in SWEEPS:
+        raise DriveILError(f"unknown bench preset {name!r}; choose from {', '.join(SWEEPS)}")
+    sw = SWEEPS[name]
+    specs: list[RunSpec] = []
+    main_eval = sw.eval_presets[0]
+    for ev in sw.eval_presets:
+        n = sw.eval_episodes if ev == main_eval else sw.transfer_eval_episodes
+        for style in sw.styles:
+            specs.append(
+                make_spec(
+                    "expert",
+                    phase=0,
+                    seed=0,
+                    budget=0,
+                    preset=sw.preset,
+                    eval_preset=ev,
+                    eval_episodes=n,
+                    options={"expert": style, "label": style},
+                )
+            )
+        specs.append(
+            make_spec(
+                "random",
+                phase=0,
+                seed=0,
+                budget=0,
+                preset=sw.preset,
+                eval_preset=ev,
+                eval_episodes=n,
+            )
+        )
+    for seed in sw.seeds:
+        specs.append(
+            make_spec(
+                "demos",
+                phase=0,
+                seed=seed,
+                budget=max(sw.budgets),
+                preset=sw.preset,
+                eval_preset=main_eval,
+                eval_episodes=0,
+                options={"expert": "fast"},
+            )
+        )
+    learners = [a for a in sw.learners if a in ALGOS]
+    transfer = {}
+    if len(sw.eval_presets) > 1 and sw.transfer_eval_episodes > 0:
+        transfer = {"transfer": sw.eval_presets[1], "transfer_episodes": sw.transfer_eval_episodes}
+    for algo in learners:
+        for seed in sw.seeds:
+            for budget in sw.budgets:
+                specs.append(
+                    make_spec(
+                        algo,
+                        seed=seed,
+                        budget=budget,
+                        preset=sw.preset,
+                        eval_preset=main_eval,
+                        eval_episodes=sw.eval_episodes,
+                        options=dict(transfer),
+                    )
+                )
+    return specs
+
+
+def skipped_learners(name: str) -> Sequence[str]:
+    """Learners a preset asks for that this version does not provide."""
+    from drive_il.bench.algos import ALGOS
+
+    return [a for a in SWEEPS[name].learners if a not in ALGOS]

@@ -1,0 +1,94 @@
+import json
+
+import pytest
+
+from drive_il.bench import algos
+from drive_il.bench.runner import RowStore, make_spec, run_sweep
+from drive_il.bench.sweeps import build_sweep
+from drive_il.envs import DriveILError
+
+CALLS: list[str] = []
+
+
+def _fake(spec, ctx):
+    CALLS.append(spec.run_id)
+    if spec.opts.get("fail"):
+        raise RuntimeError("boom")
+    return {"policy": "fake", "value": spec.seed * 10 + spec.budget}
+
+
+@pytest.fixture
+def fake_algo(monkeypatch):
+    monkeypatch.setitem(algos.ALGOS, "fake", _fake)
+    CALLS.clear()
+    return "fake"
+
+
+def _specs(n=3, fail_seed=None):
+    return [
+        make_spec("fake", seed=s, budget=1, preset="tiny", eval_preset="tiny", eval_episodes=0,
+                  options={"fail": s == fail_seed})
+        for s in range(n)
+    ]
+
+
+def test_rows_written_and_reused_on_rerun(tmp_path, fake_algo):
+    specs = _specs()
+    rows = run_sweep(specs, tmp_path, quiet=True)
+    assert [r["value"] for r in rows] == [1, 11, 21]
+    assert len(CALLS) == 3
+    CALLS.clear()
+    again = run_sweep(specs, tmp_path, quiet=True)
+    assert CALLS == []  # nothing recomputed
+    assert [r["value"] for r in again] == [1, 11, 21]
+
+
+def test_failed_run_recorded_and_does_not_stop_the_sweep(tmp_path, fake_algo):
+    rows = run_sweep(_specs(fail_seed=1), tmp_path, quiet=True)
+    status = [r["status"] for r in rows]
+    assert status == ["ok", "failed", "ok"]
+    assert "boom" in rows[1]["error"]
+    # A failed run is retried on the next invocation; finished ones are not.
+    CALLS.clear()
+    run_sweep(_specs(fail_seed=1), tmp_path, quiet=True)
+    assert len(CALLS) == 1
+
+
+def test_killed_sweep_resumes_with_identical_rows(tmp_path, fake_algo):
+    specs = _specs(4)
+    run_sweep(specs[:2], tmp_path, quiet=True)  # "killed" after two runs
+    resumed = run_sweep(specs, tmp_path / ".." / tmp_path.name, quiet=True)
+    fresh = run_sweep(specs, tmp_path.parent / "fresh", quiet=True)
+    strip = lambda rs: [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rs]  # noqa: E731
+    assert strip(resumed) == strip(fresh)
+
+
+def test_results_of_another_version_are_refused(tmp_path, fake_algo):
+    (tmp_path / "bench.json").write_text(json.dumps({"format": 1, "drive_il": "0.0.1"}))
+    with pytest.raises(DriveILError, match="use a new --out folder"):
+        run_sweep(_specs(1), tmp_path, quiet=True)
+    assert RowStore(tmp_path).all_rows() == []
+
+
+def test_unknown_backend_and_preset(tmp_path, fake_algo):
+    with pytest.raises(DriveILError, match="unknown backend"):
+        run_sweep(_specs(1), tmp_path, backend="slurm", quiet=True)
+    with pytest.raises(DriveILError, match="unknown bench preset"):
+        build_sweep("huge")
+
+
+def test_run_ids_are_stable_and_distinct():
+    a, b = _specs(2)
+    assert a.run_id != b.run_id
+    assert a.run_id == _specs(1)[0].run_id
+
+
+def test_smoke_sweep_uses_disjoint_seed_ranges():
+    from drive_il.bench.algos import demo_seeds
+    from drive_il.eval import EVAL_SEED_BASE
+
+    specs = build_sweep("smoke")
+    assert {s.phase for s in specs} >= {0}
+    for s in specs:
+        if s.algo == "demos":
+            assert max(demo_seeds(s.seed, s.budget)) < EVAL_SEED_BASE
