@@ -4,7 +4,7 @@ Rows may carry, besides ``episodes``:
 
 * ``curves``: a list of ``{"plot", "label", "x", "y", "xlabel", "ylabel"}``; every curve with
   the same ``plot`` name is drawn in one PNG (DAgger rounds, compounding error, convergence);
-* ``tables``: ``{name: [records]}``, rendered as extra tables (OPE estimates, confusion matrix, ...).
+* ``tables``: ``{name: [records]}``, rendered as extra tables (OPE estimates, confusion matrix).
 
 Normalized scores use the random policy and the default expert (``fast``) evaluated on the same
 preset and seeds: ``(R - R_random) / (R_expert - R_random)``.
