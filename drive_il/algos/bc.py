@@ -1,0 +1,520 @@
+"""Behavioral cloning: a stochastic MLP policy fitted to expert (observation, action) pairs.
+
+The policy decides from the observation alone (no simulator access), whatever observation type
+the demonstrations carry: ``features`` (125,), ``ttc`` (3, 3, 10) or ``kinematics`` (5, 5);
+non-vector observations are flattened in C order (``obs.reshape(len(obs), -1)``, the same as
+``torch.nn.Flatten`` and gymnasium's ``FlattenObservation``). Inputs are standardized with the
+training split's mean and standard deviation, stored in the model. Training minimizes the
+cross-entropy with Adam on minibatches, holds out whole episodes for validation and stops early
+on the validation loss, restoring the best epoch's weights.
+
+:func:`train` and :func:`train_on_arrays` are pure: no file I/O and no global seeding (parameter
+initialization runs under ``torch.random.fork_rng``; minibatches come from an own
+``torch.Generator``). :meth:`BCPolicy.save` writes a checkpoint that loads with
+``torch.load(weights_only=True)``; :func:`policy_from_checkpoint` rebuilds any model kind that
+:data:`drive_il.policies.MODEL_LOADERS` points here (``bc``, ``dagger``, ``imitation-bc``,
+``imitation-dagger``).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from drive_il.envs import OBS_TYPES, DriveILError
+from drive_il.features import N_ACTIONS, OBS_DIM
+from drive_il.types import ProbsPolicy, Trajectory
+
+OBS_SHAPES: dict[str, tuple[int, ...]] = {
+    "features": (OBS_DIM,),
+    "ttc": (3, 3, 10),
+    "kinematics": (5, 5),
+}
+"""Observation shape of each observation type (the same for every preset; checked in tests)."""
+
+ARCH_FAMILY = "drive_il-mlp"
+
+
+@dataclasses.dataclass(frozen=True)
+class BCConfig:
+    """Behavioral cloning hyperparameters."""
+
+    hidden_sizes: tuple[int, ...] = (256, 256)
+    """Widths of the hidden layers (ReLU)."""
+    lr: float = 1e-3
+    """Adam learning rate."""
+    weight_decay: float = 1e-5
+    """Adam weight decay (L2 penalty)."""
+    batch_size: int = 64
+    """Minibatch size."""
+    max_epochs: int = 200
+    """Upper bound on passes over the training split."""
+    val_fraction: float = 0.2
+    """Fraction of episodes held out for validation and early stopping (0: none)."""
+    patience: int = 15
+    """Stop after this many epochs without a lower validation loss."""
+    min_delta: float = 1e-4
+    """Smallest decrease of the validation loss that counts as an improvement."""
+
+    @classmethod
+    def fast(cls) -> BCConfig:
+        """Tiny preset for tests."""
+        return cls(hidden_sizes=(32, 32), batch_size=16, max_epochs=8, patience=3)
+
+    def validate(self) -> None:
+        if not self.hidden_sizes or any(int(h) < 1 for h in self.hidden_sizes):
+            raise DriveILError(f"hidden_sizes must be positive widths, got {self.hidden_sizes}")
+        if self.lr <= 0 or self.weight_decay < 0:
+            raise DriveILError("lr must be > 0 and weight_decay >= 0")
+        if self.batch_size < 1 or self.max_epochs < 1 or self.patience < 1:
+            raise DriveILError("batch_size, max_epochs and patience must be >= 1")
+        if not 0.0 <= self.val_fraction < 1.0:
+            raise DriveILError(f"val_fraction must lie in [0, 1), got {self.val_fraction}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (lists, not tuples) that survives ``torch.load(weights_only=True)``."""
+        d = dataclasses.asdict(self)
+        d["hidden_sizes"] = [int(h) for h in self.hidden_sizes]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> BCConfig:
+        names = {f.name for f in dataclasses.fields(cls)}
+        kw = {k: v for k, v in d.items() if k in names}
+        if "hidden_sizes" in kw:
+            kw["hidden_sizes"] = tuple(int(h) for h in kw["hidden_sizes"])
+        return cls(**kw)
+
+
+# -- model ---------------------------------------------------------------------------------------
+class MLP(nn.Module):
+    """Standardize, then ``Linear-ReLU`` layers, then logits over the meta-actions."""
+
+    obs_mean: torch.Tensor
+    obs_std: torch.Tensor
+
+    def __init__(self, input_dim: int, hidden_sizes: Sequence[int], n_actions: int = N_ACTIONS):
+        super().__init__()
+        self.register_buffer("obs_mean", torch.zeros(input_dim))
+        self.register_buffer("obs_std", torch.ones(input_dim))
+        layers: list[nn.Module] = []
+        d = input_dim
+        for h in hidden_sizes:
+            layers += [nn.Linear(d, int(h)), nn.ReLU()]
+            d = int(h)
+        layers.append(nn.Linear(d, n_actions))
+        self.net = nn.Sequential(*layers)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net((x - self.obs_mean) / self.obs_std)
+
+
+def _softmax64(logits: np.ndarray) -> np.ndarray:
+    z = logits.astype(np.float64)
+    z = z - z.max(axis=-1, keepdims=True)
+    e = np.exp(z)
+    return e / e.sum(axis=-1, keepdims=True)
+
+
+class BCPolicy(ProbsPolicy):
+    """A trained MLP as a :class:`~drive_il.types.Policy`: ``action_probs`` is the softmax of its
+    logits (float64, sums to 1); ``act`` samples from it (a stochastic policy, as off-policy
+    evaluation needs its probabilities). ``env`` is ignored."""
+
+    def __init__(
+        self,
+        model: MLP,
+        *,
+        obs_type: str,
+        obs_shape: tuple[int, ...],
+        config: BCConfig,
+        name: str = "bc",
+        history: dict[str, Any] | None = None,
+    ) -> None:
+        self.model = model.eval()
+        self.obs_type = obs_type
+        self.obs_shape = tuple(int(s) for s in obs_shape)
+        self.input_dim = int(np.prod(self.obs_shape))
+        self.config = config
+        self.name = name
+        self.history = history or {}
+
+    # -- inference ---------------------------------------------------------------------------
+    def _check(self, obs: np.ndarray, batched: bool) -> np.ndarray:
+        x = np.asarray(obs, dtype=np.float32)
+        n = x.shape[0] if batched and x.ndim > 0 else 1
+        if x.size != n * self.input_dim:
+            raise DriveILError(
+                f"policy {self.name} expects {self.obs_type} observations of shape "
+                f"{self.obs_shape}, got shape {x.shape}"
+            )
+        return x.reshape(n, self.input_dim)
+
+    def logits(self, obs: np.ndarray) -> np.ndarray:
+        """Logits of a batch of observations (N, ...) -> (N, N_ACTIONS)."""
+        x = self._check(obs, batched=True)
+        with torch.inference_mode():
+            return self.model(torch.from_numpy(x)).numpy()
+
+    def batch_probs(self, obs: np.ndarray) -> np.ndarray:
+        """Action distributions of a batch of observations: (N, N_ACTIONS) float64."""
+        return _softmax64(self.logits(obs))
+
+    def action_probs(self, obs: np.ndarray, env: Any = None) -> np.ndarray:
+        x = self._check(obs, batched=False)
+        with torch.inference_mode():
+            z = self.model(torch.from_numpy(x)).numpy()[0]
+        return _softmax64(z)
+
+    # -- persistence -------------------------------------------------------------------------
+    def arch(self) -> dict[str, Any]:
+        return {
+            "family": ARCH_FAMILY,
+            "input_dim": self.input_dim,
+            "obs_shape": list(self.obs_shape),
+            "hidden_sizes": [int(h) for h in self.config.hidden_sizes],
+            "n_actions": N_ACTIONS,
+        }
+
+    def payload(self, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+        """Checkpoint content (tensors, dicts, lists, str, int, float, bool, None only)."""
+        return {
+            "name": self.name,
+            "obs_type": self.obs_type,
+            "arch": self.arch(),
+            "config": self.config.to_dict(),
+            "state_dict": {k: v.detach().clone() for k, v in self.model.state_dict().items()},
+            "history": _plain(self.history),
+            "extra": _plain(extra or {}),
+        }
+
+    def save(self, path: str | Path, kind: str = "bc", extra: dict[str, Any] | None = None) -> Path:
+        """Write a checkpoint (see :func:`drive_il.policies.save_checkpoint`)."""
+        from drive_il.policies import save_checkpoint
+
+        return save_checkpoint(path, kind, self.payload(extra))
+
+    def __getstate__(self) -> dict[str, Any]:
+        # Pickled (e.g. into rollout worker processes) as numpy arrays, not torch tensors:
+        # torch's multiprocessing reductions would hand every job a shared-memory segment.
+        d = dict(self.__dict__)
+        d["model"] = {k: v.numpy().copy() for k, v in self.model.state_dict().items()}
+        return d
+
+    def __setstate__(self, d: dict[str, Any]) -> None:
+        state = d.pop("model")
+        self.__dict__.update(d)
+        model = MLP(self.input_dim, self.config.hidden_sizes)
+        model.load_state_dict({k: torch.from_numpy(v) for k, v in state.items()})
+        self.model = model.eval()
+
+
+def _plain(x: Any) -> Any:
+    """Convert numpy scalars/arrays and tuples into plain Python for ``weights_only`` loading."""
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _plain(x.tolist())
+    if isinstance(x, np.bool_):
+        return bool(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.floating):
+        return float(x)
+    if isinstance(x, Path):
+        return str(x)
+    return x
+
+
+def policy_from_checkpoint(ckpt: dict[str, Any], name: str | None = None) -> ProbsPolicy:
+    """Rebuild a policy from a checkpoint dict (kinds ``bc``, ``dagger``, ``imitation-bc``,
+    ``imitation-dagger``)."""
+    try:
+        family = ckpt["arch"]["family"]
+    except (KeyError, TypeError):
+        raise DriveILError("checkpoint has no model architecture ('arch')") from None
+    if family != ARCH_FAMILY:
+        from drive_il.algos import peers
+
+        return peers.policy_from_checkpoint(ckpt, name)
+    try:
+        arch = ckpt["arch"]
+        cfg = BCConfig.from_dict(ckpt["config"])
+        model = MLP(int(arch["input_dim"]), arch["hidden_sizes"], int(arch["n_actions"]))
+        model.load_state_dict(ckpt["state_dict"])
+        return BCPolicy(
+            model,
+            obs_type=str(ckpt["obs_type"]),
+            obs_shape=tuple(arch["obs_shape"]),
+            config=cfg,
+            name=name or str(ckpt.get("name", "bc")),
+            history=ckpt.get("history") or {},
+        )
+    except (KeyError, TypeError, RuntimeError, ValueError) as e:
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise DriveILError(f"corrupt {ckpt.get('kind', 'bc')} checkpoint: {first}") from None
+
+
+# -- input checks --------------------------------------------------------------------------------
+def demos_to_arrays(
+    demos: Sequence[Trajectory], *, obs_type: str | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+    """``(obs (N, ...), acts (N,), episode index (N,), obs_type)`` of non-empty demonstrations,
+    after checking they share one observation type and shape (matching ``obs_type`` if given)."""
+    demos = list(demos)
+    if not demos or sum(len(tr) for tr in demos) == 0:
+        raise DriveILError("empty dataset: no demonstration steps to learn from")
+    types = sorted({tr.obs_type for tr in demos})
+    if len(types) > 1:
+        raise DriveILError(f"demonstrations mix observation types {types}")
+    kind = types[0]
+    if obs_type is not None and kind != obs_type:
+        raise DriveILError(
+            f"demonstrations carry {kind!r} observations but {obs_type!r} was requested"
+        )
+    shapes = sorted({tuple(tr.obs.shape[1:]) for tr in demos})
+    if len(shapes) > 1:
+        raise DriveILError(f"demonstrations mix observation shapes {shapes}")
+    check_obs_shape(kind, shapes[0])
+    kept = [tr for tr in demos if len(tr)]
+    obs = np.concatenate([tr.obs[:-1] for tr in kept]).astype(np.float32, copy=False)
+    acts = np.concatenate([tr.acts for tr in kept]).astype(np.int64, copy=False)
+    groups = np.concatenate([np.full(len(tr), i) for i, tr in enumerate(kept)])
+    return obs, acts, groups, kind
+
+
+def check_obs_shape(obs_type: str, shape: tuple[int, ...]) -> None:
+    """One-line error unless ``shape`` is the observation shape of ``obs_type``."""
+    if obs_type not in OBS_SHAPES:
+        raise DriveILError(f"unknown observation type {obs_type!r}; choose from {OBS_TYPES}")
+    if tuple(shape) != OBS_SHAPES[obs_type]:
+        raise DriveILError(
+            f"{obs_type!r} observations must have shape {OBS_SHAPES[obs_type]}, got {tuple(shape)}"
+        )
+
+
+def _check_arrays(obs: np.ndarray, acts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    obs = np.asarray(obs)
+    acts = np.asarray(acts)
+    if obs.ndim < 1 or obs.shape[0] == 0:
+        raise DriveILError("empty dataset: no samples to learn from")
+    if acts.shape != (obs.shape[0],):
+        raise DriveILError(f"{obs.shape[0]} observations but actions of shape {acts.shape}")
+    if not np.issubdtype(acts.dtype, np.integer) or (acts < 0).any() or (acts >= N_ACTIONS).any():
+        raise DriveILError(f"actions must be integers in [0, {N_ACTIONS})")
+    x = obs.reshape(obs.shape[0], -1).astype(np.float32)
+    if not np.isfinite(x).all():
+        bad = int((~np.isfinite(x)).any(axis=1).sum())
+        raise DriveILError(f"non-finite observations in {bad} of {len(x)} samples")
+    return x, acts.astype(np.int64)
+
+
+# -- training ------------------------------------------------------------------------------------
+@dataclasses.dataclass
+class TrainResult:
+    """A trained policy and its learning curves."""
+
+    policy: BCPolicy
+    history: dict[str, Any]
+    """Per epoch ``train_loss, train_acc, val_loss, val_acc`` (lists; validation entries are
+    absent without a validation split), plus ``epochs, best_epoch, n_train, n_val,
+    wall_time_s, stopped_early``."""
+
+    def summary(self) -> dict[str, Any]:
+        h = self.history
+        b = h["best_epoch"] - 1
+        return {
+            "epochs": h["epochs"],
+            "best_epoch": h["best_epoch"],
+            "train_accuracy": h["train_acc"][b],
+            "val_accuracy": h["val_acc"][b] if h["val_acc"] else None,
+            "train_loss": h["train_loss"][b],
+            "val_loss": h["val_loss"][b] if h["val_loss"] else None,
+            "n_train": h["n_train"],
+            "n_val": h["n_val"],
+            "wall_time_s": h["wall_time_s"],
+        }
+
+
+def split_groups(
+    groups: np.ndarray, val_fraction: float, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """Boolean (train, val) masks holding out ``round(val_fraction * G)`` whole groups (at least
+    one when ``val_fraction > 0`` and there are two or more groups; always one for training)."""
+    ids = np.unique(groups)
+    n_val = int(round(val_fraction * len(ids)))
+    if val_fraction > 0 and len(ids) >= 2:
+        n_val = min(max(n_val, 1), len(ids) - 1)
+    else:
+        n_val = 0
+    val_ids = rng.permutation(ids)[:n_val]
+    val = np.isin(groups, val_ids)
+    return ~val, val
+
+
+def _evaluate(model: MLP, x: torch.Tensor, y: torch.Tensor) -> tuple[float, float]:
+    model.eval()
+    with torch.inference_mode():
+        logits = model(x)
+        loss = float(nn.functional.cross_entropy(logits, y))
+        acc = float((logits.argmax(1) == y).float().mean())
+    return loss, acc
+
+
+def train_on_arrays(
+    cfg: BCConfig,
+    obs: np.ndarray,
+    acts: np.ndarray,
+    *,
+    seed: int,
+    obs_type: str = "features",
+    groups: np.ndarray | None = None,
+    init: BCPolicy | None = None,
+    name: str = "bc",
+    progress: bool = False,
+) -> TrainResult:
+    """Fit a :class:`BCPolicy` to ``obs (N, ...)`` and integer labels ``acts (N,)``.
+
+    ``groups`` (N,) names each sample's episode so validation holds out whole episodes (without
+    it single samples are held out). ``init`` warm-starts from a policy with the same input size
+    and hidden sizes, keeping its input standardization.
+    """
+    cfg.validate()
+    x_np, y_np = _check_arrays(obs, acts)
+    obs_shape = tuple(np.asarray(obs).shape[1:])
+    if obs_type in OBS_SHAPES:
+        check_obs_shape(obs_type, obs_shape)
+    if init is not None:
+        if init.input_dim != x_np.shape[1] or tuple(init.config.hidden_sizes) != tuple(
+            cfg.hidden_sizes
+        ):
+            raise DriveILError(
+                f"cannot warm-start: initial policy takes {init.obs_shape} inputs with hidden "
+                f"sizes {tuple(init.config.hidden_sizes)}, data has {obs_shape} and the config "
+                f"{tuple(cfg.hidden_sizes)}"
+            )
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    g = np.arange(len(x_np)) if groups is None else np.asarray(groups)
+    if g.shape != (len(x_np),):
+        raise DriveILError(f"groups has shape {g.shape}, expected ({len(x_np)},)")
+    train_mask, val_mask = split_groups(g, cfg.val_fraction, rng)
+    x_tr, y_tr = torch.from_numpy(x_np[train_mask]), torch.from_numpy(y_np[train_mask])
+    x_va, y_va = torch.from_numpy(x_np[val_mask]), torch.from_numpy(y_np[val_mask])
+    has_val = len(y_va) > 0
+
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        model = MLP(x_np.shape[1], cfg.hidden_sizes)
+    if init is not None:
+        model.load_state_dict(init.model.state_dict())
+    else:
+        mean = x_tr.mean(0)
+        std = x_tr.std(0, unbiased=False)
+        model.obs_mean.copy_(mean)
+        model.obs_std.copy_(torch.where(std > 1e-6, std, torch.ones_like(std)))
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    gen = torch.Generator().manual_seed(seed)
+
+    hist: dict[str, Any] = {"train_loss": [], "train_acc": [], "val_loss": [], "val_acc": []}
+    best_loss, best_epoch, best_state, bad_epochs = np.inf, 0, None, 0
+    stopped_early = False
+    epochs: Any = range(cfg.max_epochs)
+    if progress:
+        from tqdm import tqdm
+
+        epochs = tqdm(epochs, desc=f"train {name}", unit="epoch", leave=False)
+    n = len(y_tr)
+    for epoch in epochs:
+        model.train()
+        perm = torch.randperm(n, generator=gen)
+        for i in range(0, n, cfg.batch_size):
+            idx = perm[i : i + cfg.batch_size]
+            loss = nn.functional.cross_entropy(model(x_tr[idx]), y_tr[idx])
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+        tl, ta = _evaluate(model, x_tr, y_tr)
+        hist["train_loss"].append(tl)
+        hist["train_acc"].append(ta)
+        monitored = tl
+        if has_val:
+            vl, va = _evaluate(model, x_va, y_va)
+            hist["val_loss"].append(vl)
+            hist["val_acc"].append(va)
+            monitored = vl
+        if monitored < best_loss - cfg.min_delta or best_state is None:
+            best_loss, best_epoch, bad_epochs = monitored, epoch + 1, 0
+            best_state = copy.deepcopy(model.state_dict())
+        else:
+            bad_epochs += 1
+        if progress and hasattr(epochs, "set_postfix"):
+            post = {"loss": f"{tl:.3f}", "acc": f"{ta:.3f}"}
+            if has_val:
+                post |= {"val_loss": f"{hist['val_loss'][-1]:.3f}", "val_acc": f"{va:.3f}"}
+            epochs.set_postfix(post)
+        if has_val and bad_epochs >= cfg.patience:
+            stopped_early = True
+            break
+    assert best_state is not None
+    if has_val:
+        model.load_state_dict(best_state)
+    else:  # no validation split: keep the last epoch
+        best_epoch = len(hist["train_loss"])
+    hist.update(
+        epochs=len(hist["train_loss"]),
+        best_epoch=best_epoch,
+        n_train=int(n),
+        n_val=int(len(y_va)),
+        n_groups=int(len(np.unique(g))),
+        stopped_early=stopped_early,
+        wall_time_s=time.perf_counter() - t0,
+    )
+    policy = BCPolicy(
+        model, obs_type=obs_type, obs_shape=obs_shape, config=cfg, name=name, history=hist
+    )
+    return TrainResult(policy, hist)
+
+
+def train(
+    cfg: BCConfig,
+    demos: Sequence[Trajectory],
+    *,
+    seed: int,
+    obs_type: str | None = None,
+    name: str = "bc",
+    progress: bool = False,
+) -> TrainResult:
+    """Behavioral cloning on demonstrations (validation split by episode, seeded).
+
+    ``obs_type``, if given, must match the demonstrations' observation type.
+    """
+    obs, acts, groups, kind = demos_to_arrays(demos, obs_type=obs_type)
+    return train_on_arrays(
+        cfg, obs, acts, seed=seed, obs_type=kind, groups=groups, name=name, progress=progress
+    )
+
+
+__all__ = [
+    "BCConfig",
+    "BCPolicy",
+    "MLP",
+    "OBS_SHAPES",
+    "TrainResult",
+    "check_obs_shape",
+    "demos_to_arrays",
+    "policy_from_checkpoint",
+    "split_groups",
+    "train",
+    "train_on_arrays",
+]

@@ -1,0 +1,409 @@
+"""DAgger: dataset aggregation (Ross, Gordon & Bagnell 2011).
+
+Round ``i`` rolls out the mixture ``pi_i = beta_i * pi_expert + (1 - beta_i) * pi_learner``,
+asks the expert for its action at every visited state, adds those (observation, expert action)
+pairs to the aggregated dataset and retrains the learner with behavioral cloning on all of it.
+
+* The mixture is one :class:`~drive_il.types.Policy` whose ``action_probs`` is the exact behavior
+  distribution ``beta * pi_e + (1 - beta) * pi_l``; sampling from it (with the rollout's
+  per-episode generator) is the weighted coin of the paper, and the recorded
+  ``behavior_probs`` stay correct for off-policy evaluation.
+* The expert is queried once per visited state: the rollout's labeler and the mixture share an
+  :class:`ExpertCache` (the planner costs ~45 ms a query).
+* The planner labels each state from the live simulator; the learner sees observations only.
+* Beta schedules: ``linear`` ``beta_i = max(0, 1 - i / N)``, ``exponential`` ``beta_i = p ** i``;
+  round 0 has ``beta = 1`` (pure expert) either way. Without a learner yet (no initial
+  demonstrations), the mixture is the expert whatever beta says.
+* Training episodes use seeds ``seed, seed + 1, ...`` (skipping the seeds of the initial
+  demonstrations), all below :data:`drive_il.eval.EVAL_SEED_BASE`; each round evaluates the
+  learner on the evaluation seeds from ``EVAL_SEED_BASE``, the same seeds every round.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from drive_il.algos.bc import BCConfig, BCPolicy, TrainResult, demos_to_arrays, train_on_arrays
+from drive_il.envs import OBS_TYPES, DriveILError, get_preset
+from drive_il.types import Policy, ProbsPolicy, Trajectory
+
+BetaSchedule = Callable[[int], float]
+BETA_SCHEDULES = ("linear", "exponential")
+
+
+def linear_beta(rampdown_rounds: int) -> BetaSchedule:
+    """``beta_i = max(0, 1 - i / N)``."""
+    if rampdown_rounds < 1:
+        raise DriveILError(f"linear beta needs rampdown rounds >= 1, got {rampdown_rounds}")
+    return lambda i: max(0.0, 1.0 - i / rampdown_rounds)
+
+
+def exponential_beta(p: float) -> BetaSchedule:
+    """``beta_i = p ** i``."""
+    if not 0.0 <= p <= 1.0:
+        raise DriveILError(f"exponential beta needs 0 <= p <= 1, got {p}")
+    return lambda i: float(p**i)
+
+
+@dataclasses.dataclass(frozen=True)
+class DAggerConfig:
+    """DAgger hyperparameters."""
+
+    rounds: int = 10
+    """Aggregation rounds (round 0 rolls out the expert alone)."""
+    episodes_per_round: int = 10
+    """Expert-labeled episodes collected per round."""
+    beta: str = "linear"
+    """Beta schedule: linear (beta_i = max(0, 1 - i/N)) or exponential (beta_i = p^i)."""
+    beta_rampdown: int = 5
+    """N of the linear schedule: rounds until beta reaches 0."""
+    beta_decay: float = 0.5
+    """p of the exponential schedule."""
+    bc: BCConfig = dataclasses.field(default_factory=BCConfig)
+    """Behavioral cloning settings for retraining on the aggregated data."""
+    warm_start: bool = False
+    """Retrain from the previous round's weights instead of from scratch."""
+    eval_episodes: int = 10
+    """Evaluation episodes per round (evaluation seeds; 0: no evaluation)."""
+    preset: str = "fast"
+    """Environment preset."""
+    obs_type: str = "features"
+    """Observation type the learner decides on."""
+
+    @classmethod
+    def fast(cls) -> DAggerConfig:
+        """Tiny preset for tests."""
+        return cls(
+            rounds=2,
+            episodes_per_round=2,
+            beta_rampdown=2,
+            bc=BCConfig.fast(),
+            eval_episodes=2,
+            preset="tiny",
+        )
+
+    def schedule(self) -> BetaSchedule:
+        if self.beta == "linear":
+            return linear_beta(self.beta_rampdown)
+        if self.beta == "exponential":
+            return exponential_beta(self.beta_decay)
+        raise DriveILError(f"unknown beta schedule {self.beta!r}; choose from {BETA_SCHEDULES}")
+
+    def validate(self) -> None:
+        if self.rounds < 1 or self.episodes_per_round < 1:
+            raise DriveILError("rounds and episodes_per_round must be >= 1")
+        if self.eval_episodes < 0:
+            raise DriveILError("eval_episodes must be >= 0")
+        if self.obs_type not in OBS_TYPES:
+            raise DriveILError(
+                f"unknown observation type {self.obs_type!r}; choose from {OBS_TYPES}"
+            )
+        get_preset(self.preset)
+        self.schedule()
+        self.bc.validate()
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["bc"] = self.bc.to_dict()
+        return d
+
+
+class ExpertCache(ProbsPolicy):
+    """A policy that remembers its last answer, so the labeler and the mixture pay one expert
+    query per state. A hit needs the very same observation object and simulator state
+    (env identity, road identity, step count and time)."""
+
+    def __init__(self, policy: Policy) -> None:
+        self.policy = policy
+        self.name = policy.name
+        self.queries = 0
+        self._obs: Any = None
+        self._key: Any = None
+        self._probs: np.ndarray | None = None
+
+    @staticmethod
+    def _state_key(env: Any) -> tuple[Any, ...]:
+        u = getattr(env, "unwrapped", env)
+        return (
+            id(u),
+            id(getattr(u, "road", None)),
+            getattr(u, "steps", None),
+            getattr(u, "time", None),
+        )
+
+    def action_probs(self, obs: np.ndarray, env: Any) -> np.ndarray:
+        key = self._state_key(env)
+        if self._probs is not None and obs is self._obs and key == self._key:
+            return self._probs.copy()
+        p = np.asarray(self.policy.action_probs(obs, env), dtype=np.float64)
+        self.queries += 1
+        self._obs, self._key, self._probs = obs, key, p
+        return p.copy()
+
+    def __getstate__(self) -> dict[str, Any]:
+        d = dict(self.__dict__)
+        d.update(_obs=None, _key=None, _probs=None)
+        return d
+
+
+class MixturePolicy(ProbsPolicy):
+    """``beta * pi_expert + (1 - beta) * pi_learner`` (the expert alone without a learner)."""
+
+    def __init__(self, expert: Policy, learner: Policy | None, beta: float, name: str = "mixture"):
+        if not 0.0 <= beta <= 1.0:
+            raise DriveILError(f"beta must lie in [0, 1], got {beta}")
+        self.expert = expert
+        self.learner = learner
+        self.beta = float(beta)
+        self.name = name
+
+    def action_probs(self, obs: np.ndarray, env: Any) -> np.ndarray:
+        if self.learner is None or self.beta >= 1.0:
+            return np.asarray(self.expert.action_probs(obs, env), dtype=np.float64)
+        pl = np.asarray(self.learner.action_probs(obs, env), dtype=np.float64)
+        if self.beta <= 0.0:
+            return pl
+        pe = np.asarray(self.expert.action_probs(obs, env), dtype=np.float64)
+        p = self.beta * pe + (1.0 - self.beta) * pl
+        return p / p.sum()
+
+
+def disagreement(learner: Policy, obs: np.ndarray, labels: np.ndarray) -> float:
+    """Fraction of states where the learner's most likely action differs from the label."""
+    if len(labels) == 0:
+        return float("nan")
+    batch = getattr(learner, "batch_probs", None)
+    probs = (
+        batch(obs) if batch is not None else np.stack([learner.action_probs(o, None) for o in obs])
+    )
+    return float((np.asarray(probs).argmax(1) != labels).mean())
+
+
+def training_seeds(first: int, count: int, exclude: set[int]) -> list[int]:
+    """``count`` seeds from ``first`` upward, skipping ``exclude``; all in the training range."""
+    from drive_il.eval import EVAL_SEED_BASE
+
+    if first < 0:
+        raise DriveILError(f"training seeds must be >= 0, got {first}")
+    seeds: list[int] = []
+    s = first
+    while len(seeds) < count:
+        if s not in exclude:
+            seeds.append(s)
+        s += 1
+    if seeds and seeds[-1] >= EVAL_SEED_BASE:
+        raise DriveILError(
+            f"training seeds would reach {seeds[-1]}: they must stay below {EVAL_SEED_BASE} "
+            "(the evaluation range)"
+        )
+    return seeds
+
+
+@dataclasses.dataclass
+class DAggerResult:
+    """The final learner, one record per round, and the last retraining's history."""
+
+    policy: BCPolicy
+    records: list[dict[str, Any]]
+    history: dict[str, Any]
+    config: DAggerConfig
+    wall_time_s: float
+
+    def summary(self) -> dict[str, Any]:
+        last = self.records[-1]
+        return {
+            "rounds": len(self.records),
+            "labels": last["labels_cumulative"],
+            "dataset_size": last["dataset_size"],
+            "final_disagreement": last["disagreement"],
+            "eval_return": last["eval_return"],
+            "eval_crash_rate": last["eval_crash_rate"],
+            "train_accuracy": last["train_accuracy"],
+            "val_accuracy": last["val_accuracy"],
+            "wall_time_s": self.wall_time_s,
+        }
+
+    def save(self, path: str | Path, extra: dict[str, Any] | None = None) -> Path:
+        info = {"config": self.config.to_dict(), "records": self.records, **(extra or {})}
+        return self.policy.save(path, kind="dagger", extra=info)
+
+
+def _eval(policy: Policy, cfg: DAggerConfig, workers: int) -> tuple[Any, Any, float]:
+    if cfg.eval_episodes == 0:
+        return None, None, 0.0
+    from drive_il.eval import EVAL_SEED_BASE, evaluate
+
+    t0 = time.perf_counter()
+    df = evaluate(
+        policy,
+        cfg.preset,
+        cfg.eval_episodes,
+        EVAL_SEED_BASE,
+        obs_type=cfg.obs_type,
+        workers=workers,
+    )
+    return float(df["return"].mean()), float(df["crashed"].mean()), time.perf_counter() - t0
+
+
+def _bc_stats(res: TrainResult) -> dict[str, Any]:
+    s = res.summary()
+    return {
+        "epochs": s["epochs"],
+        "train_accuracy": s["train_accuracy"],
+        "val_accuracy": s["val_accuracy"],
+    }
+
+
+def train(
+    cfg: DAggerConfig,
+    *,
+    expert: Policy,
+    seed: int,
+    initial_demos: Sequence[Trajectory] | None = None,
+    workers: int = 1,
+    progress: bool = False,
+    name: str = "dagger",
+) -> DAggerResult:
+    """Run DAgger with ``expert`` labeling every visited state; see the module docstring.
+
+    ``seed`` is the first training episode seed and seeds the learner's training. Each record
+    has ``round, beta, seeds, steps`` (new states), ``labels_cumulative`` (expert labels
+    queried so far, initial demonstrations included), ``dataset_size``, ``disagreement``
+    (fraction of the new states where the learner that drove this round -- None in a
+    pure-expert round without learner -- disagrees with the expert's action),
+    ``behavior_return, behavior_crash_rate`` (of the mixture), the retrained learner's
+    ``epochs, train_accuracy, val_accuracy``, ``eval_return, eval_crash_rate`` (on the
+    evaluation seeds) and the ``collect/train/eval/wall`` times in seconds.
+    """
+    from drive_il.data.rollout import collect
+
+    cfg.validate()
+    schedule = cfg.schedule()
+    t_start = time.perf_counter()
+    cache = ExpertCache(expert)
+
+    obs_parts: list[np.ndarray] = []
+    label_parts: list[np.ndarray] = []
+    group_parts: list[np.ndarray] = []
+    n_groups = 0
+    used: set[int] = set()
+    learner: BCPolicy | None = None
+    last: TrainResult | None = None
+    labels_total = 0
+    if initial_demos:
+        obs0, acts0, groups0, _ = demos_to_arrays(initial_demos, obs_type=cfg.obs_type)
+        obs_parts.append(obs0)
+        label_parts.append(acts0)
+        group_parts.append(groups0)
+        n_groups = int(groups0.max()) + 1
+        labels_total = len(acts0)
+        used = {int(tr.seed) for tr in initial_demos}
+        last = train_on_arrays(
+            cfg.bc, obs0, acts0, seed=seed, obs_type=cfg.obs_type, groups=groups0, name=name
+        )
+        learner = last.policy
+
+    all_seeds = training_seeds(seed, cfg.rounds * cfg.episodes_per_round, used)
+    records: list[dict[str, Any]] = []
+    rounds: Any = range(cfg.rounds)
+    if progress:
+        from tqdm import tqdm
+
+        rounds = tqdm(rounds, desc=f"dagger {expert.name}", unit="round", leave=False)
+    for r in rounds:
+        t0 = time.perf_counter()
+        beta = float(schedule(r)) if learner is not None else 1.0
+        seeds = all_seeds[r * cfg.episodes_per_round : (r + 1) * cfg.episodes_per_round]
+        mixture = MixturePolicy(cache, learner, beta, name=f"{name}-mixture-r{r}")
+        eps = collect(
+            mixture,
+            cfg.preset,
+            seeds,
+            obs_type=cfg.obs_type,
+            workers=workers,
+            labeler=cache,
+            progress=progress,
+            desc=f"round {r} (beta={beta:.2f})",
+        )
+        kept = [e for e in eps if len(e.trajectory) and e.labels is not None]
+        new_obs = [e.trajectory.obs[:-1] for e in kept]
+        steps = int(sum(len(o) for o in new_obs))
+        dis = None
+        if kept:
+            obs_new = np.concatenate(new_obs).astype(np.float32)
+            lab_new = np.concatenate([e.labels.argmax(1) for e in kept if e.labels is not None])
+            if learner is not None:
+                dis = disagreement(learner, obs_new, lab_new)
+            obs_parts.append(obs_new)
+            label_parts.append(lab_new.astype(np.int64))
+            group_parts.append(
+                np.concatenate([np.full(len(o), n_groups + i) for i, o in enumerate(new_obs)])
+            )
+            n_groups += len(new_obs)
+        labels_total += steps
+        t1 = time.perf_counter()
+        if not label_parts:
+            raise DriveILError("DAgger collected no states to learn from")
+        last = train_on_arrays(
+            cfg.bc,
+            np.concatenate(obs_parts),
+            np.concatenate(label_parts),
+            seed=seed + r + 1,
+            obs_type=cfg.obs_type,
+            groups=np.concatenate(group_parts),
+            init=learner if cfg.warm_start else None,
+            name=name,
+        )
+        learner = last.policy
+        t2 = time.perf_counter()
+        ev_ret, ev_crash, t_eval = _eval(learner, cfg, workers)
+        rec = {
+            "round": r,
+            "beta": beta,
+            "episodes": len(eps),
+            "first_seed": seeds[0],
+            "last_seed": seeds[-1],
+            "steps": steps,
+            "labels_cumulative": labels_total,
+            "dataset_size": int(sum(len(x) for x in label_parts)),
+            "disagreement": dis,
+            "behavior_return": float(np.mean([e.stats["return"] for e in eps])),
+            "behavior_crash_rate": float(np.mean([bool(e.stats["crashed"]) for e in eps])),
+            **_bc_stats(last),
+            "eval_return": ev_ret,
+            "eval_crash_rate": ev_crash,
+            "eval_episodes": cfg.eval_episodes,
+            "collect_time_s": t1 - t0,
+            "train_time_s": t2 - t1,
+            "eval_time_s": t_eval,
+            "wall_time_s": time.perf_counter() - t0,
+        }
+        records.append(rec)
+        if progress and hasattr(rounds, "set_postfix"):
+            rounds.set_postfix(
+                labels=labels_total,
+                dis="-" if dis is None else f"{dis:.3f}",
+                ret="-" if ev_ret is None else f"{ev_ret:.2f}",
+            )
+    assert learner is not None and last is not None
+    return DAggerResult(learner, records, last.history, cfg, time.perf_counter() - t_start)
+
+
+__all__ = [
+    "BETA_SCHEDULES",
+    "DAggerConfig",
+    "DAggerResult",
+    "ExpertCache",
+    "MixturePolicy",
+    "disagreement",
+    "exponential_beta",
+    "linear_beta",
+    "train",
+    "training_seeds",
+]

@@ -1,0 +1,248 @@
+"""BC, DAgger and the imitation-library peers end to end on the ``tiny`` preset."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from drive_il.algos import bc, dagger, peers
+from drive_il.data.rollout import collect
+from drive_il.envs import DriveILError, obs_shape
+from drive_il.eval import EVAL_SEED_BASE, evaluate
+from drive_il.experts import load_expert
+from drive_il.policies import load_checkpoint, load_policy
+
+torch.set_num_threads(1)
+
+PRESET = "tiny"
+TIME_KEYS = ("collect_time_s", "train_time_s", "eval_time_s", "wall_time_s")
+
+
+class CountingPolicy:
+    """Counts ``action_probs`` calls of the wrapped expert."""
+
+    def __init__(self, policy) -> None:  # noqa: ANN001
+        self.policy = policy
+        self.name = policy.name
+        self.calls = 0
+
+    def action_probs(self, obs, env):  # noqa: ANN001
+        self.calls += 1
+        return self.policy.action_probs(obs, env)
+
+    def act(self, obs, env, rng):  # noqa: ANN001
+        return self.policy.act(obs, env, rng)
+
+
+@pytest.fixture(scope="module")
+def expert():
+    return load_expert("fast")
+
+
+@pytest.fixture(scope="module")
+def demos(expert) -> dict[str, list]:
+    """Expert demonstrations per observation type (seeds 0-3 features, 0-1 otherwise)."""
+    out = {}
+    for obs_type, n in (("features", 4), ("ttc", 2), ("kinematics", 2)):
+        out[obs_type] = [e.trajectory for e in collect(expert, PRESET, range(n), obs_type=obs_type)]
+    return out
+
+
+def _strip_times(records: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if k not in TIME_KEYS} for r in records]
+
+
+def test_obs_shapes_match_the_envs() -> None:
+    for obs_type, shape in bc.OBS_SHAPES.items():
+        assert obs_shape(PRESET, obs_type) == shape
+        assert obs_shape("fast", obs_type) == shape
+
+
+def test_bc_from_expert_demos(demos, tmp_path) -> None:
+    trajs = demos["features"]
+    res = bc.train(bc.BCConfig.fast(), trajs, seed=0)
+    h = res.history
+    steps = sum(len(t) for t in trajs)
+    assert h["n_train"] + h["n_val"] == steps
+    assert h["n_val"] in {len(t) for t in trajs}  # one whole episode of four held out
+    assert len(h["train_loss"]) == h["epochs"] <= bc.BCConfig.fast().max_epochs
+    assert h["train_loss"][-1] < h["train_loss"][0]
+    pol = res.policy
+    probs = pol.batch_probs(np.concatenate([t.obs for t in trajs]))
+    np.testing.assert_allclose(probs.sum(1), 1.0, atol=1e-12)
+    # deterministic with the same seed
+    again = bc.train(bc.BCConfig.fast(), trajs, seed=0).policy
+    np.testing.assert_array_equal(again.batch_probs(trajs[0].obs), pol.batch_probs(trajs[0].obs))
+    # saved, reloaded through the POLICY resolver, evaluated
+    path = pol.save(tmp_path / "bc.pt", extra={"preset": PRESET})
+    back = load_policy(str(path))
+    np.testing.assert_array_equal(back.batch_probs(trajs[1].obs), pol.batch_probs(trajs[1].obs))
+    df = evaluate(back, PRESET, 2, obs_type=back.obs_type)
+    assert len(df) == 2 and (df["seed"] >= EVAL_SEED_BASE).all()
+
+
+def test_bc_on_kinematics(demos) -> None:
+    pol = bc.train(bc.BCConfig.fast(), demos["kinematics"], seed=0).policy
+    assert pol.obs_type == "kinematics" and pol.obs_shape == (5, 5)
+    assert pol.action_probs(demos["kinematics"][0].obs[0], None).shape == (5,)
+    with pytest.raises(DriveILError, match="expects kinematics"):
+        pol.action_probs(demos["features"][0].obs[0], None)
+
+
+def test_dagger_two_rounds(expert) -> None:
+    counting = CountingPolicy(expert)
+    cfg = dagger.DAggerConfig.fast()
+    res = dagger.train(cfg, expert=counting, seed=0)
+    recs = res.records
+    assert [r["round"] for r in recs] == [0, 1]
+    assert [r["beta"] for r in recs] == [1.0, 0.5]
+    assert recs[0]["disagreement"] is None  # no learner drove round 0
+    assert 0.0 <= recs[1]["disagreement"] <= 1.0
+    steps = [r["steps"] for r in recs]
+    assert all(s > 0 for s in steps)
+    assert [r["labels_cumulative"] for r in recs] == list(np.cumsum(steps))
+    assert recs[-1]["dataset_size"] == sum(steps)
+    assert counting.calls == sum(steps)  # one expert query per visited state
+    seeds = [(r["first_seed"], r["last_seed"]) for r in recs]
+    assert seeds == [(0, 1), (2, 3)]
+    for r in recs:
+        assert r["eval_episodes"] == 2 and r["eval_return"] is not None
+        assert 0.0 <= r["eval_crash_rate"] <= 1.0
+        assert r["wall_time_s"] >= r["collect_time_s"] + r["train_time_s"]
+    assert res.policy.obs_type == "features"
+    # same seed, same records (up to wall times)
+    again = dagger.train(cfg, expert=expert, seed=0)
+    assert _strip_times(again.records) == _strip_times(recs)
+
+
+def test_dagger_with_initial_demos(expert, demos, tmp_path) -> None:
+    init = demos["features"][:2]  # seeds 0, 1
+    n0 = sum(len(t) for t in init)
+    cfg = dagger.DAggerConfig(
+        rounds=1,
+        episodes_per_round=2,
+        beta="exponential",
+        bc=bc.BCConfig.fast(),
+        warm_start=True,
+        eval_episodes=0,
+        preset=PRESET,
+    )
+    res = dagger.train(cfg, expert=expert, seed=0, initial_demos=init)
+    (rec,) = res.records
+    assert (rec["first_seed"], rec["last_seed"]) == (2, 3)  # the demos' seeds are skipped
+    assert rec["beta"] == 1.0 and rec["disagreement"] is not None  # a learner exists already
+    assert rec["labels_cumulative"] == rec["dataset_size"] == n0 + rec["steps"]
+    assert rec["eval_return"] is None
+    path = res.save(tmp_path / "dagger.pt")
+    ckpt = load_checkpoint(path)
+    assert ckpt["kind"] == "dagger" and ckpt["extra"]["records"][0]["steps"] == rec["steps"]
+    back = load_policy(str(path))
+    obs = init[0].obs
+    np.testing.assert_array_equal(back.batch_probs(obs), res.policy.batch_probs(obs))
+    with pytest.raises(DriveILError, match="requested"):
+        dagger.train(
+            dagger.DAggerConfig(obs_type="ttc", preset=PRESET),
+            expert=expert,
+            seed=0,
+            initial_demos=init,
+        )
+
+
+def test_imitation_bc_peer(demos, tmp_path) -> None:
+    trajs = demos["ttc"]
+    cfg = peers.ImitationBCConfig.fast()
+    res = peers.train_bc(cfg, trajs, seed=0)
+    pol = res.policy
+    assert pol.obs_type == "ttc" and pol.obs_shape == (3, 3, 10) and pol.input_dim == 90
+    h = res.history
+    assert h["epochs"] == cfg.n_epochs == len(h["train_acc"])
+    assert h["n_train"] == sum(len(t) for t in trajs)  # all demonstrations
+    obs = np.concatenate([t.obs for t in trajs])
+    probs = pol.batch_probs(obs)
+    np.testing.assert_allclose(probs.sum(1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(pol.action_probs(obs[3], None), probs[3], rtol=1e-6)
+    # probabilities are the SB3 policy's own distribution
+    with torch.no_grad():
+        sb3 = pol.sb3_policy.get_distribution(torch.from_numpy(obs.reshape(len(obs), -1)))
+    np.testing.assert_allclose(probs, sb3.distribution.probs.numpy(), rtol=1e-5, atol=1e-7)
+    again = peers.train_bc(cfg, trajs, seed=0).policy
+    np.testing.assert_array_equal(again.batch_probs(obs), probs)
+    path = res.save(tmp_path / "ibc.pt")
+    back = load_policy(str(path))
+    assert load_checkpoint(path)["kind"] == "imitation-bc"
+    np.testing.assert_array_equal(back.batch_probs(obs), probs)
+    with pytest.raises(DriveILError, match="mix observation types"):
+        peers.train_bc(cfg, trajs + demos["features"][:1], seed=0)
+
+
+def test_imitation_dagger_peer(expert, tmp_path) -> None:
+    counting = CountingPolicy(expert)
+    cfg = dataclasses.replace(peers.ImitationDAggerConfig.fast(), obs_type="ttc")  # flattened
+    res = peers.train_dagger(cfg, expert=counting, seed=0)
+    assert res.policy.obs_shape == (3, 3, 10)
+    recs = res.records
+    assert [r["beta"] for r in recs] == [1.0, 0.5]
+    assert recs[0]["disagreement"] is None and 0.0 <= recs[1]["disagreement"] <= 1.0
+    steps = [r["steps"] for r in recs]
+    assert [r["labels_cumulative"] for r in recs] == list(np.cumsum(steps))
+    assert counting.calls == sum(steps)
+    assert [(r["first_seed"], r["last_seed"]) for r in recs] == [(0, 1), (2, 3)]
+    # round 0 executes the expert only: the same episodes as our DAgger's round 0 (the
+    # planner decides from the simulator, whatever the observation type)
+    ours = dagger.train(dagger.DAggerConfig.fast(), expert=expert, seed=0).records[0]
+    assert recs[0]["steps"] == ours["steps"]
+    assert recs[0]["behavior_return"] == pytest.approx(ours["behavior_return"], rel=1e-6)
+    path = res.save(tmp_path / "idagger.pt")
+    ckpt = load_checkpoint(path)
+    assert ckpt["kind"] == "imitation-dagger" and len(ckpt["extra"]["records"]) == 2
+    back = load_policy(str(path))
+    x = np.zeros((2, 3, 3, 10), np.float32)
+    np.testing.assert_array_equal(back.batch_probs(x), res.policy.batch_probs(x))
+
+
+def _train_parser() -> argparse.ArgumentParser:
+    from drive_il.algos.train_cli import add_train_parser
+
+    parser = argparse.ArgumentParser(prog="drive-il")
+    add_train_parser(parser.add_subparsers(dest="command", required=True))
+    return parser
+
+
+def test_cli_train_bc(demos, tmp_path) -> None:
+    from drive_il.data import save_dataset
+
+    data = save_dataset(tmp_path / "demos", demos["features"], {"expert": "fast"})
+    parser = _train_parser()
+    out = tmp_path / "m.pt"
+    argv = ["train", "bc", "--demos", str(data), "--out", str(out), "--epochs", "3"]
+    args = parser.parse_args([*argv, "--hidden-sizes", "16", "--quiet", "--json"])
+    result = args.func(args)
+    json.dumps(result)  # a JSON-able summary
+    assert result["epochs"] <= 3 and result["samples"] == sum(len(t) for t in demos["features"])
+    pol = load_policy(str(out))
+    assert pol.config.hidden_sizes == (16,) and pol.config.max_epochs == 3
+    assert load_checkpoint(out)["extra"]["source"]["expert"] == "fast"
+    args = parser.parse_args([*argv, "--quiet"])
+    with pytest.raises(DriveILError, match="exists"):
+        args.func(args)
+    args = parser.parse_args([*argv, "--overwrite", "--obs-type", "ttc", "--quiet"])
+    with pytest.raises(DriveILError, match="not 'ttc'"):
+        args.func(args)
+    args = parser.parse_args(
+        ["train", "dagger", "--expert", "nobody", "--out", str(tmp_path / "d.pt"), "--quiet"]
+    )
+    with pytest.raises(DriveILError, match="unknown expert"):
+        args.func(args)
+
+
+@pytest.mark.slow
+def test_dagger_same_records_with_two_workers(expert) -> None:
+    cfg = dagger.DAggerConfig.fast()
+    one = dagger.train(cfg, expert=expert, seed=3, workers=1)
+    two = dagger.train(cfg, expert=expert, seed=3, workers=2)
+    assert _strip_times(one.records) == _strip_times(two.records)

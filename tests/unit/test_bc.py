@@ -1,0 +1,369 @@
+"""drive_il.algos.bc (and the pure pieces of dagger / train_cli) on synthetic arrays."""
+
+from __future__ import annotations
+
+import dataclasses
+import pickle
+
+import numpy as np
+import pytest
+import torch
+
+from drive_il.algos import bc, dagger
+from drive_il.envs import DriveILError
+from drive_il.features import N_ACTIONS, N_FEATURES
+from drive_il.types import Trajectory
+
+torch.set_num_threads(1)
+
+CFG = bc.BCConfig(hidden_sizes=(32,), batch_size=32, max_epochs=60, patience=60, lr=3e-3)
+
+
+def separable(n: int = 300, d: int = 6, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Labels = argmax of a fixed linear map: linearly separable, all five actions present."""
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(n, d)).astype(np.float32) * 3.0 + 1.0  # not standardized
+    w = rng.normal(size=(d, N_ACTIONS))
+    return x, (x @ w).argmax(1)
+
+
+def traj(
+    obs: np.ndarray, acts: np.ndarray, seed: int = 0, obs_type: str = "features"
+) -> Trajectory:
+    t = len(acts)
+    return Trajectory(
+        obs=np.asarray(obs, dtype=np.float32),
+        acts=np.asarray(acts, dtype=np.int64),
+        rews=np.zeros(t),
+        features=np.zeros((t, N_FEATURES)),
+        behavior_probs=np.full((t, N_ACTIONS), 1.0 / N_ACTIONS),
+        terminated=False,
+        truncated=True,
+        seed=seed,
+        obs_type=obs_type,
+    )
+
+
+def feature_demos(n_eps: int = 4, t: int = 6, shape: tuple[int, ...] = (125,)) -> list[Trajectory]:
+    rng = np.random.default_rng(1)
+    return [
+        traj(rng.uniform(-1, 1, size=(t + 1, *shape)), rng.integers(0, N_ACTIONS, t), seed=i)
+        for i in range(n_eps)
+    ]
+
+
+@pytest.fixture(scope="module")
+def fitted() -> bc.TrainResult:
+    x, y = separable()
+    return bc.train_on_arrays(CFG, x, y, seed=0, obs_type="synthetic")
+
+
+def test_fits_a_separable_labeling(fitted: bc.TrainResult) -> None:
+    h = fitted.history
+    assert h["train_loss"][-1] < 0.5 * h["train_loss"][0]
+    assert h["train_acc"][h["best_epoch"] - 1] > 0.95
+    assert h["val_acc"][h["best_epoch"] - 1] > 0.85
+    assert h["n_train"] + h["n_val"] == 300 and h["n_val"] == 60  # 20 % held out
+    assert len(h["train_loss"]) == len(h["val_loss"]) == h["epochs"]
+    assert h["wall_time_s"] > 0
+
+
+def test_normalization_stored_in_the_model(fitted: bc.TrainResult) -> None:
+    state = fitted.policy.model.state_dict()
+    assert {"obs_mean", "obs_std"} <= set(state)
+    np.testing.assert_allclose(state["obs_mean"].numpy(), 1.0, atol=0.6)
+    np.testing.assert_allclose(state["obs_std"].numpy(), 3.0, atol=0.6)
+
+
+def test_probabilities(fitted: bc.TrainResult) -> None:
+    x, _ = separable(n=20, seed=5)
+    pol = fitted.policy
+    batch = pol.batch_probs(x)
+    assert batch.shape == (20, N_ACTIONS) and batch.dtype == np.float64
+    for i in range(20):
+        p = pol.action_probs(x[i], None)
+        assert p.shape == (N_ACTIONS,) and p.dtype == np.float64 and (p >= 0).all()
+        assert abs(p.sum() - 1.0) < 1e-12
+        np.testing.assert_allclose(p, batch[i], rtol=1e-6, atol=1e-9)
+    # a stochastic policy: act samples from the distribution
+    rng = np.random.default_rng(0)
+    acts = {pol.act(x[0], None, rng) for _ in range(200)}
+    assert acts <= set(range(N_ACTIONS))
+
+
+def test_same_seed_same_model_and_global_rng_untouched() -> None:
+    x, y = separable(n=120)
+    torch.manual_seed(123)
+    before = torch.get_rng_state()
+    cfg = dataclasses.replace(CFG, max_epochs=5)
+    a = bc.train_on_arrays(cfg, x, y, seed=7, obs_type="synthetic").policy
+    b = bc.train_on_arrays(cfg, x, y, seed=7, obs_type="synthetic").policy
+    c = bc.train_on_arrays(cfg, x, y, seed=8, obs_type="synthetic").policy
+    assert torch.equal(torch.get_rng_state(), before)
+    np.testing.assert_array_equal(a.batch_probs(x), b.batch_probs(x))
+    assert not np.array_equal(a.batch_probs(x), c.batch_probs(x))
+
+
+def test_early_stopping_restores_the_best_epoch() -> None:
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(200, 8)).astype(np.float32)
+    y = rng.integers(0, N_ACTIONS, 200)  # pure noise: validation loss rises soon
+    groups = np.repeat(np.arange(20), 10)
+    cfg = bc.BCConfig(hidden_sizes=(64, 64), lr=1e-2, max_epochs=200, patience=3)
+    res = bc.train_on_arrays(cfg, x, y, seed=0, obs_type="synthetic", groups=groups)
+    h = res.history
+    assert h["stopped_early"] and h["epochs"] < 200
+    assert h["epochs"] == h["best_epoch"] + cfg.patience
+    # the returned weights are the best epoch's: recompute its validation loss
+    _, val = bc.split_groups(groups, cfg.val_fraction, np.random.default_rng(0))
+    assert h["n_val"] == val.sum() == 40  # whole episodes (groups of 10)
+    logits = res.policy.logits(x[val])
+    loss = torch.nn.functional.cross_entropy(torch.from_numpy(logits), torch.from_numpy(y[val]))
+    assert float(loss) == pytest.approx(h["val_loss"][h["best_epoch"] - 1], rel=1e-5)
+
+
+def test_split_groups_holds_out_whole_groups() -> None:
+    g = np.repeat([3, 1, 4, 1, 5, 9, 2, 6], 4)
+    tr, va = bc.split_groups(g, 0.25, np.random.default_rng(0))
+    assert (tr ^ va).all()
+    assert not set(g[tr]) & set(g[va])
+    assert len(set(g[va])) == round(0.25 * len(set(g)))
+    # one group: nothing held out; two groups: one each way
+    tr, va = bc.split_groups(np.zeros(5, int), 0.2, np.random.default_rng(0))
+    assert tr.all() and not va.any()
+    tr, va = bc.split_groups(np.array([0, 0, 1]), 0.01, np.random.default_rng(0))
+    assert tr.any() and va.any()
+
+
+def test_no_validation_split_runs_all_epochs() -> None:
+    x, y = separable(n=64)
+    cfg = dataclasses.replace(CFG, val_fraction=0.0, max_epochs=4)
+    h = bc.train_on_arrays(cfg, x, y, seed=0, obs_type="synthetic").history
+    assert h["epochs"] == h["best_epoch"] == 4 and h["n_val"] == 0 and h["val_loss"] == []
+
+
+def test_train_on_trajectories_flattens_any_obs_type() -> None:
+    demos = [
+        traj(np.random.default_rng(i).uniform(0, 1, (6, 3, 3, 10)), np.arange(5) % 5, i, "ttc")
+        for i in range(3)
+    ]
+    res = bc.train(bc.BCConfig.fast(), demos, seed=0)
+    pol = res.policy
+    assert pol.obs_type == "ttc" and pol.obs_shape == (3, 3, 10) and pol.input_dim == 90
+    assert pol.action_probs(demos[0].obs[0], None).shape == (N_ACTIONS,)
+    assert res.history["n_train"] + res.history["n_val"] == 15
+    with pytest.raises(DriveILError, match="expects ttc observations"):
+        pol.action_probs(np.zeros(125), None)
+
+
+def test_save_load_round_trip(fitted: bc.TrainResult, tmp_path) -> None:
+    from drive_il.policies import load_checkpoint, load_policy
+
+    pol = fitted.policy
+    extra = {"note": "x", "score": np.float32(0.5), "seeds": np.arange(3), "nested": (1, 2.0)}
+    for kind in ("bc", "dagger"):
+        path = pol.save(tmp_path / f"{kind}.pt", kind=kind, extra=extra)
+        raw = torch.load(path, weights_only=True)  # plain containers and tensors only
+        assert raw["kind"] == kind and raw["extra"]["seeds"] == [0, 1, 2]
+        ckpt = load_checkpoint(path)
+        back = bc.policy_from_checkpoint(ckpt, name="back")
+        x, _ = separable(n=30, seed=9)
+        np.testing.assert_array_equal(back.batch_probs(x), pol.batch_probs(x))
+        np.testing.assert_array_equal(back.action_probs(x[0], None), pol.action_probs(x[0], None))
+        assert back.config == pol.config and back.obs_type == "synthetic"
+        via_cli = load_policy(str(path))
+        assert via_cli.name == kind
+        np.testing.assert_array_equal(via_cli.batch_probs(x), pol.batch_probs(x))
+
+
+def test_corrupt_checkpoint() -> None:
+    with pytest.raises(DriveILError, match="architecture"):
+        bc.policy_from_checkpoint({"kind": "bc"})
+    ckpt = {"kind": "bc", "arch": {"family": bc.ARCH_FAMILY, "input_dim": 3}}
+    with pytest.raises(DriveILError, match="corrupt bc checkpoint"):
+        bc.policy_from_checkpoint(ckpt)
+
+
+def test_pickle_round_trip(fitted: bc.TrainResult) -> None:
+    back = pickle.loads(pickle.dumps(fitted.policy))
+    x, _ = separable(n=10, seed=3)
+    np.testing.assert_array_equal(back.batch_probs(x), fitted.policy.batch_probs(x))
+
+
+def test_warm_start_continues_from_init(fitted: bc.TrainResult) -> None:
+    x, y = separable()
+    cfg = dataclasses.replace(CFG, max_epochs=1)
+    res = bc.train_on_arrays(cfg, x, y, seed=1, obs_type="synthetic", init=fitted.policy)
+    assert res.history["train_acc"][0] > 0.9  # starts where the fitted model was
+    torch.testing.assert_close(
+        res.policy.model.obs_mean, fitted.policy.model.obs_mean
+    )  # keeps its standardization
+    with pytest.raises(DriveILError, match="warm-start"):
+        bc.train_on_arrays(cfg, x[:, :4], y, seed=1, obs_type="synthetic", init=fitted.policy)
+
+
+@pytest.mark.parametrize(
+    "demos, match",
+    [
+        ([], "empty dataset"),
+        (
+            [traj(np.zeros((1, 125)), np.zeros(0, int))],
+            "empty dataset",
+        ),
+        (
+            feature_demos(2) + [traj(np.zeros((3, 5, 5)), np.zeros(2, int), obs_type="kinematics")],
+            "mix observation types",
+        ),
+        (feature_demos(2) + feature_demos(1, shape=(124,)), "mix observation shapes"),
+        (feature_demos(2, shape=(90,)), r"must have shape \(125,\)"),
+        (
+            [traj(np.full((3, 125), np.nan), np.zeros(2, int))],
+            "non-finite observations in 2 of 2",
+        ),
+        ([traj(np.zeros((3, 125)), np.zeros(2, int), obs_type="pixels")], "unknown observation"),
+    ],
+)
+def test_bad_demonstrations(demos: list[Trajectory], match: str) -> None:
+    with pytest.raises(DriveILError, match=match) as e:
+        bc.train(bc.BCConfig.fast(), demos, seed=0)
+    assert "\n" not in str(e.value)
+
+
+def test_requested_obs_type_must_match() -> None:
+    with pytest.raises(DriveILError, match="'features' observations but 'ttc' was requested"):
+        bc.train(bc.BCConfig.fast(), feature_demos(2), seed=0, obs_type="ttc")
+
+
+def test_bad_arrays_and_config() -> None:
+    x, y = separable(n=10)
+    with pytest.raises(DriveILError, match="empty"):
+        bc.train_on_arrays(CFG, x[:0], y[:0], seed=0, obs_type="synthetic")
+    with pytest.raises(DriveILError, match="actions"):
+        bc.train_on_arrays(CFG, x, y + 5, seed=0, obs_type="synthetic")
+    with pytest.raises(DriveILError, match="shape"):
+        bc.train_on_arrays(CFG, x, y, seed=0, obs_type="features")
+    with pytest.raises(DriveILError, match="val_fraction"):
+        bc.train_on_arrays(dataclasses.replace(CFG, val_fraction=1.0), x, y, seed=0)
+
+
+# -- dagger pieces -------------------------------------------------------------------------------
+def test_beta_schedules() -> None:
+    lin = dagger.linear_beta(4)
+    assert [lin(i) for i in range(6)] == [1.0, 0.75, 0.5, 0.25, 0.0, 0.0]
+    exp = dagger.exponential_beta(0.5)
+    assert [exp(i) for i in range(4)] == [1.0, 0.5, 0.25, 0.125]
+    assert dagger.DAggerConfig(beta="exponential", beta_decay=0.3).schedule()(2) == pytest.approx(
+        0.09
+    )
+    with pytest.raises(DriveILError, match="unknown beta"):
+        dagger.DAggerConfig(beta="cosine").schedule()
+    with pytest.raises(DriveILError, match="rampdown"):
+        dagger.linear_beta(0)
+
+
+class FixedPolicy:
+    def __init__(self, p: list[float], name: str = "fixed") -> None:
+        self.p = np.asarray(p, dtype=float)
+        self.name = name
+        self.calls = 0
+
+    def action_probs(self, obs, env):  # noqa: ANN001
+        self.calls += 1
+        return self.p.copy()
+
+    def act(self, obs, env, rng):  # noqa: ANN001
+        return int(self.p.argmax())
+
+
+class FakeEnv:
+    def __init__(self) -> None:
+        self.unwrapped = self
+        self.road = object()
+        self.steps = 0
+        self.time = 0.0
+
+
+def test_mixture_is_the_exact_behavior_distribution() -> None:
+    expert = FixedPolicy([0, 1, 0, 0, 0])
+    learner = FixedPolicy([0.2, 0.2, 0.2, 0.2, 0.2])
+    obs = np.zeros(3)
+    for beta, want in [
+        (1.0, expert.p),
+        (0.0, learner.p),
+        (0.25, 0.25 * expert.p + 0.75 * learner.p),
+    ]:
+        p = dagger.MixturePolicy(expert, learner, beta).action_probs(obs, None)
+        np.testing.assert_allclose(p, want)
+        assert abs(p.sum() - 1) < 1e-12
+    # no learner yet: the expert alone
+    np.testing.assert_allclose(
+        dagger.MixturePolicy(expert, None, 0.3).action_probs(obs, None), expert.p
+    )
+    with pytest.raises(DriveILError):
+        dagger.MixturePolicy(expert, learner, 1.5)
+
+
+def test_expert_cache_queries_once_per_state() -> None:
+    expert = FixedPolicy([0, 0, 0, 1, 0])
+    cache = dagger.ExpertCache(expert)
+    mix = dagger.MixturePolicy(cache, FixedPolicy([0.2] * 5), 0.5)
+    env = FakeEnv()
+    obs = np.zeros(3)
+    cache.action_probs(obs, env)  # the labeler
+    mix.action_probs(obs, env)  # the mixture: served from the cache
+    assert expert.calls == 1 and cache.queries == 1
+    env.steps, env.time = 1, 1.0  # next state, even with the same obs object
+    mix.action_probs(obs, env)
+    assert expert.calls == 2
+    mix.action_probs(np.zeros(3), env)  # another observation object
+    assert expert.calls == 3
+    env.road = object()  # a reset (new road), same step count
+    env.steps, env.time = 1, 1.0
+    mix.action_probs(obs, env)
+    assert expert.calls == 4
+    # pickled (into rollout workers) without its cache
+    clone = pickle.loads(pickle.dumps(cache))
+    assert clone._probs is None and clone._obs is None
+
+
+def test_training_seeds_skip_and_stay_in_range() -> None:
+    from drive_il.eval import EVAL_SEED_BASE
+
+    assert dagger.training_seeds(0, 4, {1, 2}) == [0, 3, 4, 5]
+    with pytest.raises(DriveILError, match="below"):
+        dagger.training_seeds(EVAL_SEED_BASE - 2, 3, set())
+    with pytest.raises(DriveILError):
+        dagger.training_seeds(-1, 3, set())
+
+
+def test_disagreement() -> None:
+    learner = FixedPolicy([0, 0, 1, 0, 0])
+    labels = np.array([2, 2, 1, 0])
+    assert dagger.disagreement(learner, np.zeros((4, 3)), labels) == 0.5
+
+
+# -- the CLI reads config fields from source ------------------------------------------------------
+def test_cli_fields_match_the_dataclasses() -> None:
+    from drive_il.algos import peers, train_cli
+
+    for cls in (
+        bc.BCConfig,
+        dagger.DAggerConfig,
+        peers.ImitationBCConfig,
+        peers.ImitationDAggerConfig,
+    ):
+        specs = {f.name: f for f in train_cli.config_fields(cls.__name__)}
+        fields = dataclasses.fields(cls)
+        assert list(specs) == [f.name for f in fields]
+        default = cls()
+        for f in fields:
+            spec = specs[f.name]
+            assert spec.doc, f"{cls.__name__}.{f.name} has no docstring"
+            if spec.nested is None:
+                assert spec.default == getattr(default, f.name), f.name
+            else:
+                nested_cls, overrides = spec.nested
+                value = getattr(default, f.name)
+                assert type(value).__name__ == nested_cls
+                for k, v in overrides.items():
+                    assert getattr(value, k) == v
