@@ -330,10 +330,16 @@ class TTCPlanner:
 
 
 def q_to_probs(q: np.ndarray, temperature: float) -> np.ndarray:
-    """One-hot argmax (first maximum) if ``temperature <= 0``, else ``softmax(q / temperature)``."""
+    """One-hot argmax if ``temperature <= 0``, else ``softmax(q / temperature)``.
+
+    Ties in the argmax go to IDLE when it is among the maximizers (equivalent actions, e.g.
+    LANE_LEFT in the leftmost lane, have exactly IDLE's value), else to the first maximizer, so the
+    greedy expert labels a no-op consistently as IDLE.
+    """
     if temperature <= 0:
         p = np.zeros_like(q, dtype=float)
-        p[int(np.argmax(q))] = 1.0
+        best = np.flatnonzero(q >= q.max())
+        p[IDLE if IDLE in best else int(best[0])] = 1.0
         return p
     z = (q - q.max()) / temperature
     e = np.exp(z)

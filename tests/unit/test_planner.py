@@ -36,6 +36,10 @@ def test_soft_value_iteration_is_logsumexp():
 def test_q_to_probs():
     q = np.array([1.0, 3.0, 2.0, 3.0, 0.0])
     np.testing.assert_array_equal(q_to_probs(q, 0.0), [0, 1, 0, 0, 0])
+    # A no-op tie (LANE_LEFT in the leftmost lane equals IDLE) is labeled IDLE ...
+    np.testing.assert_array_equal(q_to_probs(np.array([3.0, 3.0, 1, 1, 1]), 0.0), [0, 1, 0, 0, 0])
+    # ... other ties go to the first maximizer.
+    np.testing.assert_array_equal(q_to_probs(np.array([1.0, 0, 1, 3, 3]), 0.0), [0, 0, 0, 1, 0])
     p = q_to_probs(q, 1.0)
     np.testing.assert_allclose(p.sum(), 1.0)
     assert p[1] == pytest.approx(p[3]) and p[1] > p[2] > p[0] > p[4]
