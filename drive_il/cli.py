@@ -228,6 +228,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=None)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_video)
+    from drive_il.algos.train_cli import add_train_parser
+
+    add_train_parser(sub)
+
     p = sub.add_parser("bench", help="run a benchmark sweep and write its report")
     p.add_argument("--preset", default="smoke", help="smoke | quick | full")
     p.add_argument("--backend", default="local", help="local (process pool) | ray")

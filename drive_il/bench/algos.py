@@ -128,3 +128,189 @@ ALGOS: dict[str, AlgoFn] = {
     "expert": run_expert,
     "random": run_random,
 }
+
+
+# -- phase 1: learners ---------------------------------------------------------------------------
+def _learner_setup(spec: RunSpec, ctx: RunContext) -> tuple[list[Trajectory], str]:
+    obs_type = spec.opts.get("obs_type", "features")
+    demos = load_demos(ctx, "fast", spec.preset, obs_type, spec.seed, spec.budget)
+    return demos, obs_type
+
+
+def _dagger_shape(budget: int) -> tuple[int, int]:
+    """(rounds, episodes per round) spending ``budget`` expert-labeled episodes in total."""
+    rounds = max(1, min(budget, 5))
+    return rounds, max(1, budget // rounds)
+
+
+def compounding_curves(policy: Policy, spec: RunSpec, label: str, episodes: int) -> list[dict]:
+    """Per time step: the learner's disagreement with the expert on its own states, and the
+    cumulative crash probability (episodes labeled by the expert, on evaluation seeds)."""
+    import numpy as np
+
+    from drive_il.data.rollout import collect
+    from drive_il.experts import load_expert
+
+    eps = collect(
+        policy,
+        spec.eval_preset,
+        [EVAL_SEED_BASE + i for i in range(episodes)],
+        obs_type=getattr(policy, "obs_type", "features"),
+        labeler=load_expert("fast"),
+    )
+    horizon = max(len(e.trajectory) for e in eps)
+    dis, alive, crash = np.zeros(horizon), np.zeros(horizon), np.zeros(horizon)
+    for e in eps:
+        t = e.trajectory
+        learner = t.behavior_probs.argmax(1)
+        dis[: len(t)] += learner != e.labels.argmax(1)
+        alive[: len(t)] += 1
+        if t.crashed:
+            crash[len(t) - 1 :] += 1
+    x = list(range(1, horizon + 1))
+    return [
+        {
+            "plot": "compounding_disagreement",
+            "label": label,
+            "x": x,
+            "y": (dis / np.maximum(alive, 1)).tolist(),
+            "xlabel": "time step",
+            "ylabel": "disagreement with the expert",
+        },
+        {
+            "plot": "compounding_crash",
+            "label": label,
+            "x": x,
+            "y": (crash / len(eps)).tolist(),
+            "xlabel": "time step",
+            "ylabel": "cumulative crash probability",
+        },
+    ]
+
+
+def _evaluated(policy: Any, spec: RunSpec, model: Path, extra: dict) -> dict[str, Any]:
+    """The row of a trained learner: its evaluation, model path, extras, and (when the sweep asks
+    for it at this budget) the compounding-error curves."""
+    row = eval_row(policy, spec, getattr(policy, "obs_type", "features"))
+    row["model"] = str(model)
+    row.update(extra)
+    n = int(spec.opts.get("compounding", 0))
+    if n and spec.budget == spec.opts.get("curves_budget", spec.budget):
+        row.setdefault("curves", []).extend(compounding_curves(policy, spec, spec.algo, n))
+    return row
+
+
+def run_bc(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
+    from drive_il.algos import bc
+
+    demos, obs_type = _learner_setup(spec, ctx)
+    cfg = bc.BCConfig()
+    res = bc.train(cfg, demos, seed=spec.seed, obs_type=obs_type, name="bc")
+    path = res.policy.save(ctx.model_path(spec.run_id), kind="bc")
+    extra = {
+        "train_time_s": res.summary().get("wall_time_s"),
+        "expert_labels": sum(len(t) for t in demos),
+    }
+    return _evaluated(res.policy, spec, path, extra)
+
+
+def run_imitation_bc(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
+    from drive_il.algos import peers
+
+    demos, obs_type = _learner_setup(spec, ctx)
+    res = peers.train_bc(peers.ImitationBCConfig(), demos, seed=spec.seed, obs_type=obs_type)
+    path = res.policy.save(ctx.model_path(spec.run_id), kind="imitation-bc")
+    extra = {"train_time_s": res.wall_time_s, "expert_labels": sum(len(t) for t in demos)}
+    return _evaluated(res.policy, spec, path, extra)
+
+
+def _dagger_curves(records: list[dict], label: str) -> list[dict]:
+    rounds = [r for r in records if r.get("eval_return") is not None]
+    if not rounds:
+        return []
+    return [
+        {
+            "plot": "dagger_rounds",
+            "label": label,
+            "x": [r["labels_cumulative"] for r in rounds],
+            "y": [r["eval_return"] for r in rounds],
+            "xlabel": "expert labels used",
+            "ylabel": "evaluation return",
+        }
+    ]
+
+
+def run_dagger(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
+    import dataclasses
+
+    from drive_il.algos import dagger
+    from drive_il.experts import load_expert
+
+    rounds, per_round = _dagger_shape(spec.budget)
+    cfg = dataclasses.replace(
+        dagger.DAggerConfig(),
+        rounds=rounds,
+        episodes_per_round=per_round,
+        beta_rampdown=max(1, rounds - 1),
+        eval_episodes=int(spec.opts.get("round_eval", 0)),
+        preset=spec.preset,
+        obs_type=spec.opts.get("obs_type", "features"),
+    )
+    res = dagger.train(cfg, expert=load_expert("fast"), seed=spec.seed * DEMO_SEED_STRIDE)
+    path = ctx.model_path(spec.run_id)
+    res.save(path)
+    extra = {
+        "expert_labels": res.records[-1]["labels_cumulative"],
+        "train_time_s": res.wall_time_s,
+        "curves": _dagger_curves(res.records, "dagger"),
+        "tables": {
+            "dagger_rounds": [
+                {
+                    k: r[k]
+                    for k in (
+                        "round",
+                        "beta",
+                        "labels_cumulative",
+                        "disagreement",
+                        "eval_return",
+                        "eval_crash_rate",
+                    )
+                    if k in r
+                }
+                for r in res.records
+            ]
+        },
+    }
+    return _evaluated(res.policy, spec, path, extra)
+
+
+def run_imitation_dagger(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
+    import dataclasses
+
+    from drive_il.algos import peers
+    from drive_il.experts import load_expert
+
+    rounds, per_round = _dagger_shape(spec.budget)
+    cfg = dataclasses.replace(
+        peers.ImitationDAggerConfig(),
+        rounds=rounds,
+        episodes_per_round=per_round,
+        beta_rampdown=max(1, rounds - 1),
+        eval_episodes=0,
+        preset=spec.preset,
+        obs_type=spec.opts.get("obs_type", "features"),
+    )
+    res = peers.train_dagger(cfg, expert=load_expert("fast"), seed=spec.seed * DEMO_SEED_STRIDE)
+    path = ctx.model_path(spec.run_id)
+    res.policy.save(path, kind="imitation-dagger")
+    return _evaluated(res.policy, spec, path, {"train_time_s": res.wall_time_s})
+
+
+ALGOS.update(
+    {
+        "bc": run_bc,
+        "imitation-bc": run_imitation_bc,
+        "dagger": run_dagger,
+        "imitation-dagger": run_imitation_dagger,
+    }
+)

@@ -28,6 +28,11 @@ class SweepPreset:
     learners: tuple[str, ...]
     styles: tuple[str, ...] = ("fast",)
     """Expert styles evaluated as references."""
+    compounding_episodes: int = 0
+    """Expert-labeled evaluation episodes for BC/DAgger's compounding-error curves (largest
+    budget only; 0: none)."""
+    round_eval: int = 0
+    """Evaluation episodes after each DAgger round (0: none)."""
 
 
 SWEEPS: dict[str, SweepPreset] = {
@@ -40,6 +45,8 @@ SWEEPS: dict[str, SweepPreset] = {
         eval_episodes=6,
         transfer_eval_episodes=0,
         learners=("bc", "dagger", "imitation-bc", "apprenticeship", "maxent"),
+        compounding_episodes=2,
+        round_eval=2,
     ),
     "quick": SweepPreset(
         name="quick",
@@ -59,6 +66,8 @@ SWEEPS: dict[str, SweepPreset] = {
             "maxent-linear",
         ),
         styles=("fast", "right_lane", "cautious"),
+        compounding_episodes=10,
+        round_eval=5,
     ),
     "full": SweepPreset(
         name="full",
@@ -79,6 +88,8 @@ SWEEPS: dict[str, SweepPreset] = {
             "gail",
         ),
         styles=("fast", "right_lane", "cautious", "middle_lane", "nasty"),
+        compounding_episodes=30,
+        round_eval=20,
     ),
 }
 
@@ -136,6 +147,11 @@ def build_sweep(name: str) -> list[RunSpec]:
     if len(sw.eval_presets) > 1 and sw.transfer_eval_episodes > 0:
         transfer = {"transfer": sw.eval_presets[1], "transfer_episodes": sw.transfer_eval_episodes}
     for algo in learners:
+        opts = dict(transfer)
+        if algo in ("bc", "dagger") and sw.compounding_episodes:
+            opts.update(compounding=sw.compounding_episodes, curves_budget=max(sw.budgets))
+        if algo == "dagger" and sw.round_eval:
+            opts["round_eval"] = sw.round_eval
         for seed in sw.seeds:
             for budget in sw.budgets:
                 specs.append(
@@ -146,7 +162,7 @@ def build_sweep(name: str) -> list[RunSpec]:
                         preset=sw.preset,
                         eval_preset=main_eval,
                         eval_episodes=sw.eval_episodes,
-                        options=dict(transfer),
+                        options=opts,
                     )
                 )
     return specs
