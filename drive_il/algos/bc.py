@@ -59,10 +59,15 @@ class BCConfig:
     """Upper bound on passes over the training split."""
     val_fraction: float = 0.2
     """Fraction of episodes held out for validation and early stopping (0: none)."""
-    patience: int = 15
-    """Stop after this many epochs without a lower validation loss."""
+    patience: int = 25
+    """Stop after this many epochs without a better monitored validation score."""
     min_delta: float = 1e-4
-    """Smallest decrease of the validation loss that counts as an improvement."""
+    """Smallest improvement of the monitored score that counts."""
+    monitor: str = "val_acc"
+    """Early-stopping score: ``val_acc`` (validation accuracy, ties broken by lower loss) or
+    ``val_loss``. Validation loss starts rising (over-confidence) long before the policy stops
+    improving: on 50 fast-preset demonstrations it peaks at epoch ~4 with 78% train accuracy,
+    and that policy crashes in ~2/3 of episodes against ~1/3 when trained on."""
 
     @classmethod
     def fast(cls) -> BCConfig:
@@ -78,6 +83,8 @@ class BCConfig:
             raise DriveILError("batch_size, max_epochs and patience must be >= 1")
         if not 0.0 <= self.val_fraction < 1.0:
             raise DriveILError(f"val_fraction must lie in [0, 1), got {self.val_fraction}")
+        if self.monitor not in ("val_acc", "val_loss"):
+            raise DriveILError(f"monitor must be val_acc or val_loss, got {self.monitor!r}")
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (lists, not tuples) that survives ``torch.load(weights_only=True)``."""
@@ -452,7 +459,8 @@ def train_on_arrays(
             vl, va = _evaluate(model, x_va, y_va)
             hist["val_loss"].append(vl)
             hist["val_acc"].append(va)
-            monitored = vl
+            # Lower is better: the loss, or minus the accuracy with the loss as tie-break.
+            monitored = vl if cfg.monitor == "val_loss" else -va + 1e-6 * vl
         if monitored < best_loss - cfg.min_delta or best_state is None:
             best_loss, best_epoch, bad_epochs = monitored, epoch + 1, 0
             best_state = copy.deepcopy(model.state_dict())

@@ -18,6 +18,7 @@ import argparse
 import ast
 import dataclasses
 import functools
+import importlib
 import sys
 import time
 from pathlib import Path
@@ -30,6 +31,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "preset": tuple(PRESETS),
     "beta": ("linear", "exponential"),
     "activation": ("relu", "tanh"),
+    "monitor": ("val_acc", "val_loss"),
 }
 _ALIASES = {"max_epochs": ["--epochs", "--max-epochs"], "n_epochs": ["--epochs", "--n-epochs"]}
 
@@ -432,7 +434,7 @@ def cmd_imitation_dagger(args: argparse.Namespace) -> dict[str, Any]:
 
 # -- parser --------------------------------------------------------------------------------------
 def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``train {bc, dagger, imitation-bc, imitation-dagger}`` to the main CLI."""
+    """Add ``train {bc, dagger, imitation-bc, imitation-dagger, apprenticeship, ...}``."""
     from drive_il.eval import EVAL_SEED_BASE
 
     train = subparsers.add_parser("train", help="train an imitation learner")
@@ -473,7 +475,30 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
         (nested,) = [f.nested for f in config_fields(cls_name) if f.nested]
         add_config_options(p, nested[0], bc_prefix, title="retraining", overrides=nested[1])
         p.set_defaults(func=func)
+
+    # Learners that bring their own options: module with add_arguments(parser) and run(args).
+    for name, module, help_ in _PLUGGED:
+        p = sub.add_parser(name, help=help_)
+        mod = importlib.import_module(module)
+        mod.add_arguments(p)
+        p.set_defaults(func=_lazy_run(module))
     return train
+
+
+_PLUGGED = (
+    (
+        "apprenticeship",
+        "drive_il.algos.apprenticeship",
+        "apprenticeship learning (Abbeel & Ng 2004): projection or max-margin",
+    ),
+)
+
+
+def _lazy_run(module: str) -> Any:
+    def run(args: argparse.Namespace) -> dict[str, Any]:
+        return importlib.import_module(module).run(args)
+
+    return run
 
 
 __all__ = [

@@ -84,7 +84,8 @@ def test_probabilities(fitted: bc.TrainResult) -> None:
         p = pol.action_probs(x[i], None)
         assert p.shape == (N_ACTIONS,) and p.dtype == np.float64 and (p >= 0).all()
         assert abs(p.sum() - 1.0) < 1e-12
-        np.testing.assert_allclose(p, batch[i], rtol=1e-6, atol=1e-9)
+        # float32 logits: batched and single-row matmuls agree to float32 precision only.
+        np.testing.assert_allclose(p, batch[i], rtol=1e-5, atol=1e-8)
     # a stochastic policy: act samples from the distribution
     rng = np.random.default_rng(0)
     acts = {pol.act(x[0], None, rng) for _ in range(200)}
