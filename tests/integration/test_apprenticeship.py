@@ -1,0 +1,102 @@
+"""Apprenticeship learning end to end on the tiny preset (a few seconds per test)."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import pytest
+import torch
+
+from drive_il.algos.apprenticeship import (
+    ApprenticeshipConfig,
+    MixturePolicy,
+    add_arguments,
+    feature_columns,
+    multi_q_values,
+    planner_policy,
+    policy_from_checkpoint,
+    run,
+    train,
+)
+from drive_il.envs import make_env
+from drive_il.features import N_FEATURES
+from drive_il.planners.ttc_vi import PlannerConfig
+
+
+@pytest.fixture(scope="module")
+def demos(tiny_expert_episodes):
+    return [e.trajectory for e in tiny_expert_episodes[:2]]
+
+
+@pytest.mark.parametrize("variant", ["projection", "max-margin"])
+def test_train_fast_config_on_tiny(demos, variant, tmp_path):
+    cfg = ApprenticeshipConfig(**{**ApprenticeshipConfig.fast().__dict__, "variant": variant})
+    res = train(cfg, demos, seed=0)
+    n = len(res.records)
+    assert 1 <= n <= cfg.iterations
+    assert res.stop_reason in ("converged", "iteration cap", "no progress")
+    assert res.rollout_seeds == [d.seed for d in demos]  # paired with the demonstrations
+    norm_e = np.linalg.norm(res.mu_expert)
+    for r in res.records:
+        assert len(r.mu) == len(cfg.features) and len(r.planner_w) == N_FEATURES
+        assert r.rel_distance == pytest.approx(r.distance / norm_e)
+        # The planner gets w_i rescaled to ||w|| = weight_bound, in the same direction.
+        np.testing.assert_allclose(np.linalg.norm(r.planner_w), cfg.weight_bound, rtol=1e-6)
+        pw = np.asarray(r.planner_w)[feature_columns(cfg.features)]
+        np.testing.assert_allclose(pw, np.asarray(r.w) / np.linalg.norm(r.w), atol=1e-12)
+    # Hull distance never grows; the mixture is on the simplex and no worse than the best pi_i.
+    hulls = [r.hull_distance for r in res.records]
+    assert all(b <= a + 1e-9 for a, b in zip(hulls, hulls[1:]))
+    assert res.lambdas.min() >= 0 and res.lambdas.sum() == pytest.approx(1.0)
+    assert res.mixture_distance <= min(r.distance for r in res.records) + 1e-9
+    assert res.mixture_mu is not None
+    # Save -> load (weights_only) -> act.
+    path = res.save(tmp_path / "app.pt")
+    pol = policy_from_checkpoint(torch.load(path, weights_only=True))
+    env = make_env("tiny")
+    obs, _ = env.reset(seed=1_000_000)
+    p = pol.action_probs(obs, env)
+    assert p.shape == (5,) and p.sum() == pytest.approx(1.0) and (p >= 0).all()
+    a = pol.act(obs, env, np.random.default_rng(0))
+    assert p[a] > 0
+
+
+def test_mixture_shares_lookahead_but_matches_separate_planners():
+    """multi_q_values == TTCPlanner.q_values reward by reward; mixture probs are the
+    lambda-weighted component distributions."""
+    rng = np.random.default_rng(0)
+    w = rng.normal(size=(3, N_FEATURES))
+    w[:, 0] = -5.0
+    cfg = PlannerConfig(lookahead_radius=50.0)
+    env = make_env("tiny")
+    obs, _ = env.reset(seed=7)
+    for _ in range(3):
+        q = multi_q_values(env, w, cfg)
+        for k in range(3):
+            np.testing.assert_allclose(
+                q[k], planner_policy(w[k], cfg, "p").q_values(env), rtol=0, atol=1e-10
+            )
+        mix = MixturePolicy(w, np.array([0.2, 0.3, 0.5]), cfg)
+        comp = np.stack([planner_policy(w[k], cfg, "p").action_probs(obs, env) for k in range(3)])
+        np.testing.assert_allclose(mix.action_probs(obs, env), [0.2, 0.3, 0.5] @ comp)
+        obs, _, term, trunc, _ = env.step(int(q[0].argmax()))
+        if term or trunc:
+            break
+
+
+def test_cli_run_collects_trains_and_saves(tmp_path, capsys):
+    p = argparse.ArgumentParser()
+    add_arguments(p)
+    out = tmp_path / "m.pt"
+    args = p.parse_args(
+        ["--expert", "fast", "--variant", "max-margin", "--iterations", "2", "--episodes", "2",
+         "--preset", "tiny", "--out", str(out), "--seed", "10"]
+    )  # fmt: skip
+    summary = run(args)
+    assert out.is_file() and summary["out"] == str(out)
+    assert summary["variant"] == "max-margin" and summary["iterations"] <= 2
+    assert "iter 0" in capsys.readouterr().err  # per-iteration margin and distance on stderr
+    from drive_il.policies import load_policy
+
+    assert isinstance(load_policy(str(out)), MixturePolicy)
