@@ -13,6 +13,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from drive_il.bench.runner import RunContext, RunSpec
 from drive_il.envs import DriveILError
 from drive_il.eval import EVAL_SEED_BASE, evaluate
@@ -306,8 +308,55 @@ def run_imitation_dagger(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
     return _evaluated(res.policy, spec, path, {"train_time_s": res.wall_time_s})
 
 
+def run_apprenticeship(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
+    """Projection apprenticeship learning on the demonstrations; the mixture policy is evaluated."""
+    import dataclasses
+
+    from drive_il.algos import apprenticeship as ap
+
+    demos, _ = _learner_setup(spec, ctx)
+    o = spec.opts
+    cfg = dataclasses.replace(
+        ap.ApprenticeshipConfig(),
+        variant=o.get("variant", "projection"),
+        iterations=int(o.get("iterations", 10)),
+        episodes=min(spec.budget, int(o.get("mu_episodes", 10))),
+        preset=spec.preset,
+    )
+    res = ap.train(cfg, demos, seed=spec.seed)
+    path = res.save(ctx.model_path(spec.run_id), policy="mixture")
+    recs = res.records
+    curves = [
+        {
+            "plot": "apprenticeship_convergence",
+            "label": f"{cfg.variant} s{spec.seed}",
+            "x": [r.index for r in recs],
+            "y": [r.rel_distance for r in recs],
+            "xlabel": "iteration",
+            "ylabel": "||mu_i - mu_E|| / ||mu_E||",
+        }
+    ]
+    summ = res.summary()
+    extra = {
+        "curves": curves,
+        "train_time_s": summ.get("wall_time_s"),
+        "stop_reason": summ.get("stop_reason"),
+        "mixture_rel_distance": summ.get("mixture_measured_rel_distance"),
+        "tables": {
+            "apprenticeship_weights": [
+                {
+                    "iteration": recs[res.best_index].index,
+                    **dict(zip(cfg.features, np.round(recs[res.best_index].w, 3))),
+                }
+            ]
+        },
+    }
+    return _evaluated(res.policy("mixture"), spec, Path(path), extra)
+
+
 ALGOS.update(
     {
+        "apprenticeship": run_apprenticeship,
         "bc": run_bc,
         "imitation-bc": run_imitation_bc,
         "dagger": run_dagger,

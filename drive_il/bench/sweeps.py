@@ -8,9 +8,12 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from typing import Any
 
 from drive_il.bench.runner import RunSpec, make_spec
 from drive_il.envs import DriveILError
+
+PLANNER_LEARNERS = ("apprenticeship", "maxent", "maxent-linear")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -33,6 +36,11 @@ class SweepPreset:
     budget only; 0: none)."""
     round_eval: int = 0
     """Evaluation episodes after each DAgger round (0: none)."""
+    planner_learner_seeds: tuple[int, ...] = (0,)
+    """Seeds of the planner-based learners (apprenticeship, MaxEnt), run at the largest budget
+    only: each of their evaluation episodes costs a planner decision per step."""
+    learner_options: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
+    """Per-learner options, e.g. (("apprenticeship", (("iterations", 10),)),)."""
 
 
 SWEEPS: dict[str, SweepPreset] = {
@@ -47,14 +55,18 @@ SWEEPS: dict[str, SweepPreset] = {
         learners=("bc", "dagger", "imitation-bc", "apprenticeship", "maxent"),
         compounding_episodes=2,
         round_eval=2,
+        learner_options=(
+            ("apprenticeship", (("iterations", 2), ("mu_episodes", 2))),
+            ("maxent", (("epochs", 3),)),
+        ),
     ),
     "quick": SweepPreset(
         name="quick",
         preset="fast",
         eval_presets=("fast",),
         seeds=(0, 1, 2),
-        budgets=(2, 10, 25),
-        eval_episodes=30,
+        budgets=(5, 20),
+        eval_episodes=20,
         transfer_eval_episodes=0,
         learners=(
             "bc",
@@ -68,6 +80,11 @@ SWEEPS: dict[str, SweepPreset] = {
         styles=("fast", "right_lane", "cautious"),
         compounding_episodes=10,
         round_eval=5,
+        learner_options=(
+            ("apprenticeship", (("iterations", 6), ("mu_episodes", 6))),
+            ("maxent", (("epochs", 30),)),
+            ("maxent-linear", (("epochs", 30),)),
+        ),
     ),
     "full": SweepPreset(
         name="full",
@@ -90,6 +107,8 @@ SWEEPS: dict[str, SweepPreset] = {
         styles=("fast", "right_lane", "cautious", "middle_lane", "nasty"),
         compounding_episodes=30,
         round_eval=20,
+        planner_learner_seeds=(0, 1, 2),
+        learner_options=(("apprenticeship", (("iterations", 20), ("mu_episodes", 20))),),
     ),
 }
 
@@ -152,8 +171,10 @@ def build_sweep(name: str) -> list[RunSpec]:
             opts.update(compounding=sw.compounding_episodes, curves_budget=max(sw.budgets))
         if algo == "dagger" and sw.round_eval:
             opts["round_eval"] = sw.round_eval
-        for seed in sw.seeds:
-            for budget in sw.budgets:
+        opts.update(dict(sw.learner_options).get(algo, ()))
+        planner_based = algo in PLANNER_LEARNERS
+        for seed in sw.planner_learner_seeds if planner_based else sw.seeds:
+            for budget in (max(sw.budgets),) if planner_based else sw.budgets:
                 specs.append(
                     make_spec(
                         algo,
