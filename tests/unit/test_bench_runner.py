@@ -26,8 +26,15 @@ def fake_algo(monkeypatch):
 
 def _specs(n=3, fail_seed=None):
     return [
-        make_spec("fake", seed=s, budget=1, preset="tiny", eval_preset="tiny", eval_episodes=0,
-                  options={"fail": s == fail_seed})
+        make_spec(
+            "fake",
+            seed=s,
+            budget=1,
+            preset="tiny",
+            eval_preset="tiny",
+            eval_episodes=0,
+            options={"fail": s == fail_seed},
+        )
         for s in range(n)
     ]
 
