@@ -491,6 +491,7 @@ _PLUGGED = (
         "drive_il.algos.apprenticeship",
         "apprenticeship learning (Abbeel & Ng 2004): projection or max-margin",
     ),
+    ("maxent", "drive_il.algos.maxent_irl", "MaxEnt IRL (Ziebart 2008; deep: Wulfmeier 2015)"),
 )
 
 

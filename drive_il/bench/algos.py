@@ -354,8 +354,55 @@ def run_apprenticeship(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
     return _evaluated(res.policy("mixture"), spec, Path(path), extra)
 
 
+def _run_maxent(spec: RunSpec, ctx: RunContext, model: str) -> dict[str, Any]:
+    import dataclasses
+
+    from drive_il.algos import maxent_irl as me
+
+    demos, _ = _learner_setup(spec, ctx)
+    cfg = dataclasses.replace(
+        me.MaxEntConfig(),
+        model=model,
+        preset=spec.preset,
+        epochs=int(spec.opts.get("epochs", me.MaxEntConfig().epochs)),
+    )
+    res = me.train(cfg, demos, seed=spec.seed)
+    path = res.save(ctx.model_path(spec.run_id))
+    h = res.history
+    curves = [
+        {
+            "plot": "maxent_learning_curve",
+            "label": f"{model} s{spec.seed}",
+            "x": list(range(1, len(h["log_lik"]) + 1)),
+            "y": list(h["log_lik"]),
+            "xlabel": "epoch",
+            "ylabel": "demonstrations' mean log-likelihood",
+        }
+    ]
+    summ = res.summary()
+    extra = {
+        "curves": curves,
+        "train_time_s": summ["train_time_s"] + summ["build_time_s"],
+        "final_log_lik": summ["final_log_lik"],
+        "final_accuracy": summ["final_accuracy"],
+    }
+    return _evaluated(res.policy(), spec, Path(path), extra)
+
+
+def run_maxent(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
+    """Deep MaxEnt IRL (Wulfmeier 2015): the planner with the learned reward network."""
+    return _run_maxent(spec, ctx, "deep")
+
+
+def run_maxent_linear(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
+    """Linear MaxEnt IRL (Ziebart 2008), same code path."""
+    return _run_maxent(spec, ctx, "linear")
+
+
 ALGOS.update(
     {
+        "maxent": run_maxent,
+        "maxent-linear": run_maxent_linear,
         "apprenticeship": run_apprenticeship,
         "bc": run_bc,
         "imitation-bc": run_imitation_bc,

@@ -1,0 +1,77 @@
+"""MaxEnt IRL end to end on the tiny preset: rebuild grid MDPs, train, save, load, drive."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from drive_il.algos import maxent_irl as M
+from drive_il.envs import DriveILError
+
+
+@pytest.fixture(scope="module")
+def demos(tiny_expert_episodes):
+    return [e.trajectory for e in tiny_expert_episodes[:2]]
+
+
+@pytest.fixture(scope="module")
+def grid_demos(demos):
+    return M.build_grid_demos(demos, "tiny")
+
+
+def test_rebuilt_mdps_match_the_demonstrations(demos, grid_demos):
+    n = sum(len(tr) for tr in demos)
+    assert len(grid_demos) == n
+    assert grid_demos.grid_shape == (3, 3, 10)
+    np.testing.assert_array_equal(grid_demos.acts.numpy(), np.concatenate([t.acts for t in demos]))
+    # Roots sit at time 0, and the demonstrated action is always in its own class.
+    assert (grid_demos.root % grid_demos.grid_shape[2] == 0).all()
+    cls = grid_demos.action_classes()
+    assert cls[torch.arange(n), grid_demos.acts].all()
+    # The last time cell is absorbing in every MDP.
+    t_idx = torch.arange(grid_demos.next_state.shape[1]) % grid_demos.grid_shape[2]
+    assert grid_demos.done[:, t_idx == 9].all()
+
+
+def test_wrong_preset_is_detected(demos):
+    with pytest.raises(DriveILError, match="diverged|ended"):
+        M.build_grid_demos(demos[:1], "fast")
+
+
+@pytest.mark.parametrize("model", M.MODELS)
+def test_train_save_load_drive(model, grid_demos, tmp_path):
+    from drive_il.eval import evaluate
+    from drive_il.policies import load_policy
+
+    cfg = dataclasses.replace(M.MaxEntConfig.fast(), model=model)
+    res = M.train(cfg, grid_demos, seed=0)
+    h = res.history
+    assert len(h["log_lik"]) == cfg.epochs
+    assert all(np.isfinite(h["log_lik"])) and all(np.isfinite(h["grad_norm"]))
+    assert max(h["log_lik"]) <= 0.0
+    path = res.save(tmp_path / f"{model}.pt")
+    policy = load_policy(str(path))
+    df = evaluate(policy, "tiny", episodes=1)
+    assert len(df) == 1 and df["length"].iloc[0] >= 1
+
+
+def test_cli_glue_with_a_dataset(demos, tmp_path):
+    from drive_il.data import save_dataset
+
+    ds = save_dataset(tmp_path / "demos", demos, {"preset": "tiny", "expert": "fast"})
+    parser = argparse.ArgumentParser()
+    M.add_arguments(parser)
+    out = tmp_path / "m.pt"
+    args = parser.parse_args(
+        ["--demos", str(ds), "--linear", "--epochs", "2", "--out", str(out), "--quiet"]
+    )
+    summary = M.run(args)
+    assert out.is_file() and summary["preset"] == "tiny" and summary["model"] == "linear"
+    assert len(summary["log_lik_curve"]) == 2 and "collision" in summary["weights"]
+    bad = parser.parse_args(["--expert", "no-such-expert", "--episodes", "1", "--out", str(out)])
+    with pytest.raises(DriveILError, match="unknown expert"):
+        M.run(bad)
