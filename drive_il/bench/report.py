@@ -338,7 +338,9 @@ def write_report(
         if r.get("status") != "ok":
             continue
         for c in r.get("curves", []):
-            curves[c["plot"]].append({**c, "label": c.get("label") or label_of(r)})
+            spec = r["spec"]
+            run = f"{label_of(r)} b{spec['budget']} s{spec['seed']}"
+            curves[c["plot"]].append({**c, "label": run})
         for name, recs in (r.get("tables") or {}).items():
             tables[name].extend({"run": label_of(r), "seed": r["spec"]["seed"], **x} for x in recs)
     for name, cs in curves.items():
