@@ -282,19 +282,27 @@ def _fmt_ci(r: pd.Series, col: str) -> str:
     return f"{r[col]:.3f} [{r[col + '_lo']:.3f}, {r[col + '_hi']:.3f}]"
 
 
+def main_table_display(mt: pd.DataFrame) -> pd.DataFrame:
+    """The main table with "mean [lo, hi]" cells, as shown in summary.md and report.html."""
+    return pd.DataFrame(
+        {
+            "algorithm": mt["algorithm"],
+            "eval": mt["eval_preset"],
+            "demos": mt["budget"],
+            "seeds": mt["seeds"],
+            "episodes": mt["episodes"],
+            "normalized (95% CI)": [_fmt_ci(r, "normalized") for _, r in mt.iterrows()],
+            "IQM": mt["normalized_iqm"].map(lambda x: f"{x:.3f}"),
+            "return": [_fmt_ci(r, "return") for _, r in mt.iterrows()],
+            "crash rate": [_fmt_ci(r, "crashed") for _, r in mt.iterrows()],
+            "mean speed": mt["mean_speed"].map(lambda x: f"{x:.2f}"),
+            "CI over": mt["ci_over"],
+        }
+    )
+
+
 def main_table_markdown(mt: pd.DataFrame) -> str:
-    lines = [
-        "| algorithm | eval | demos | seeds | episodes | normalized (95% CI) | IQM | return | "
-        "crash rate | mean speed |",
-        "|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for _, r in mt.iterrows():
-        lines.append(
-            f"| {r['algorithm']} | {r['eval_preset']} | {r['budget']} | {r['seeds']} | "
-            f"{r['episodes']} | {_fmt_ci(r, 'normalized')} | {r['normalized_iqm']:.3f} | "
-            f"{_fmt_ci(r, 'return')} | {_fmt_ci(r, 'crashed')} | {r['mean_speed']:.2f} |"
-        )
-    return "\n".join(lines)
+    return main_table_display(mt).to_markdown(index=False)
 
 
 def write_report(
@@ -342,7 +350,11 @@ def write_report(
             run = f"{label_of(r)} b{spec['budget']} s{spec['seed']}"
             curves[c["plot"]].append({**c, "label": run})
         for name, recs in (r.get("tables") or {}).items():
-            tables[name].extend({"run": label_of(r), "seed": r["spec"]["seed"], **x} for x in recs)
+            spec = r["spec"]
+            tables[name].extend(
+                {"run": label_of(r), "budget": spec["budget"], "seed": spec["seed"], **x}
+                for x in recs
+            )
     for name, cs in curves.items():
         plots.append((name.replace("_", " "), plot_curves(cs, out / "plots" / f"{name}.png")))
     vids = {}
@@ -396,7 +408,8 @@ def _html(sweep, md, mt, bt, tables, plots, vids, out: Path, failed) -> str:
     def table(df: pd.DataFrame) -> str:
         return df.to_html(index=False, float_format=lambda x: f"{x:.3f}", border=0, classes="t")
 
-    head = "\n".join(f"<li>{html.escape(x[2:])}</li>" for x in md if x.startswith("- "))
+    intro = md[: next(i for i, x in enumerate(md) if x.startswith("## "))]
+    head = "\n".join(f"<li>{html.escape(x[2:])}</li>" for x in intro if x.startswith("- "))
     parts = [
         "<!doctype html><html><head><meta charset='utf-8'>",
         f"<title>drive-il {html.escape(sweep)}</title><style>body{{font-family:sans-serif;"
