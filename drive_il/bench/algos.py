@@ -198,7 +198,7 @@ def _evaluated(policy: Any, spec: RunSpec, model: Path, extra: dict) -> dict[str
     row.update(extra)
     n = int(spec.opts.get("compounding", 0))
     if n and spec.budget == spec.opts.get("curves_budget", spec.budget):
-        row.setdefault("curves", []).extend(compounding_curves(policy, spec, spec.algo, n))
+        row.setdefault("curves", []).extend(compounding_curves(policy, spec, "", n))
     return row
 
 
@@ -264,7 +264,7 @@ def run_dagger(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
     extra = {
         "expert_labels": res.records[-1]["labels_cumulative"],
         "train_time_s": res.wall_time_s,
-        "curves": _dagger_curves(res.records, "dagger"),
+        "curves": _dagger_curves(res.records, ""),
         "tables": {
             "dagger_rounds": [
                 {
@@ -329,7 +329,7 @@ def run_apprenticeship(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
     curves = [
         {
             "plot": "apprenticeship_convergence",
-            "label": f"{cfg.variant} s{spec.seed}",
+            "label": cfg.variant,
             "x": [r.index for r in recs],
             "y": [r.rel_distance for r in recs],
             "xlabel": "iteration",
@@ -372,7 +372,7 @@ def _run_maxent(spec: RunSpec, ctx: RunContext, model: str) -> dict[str, Any]:
     curves = [
         {
             "plot": "maxent_learning_curve",
-            "label": f"{model} s{spec.seed}",
+            "label": "",
             "x": list(range(1, len(h["log_lik"]) + 1)),
             "y": list(h["log_lik"]),
             "xlabel": "epoch",
@@ -399,8 +399,133 @@ def run_maxent_linear(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
     return _run_maxent(spec, ctx, "linear")
 
 
+# -- phase 2: off-policy evaluation of the learned policies --------------------------------------
+def _ope_targets(ctx: RunContext, preset: str) -> list[tuple[str, str, list[float]]]:
+    """(label, policy spec, on-policy returns) of one finished run per algorithm: the largest
+    budget, the lowest seed, evaluated on ``preset``."""
+    from drive_il.bench.report import label_of
+    from drive_il.bench.runner import RowStore
+
+    best: dict[str, dict[str, Any]] = {}
+    for r in RowStore(ctx.root).all_rows():
+        spec = r["spec"]
+        if (
+            r.get("status") != "ok"
+            or spec["phase"] != 1
+            and spec["algo"] not in ("expert", "random")
+        ):
+            continue
+        if spec["eval_preset"] != preset or not r.get("episodes"):
+            continue
+        if spec["algo"] == "expert" and dict(spec["options"]).get("expert") != "fast":
+            continue
+        lab = label_of(r)
+        key = (-spec["budget"], spec["seed"])
+        if lab not in best or key < (-best[lab]["spec"]["budget"], best[lab]["spec"]["seed"]):
+            best[lab] = r
+    out = []
+    for lab, r in sorted(best.items()):
+        algo = r["spec"]["algo"]
+        pol = (
+            "expert:fast" if algo == "expert" else "random" if algo == "random" else r.get("model")
+        )
+        if pol:
+            rets = [e["return"] for e in r["episodes"] if e.get("eval_preset", preset) == preset]
+            out.append((lab, pol, rets))
+    return out
+
+
+def run_ope(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
+    """Log a softmax expert, estimate every learned policy's value offline, compare with the
+    on-policy truth of its evaluation run (Spearman and regret@1 across policies, as in DOPE)."""
+    from scipy.stats import spearmanr
+
+    from drive_il.ope.offline import (
+        LOG_SEED_BASE,
+        evaluate_offline,
+        log_behavior,
+        target_probs_many,
+    )
+    from drive_il.policies import load_policy
+
+    o = spec.opts
+    temp = float(o.get("temperature", 0.2))
+    logged = log_behavior(
+        "fast",
+        temperature=temp,
+        preset=spec.preset,
+        episodes=spec.budget,
+        seed=LOG_SEED_BASE + spec.seed * DEMO_SEED_STRIDE,
+    )
+    targets = _ope_targets(ctx, spec.eval_preset)
+    policies = [load_policy(p) for _, p, _ in targets]
+    dists = target_probs_many(policies, logged, preset=spec.preset)
+    recs = []
+    for (lab, _, rets), d in zip(targets, dists):
+        truth = float(np.mean(rets))
+        se = float(np.std(rets, ddof=1) / np.sqrt(len(rets))) if len(rets) > 1 else float("nan")
+        df = evaluate_offline(logged, d, estimators=o.get("estimators", ESTIMATORS_DEFAULT))
+        for _, e in df.iterrows():
+            recs.append(
+                {
+                    "policy": lab,
+                    "estimator": e["estimator"],
+                    "estimate": e["value"],
+                    "truth": truth,
+                    "truth_se": se,
+                    "rel_error": abs(e["value"] - truth) / max(abs(truth), 1e-9),
+                    "ci_covers": bool(e["ci_lo"] <= truth <= e["ci_hi"]),
+                    "ess_over_n": e["ess_over_n"],
+                }
+            )
+    summary = []
+    for est in sorted({r["estimator"] for r in recs}):
+        rs = [r for r in recs if r["estimator"] == est]
+        est_v = [r["estimate"] for r in rs]
+        tru_v = [r["truth"] for r in rs]
+        rho = float(spearmanr(est_v, tru_v)[0]) if len(rs) >= 3 else float("nan")
+        regret = float(max(tru_v) - tru_v[int(np.argmax(est_v))])
+        summary.append(
+            {
+                "estimator": est,
+                "spearman": rho,
+                "regret_at_1": regret,
+                "median_rel_error": float(np.median([r["rel_error"] for r in rs])),
+                "ci_coverage": float(np.mean([r["ci_covers"] for r in rs])),
+            }
+        )
+    return {
+        "policy": f"expert:fast@T={temp:g} (behavior)",
+        "logged_episodes": len(logged),
+        "curves": _ope_curves(recs),
+        "tables": {"ope_estimates": recs, "ope_summary": summary},
+    }
+
+
+def _ope_curves(recs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Estimate against truth across the target policies, one curve per estimator."""
+    curves = []
+    for est in sorted({r["estimator"] for r in recs}):
+        rs = sorted((r for r in recs if r["estimator"] == est), key=lambda r: r["truth"])
+        curves.append(
+            {
+                "plot": "ope_estimate_vs_truth",
+                "label": est,
+                "x": [r["truth"] for r in rs],
+                "y": [r["estimate"] for r in rs],
+                "xlabel": "on-policy return (truth)",
+                "ylabel": "off-policy estimate",
+            }
+        )
+    return curves
+
+
+ESTIMATORS_DEFAULT = ("is", "pdis", "wis", "wpdis", "dr", "wdr")
+
+
 ALGOS.update(
     {
+        "ope": run_ope,
         "maxent": run_maxent,
         "maxent-linear": run_maxent_linear,
         "apprenticeship": run_apprenticeship,

@@ -348,7 +348,7 @@ def write_report(
         for c in r.get("curves", []):
             spec = r["spec"]
             run = f"{label_of(r)} b{spec['budget']} s{spec['seed']}"
-            curves[c["plot"]].append({**c, "label": run})
+            curves[c["plot"]].append({**c, "label": f"{run} {c.get('label', '')}".strip()})
         for name, recs in (r.get("tables") or {}).items():
             spec = r["spec"]
             tables[name].extend(

@@ -41,6 +41,8 @@ class SweepPreset:
     only: each of their evaluation episodes costs a planner decision per step."""
     learner_options: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
     """Per-learner options, e.g. (("apprenticeship", (("iterations", 10),)),)."""
+    ope_episodes: int = 0
+    """Logged behavior episodes for the off-policy evaluation of the learned policies (0: none)."""
 
 
 SWEEPS: dict[str, SweepPreset] = {
@@ -55,6 +57,7 @@ SWEEPS: dict[str, SweepPreset] = {
         learners=("bc", "dagger", "imitation-bc", "apprenticeship", "maxent"),
         compounding_episodes=2,
         round_eval=2,
+        ope_episodes=10,
         learner_options=(
             ("apprenticeship", (("iterations", 2), ("mu_episodes", 2))),
             ("maxent", (("epochs", 3),)),
@@ -80,6 +83,7 @@ SWEEPS: dict[str, SweepPreset] = {
         styles=("fast", "right_lane", "cautious"),
         compounding_episodes=10,
         round_eval=5,
+        ope_episodes=50,
         learner_options=(
             ("apprenticeship", (("iterations", 6), ("mu_episodes", 6))),
             ("maxent", (("epochs", 30),)),
@@ -107,6 +111,7 @@ SWEEPS: dict[str, SweepPreset] = {
         styles=("fast", "right_lane", "cautious", "middle_lane", "nasty"),
         compounding_episodes=30,
         round_eval=20,
+        ope_episodes=200,
         planner_learner_seeds=(0, 1, 2),
         learner_options=(("apprenticeship", (("iterations", 20), ("mu_episodes", 20))),),
     ),
@@ -186,6 +191,18 @@ def build_sweep(name: str) -> list[RunSpec]:
                         options=opts,
                     )
                 )
+    if sw.ope_episodes and "ope" in ALGOS:
+        specs.append(
+            make_spec(
+                "ope",
+                phase=2,
+                seed=0,
+                budget=sw.ope_episodes,
+                preset=sw.preset,
+                eval_preset=main_eval,
+                eval_episodes=0,
+            )
+        )
     return specs
 
 
