@@ -26,6 +26,28 @@ MODEL_LOADERS: dict[str, str] = {
 }
 
 
+def plain(x: Any) -> Any:
+    """Numpy scalars/arrays, tuples and paths as plain Python, so a checkpoint loads with
+    ``torch.load(weights_only=True)`` (tensors pass through)."""
+    import numpy as np
+
+    if isinstance(x, dict):
+        return {str(k): plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [plain(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return plain(x.tolist())
+    if isinstance(x, np.bool_):
+        return bool(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.floating):
+        return float(x)
+    if isinstance(x, Path):
+        return str(x)
+    return x
+
+
 def save_checkpoint(path: str | Path, kind: str, payload: dict[str, Any]) -> Path:
     """Write a model checkpoint atomically (temp file, then rename)."""
     import torch

@@ -83,6 +83,7 @@ from drive_il.planners.ttc_vi import (
     simulate_policy_step,
     value_iteration,
 )
+from drive_il.policies import plain
 from drive_il.types import ProbsPolicy, Trajectory
 
 KIND = "apprenticeship"
@@ -634,7 +635,7 @@ class ApprenticeshipResult:
             "config": self.config.to_dict(),
             "reward_features": list(REWARD_FEATURES),
             "mu_expert": [float(x) for x in self.mu_expert],
-            "records": [_plain(dataclasses.asdict(r)) for r in self.records],
+            "records": [plain(dataclasses.asdict(r)) for r in self.records],
             "stop_reason": self.stop_reason,
             "lambdas": [float(x) for x in self.lambdas],
             "mixture_distance": float(self.mixture_distance),
@@ -685,18 +686,6 @@ class ApprenticeshipResult:
                 raise
             first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
             raise DriveILError(f"corrupt apprenticeship checkpoint: {first}") from None
-
-
-def _plain(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple, np.ndarray)):
-        return [_plain(v) for v in x]
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, (np.floating, float)):
-        return float(x)
-    return x
 
 
 def policy_from_checkpoint(

@@ -31,6 +31,7 @@ from torch import nn
 
 from drive_il.envs import OBS_TYPES, DriveILError
 from drive_il.features import N_ACTIONS, OBS_DIM
+from drive_il.policies import plain
 from drive_il.types import ProbsPolicy, Trajectory
 
 OBS_SHAPES: dict[str, tuple[int, ...]] = {
@@ -199,8 +200,8 @@ class BCPolicy(ProbsPolicy):
             "arch": self.arch(),
             "config": self.config.to_dict(),
             "state_dict": {k: v.detach().clone() for k, v in self.model.state_dict().items()},
-            "history": _plain(self.history),
-            "extra": _plain(extra or {}),
+            "history": plain(self.history),
+            "extra": plain(extra or {}),
         }
 
     def save(self, path: str | Path, kind: str = "bc", extra: dict[str, Any] | None = None) -> Path:
@@ -222,25 +223,6 @@ class BCPolicy(ProbsPolicy):
         model = MLP(self.input_dim, self.config.hidden_sizes)
         model.load_state_dict({k: torch.from_numpy(v) for k, v in state.items()})
         self.model = model.eval()
-
-
-def _plain(x: Any) -> Any:
-    """Convert numpy scalars/arrays and tuples into plain Python for ``weights_only`` loading."""
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _plain(x.tolist())
-    if isinstance(x, np.bool_):
-        return bool(x)
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.floating):
-        return float(x)
-    if isinstance(x, Path):
-        return str(x)
-    return x
 
 
 def policy_from_checkpoint(ckpt: dict[str, Any], name: str | None = None) -> ProbsPolicy:

@@ -81,6 +81,7 @@ from torch import nn
 from drive_il.envs import DriveILError, get_preset, make_env
 from drive_il.features import N_ACTIONS, N_FEATURES, REWARD_FEATURES, grid_features, ttc_grid
 from drive_il.planners.ttc_vi import PlannerConfig, TTCPlanner, grid_transitions
+from drive_il.policies import plain
 from drive_il.types import Trajectory
 
 KIND = "maxent"
@@ -300,7 +301,7 @@ def build_grid_demos(
     try:
         for i, tr in it:
             env.reset(seed=int(tr.seed))
-            u = env.unwrapped
+            u: Any = env.unwrapped
             for t, a in enumerate(np.asarray(tr.acts, dtype=int)):
                 grid = ttc_grid(u)
                 shape = tuple(int(x) for x in grid.shape)
@@ -359,6 +360,9 @@ def build_grid_demos(
 # -- reward models -------------------------------------------------------------------------------
 class RewardNet(nn.Module):
     """``r(phi) = B tanh(f((phi - mean) / std) / B)`` with ``f`` an MLP or a linear map."""
+
+    phi_mean: torch.Tensor
+    phi_std: torch.Tensor
 
     def __init__(self, n_features: int, hidden_sizes: Sequence[int], bound: float = 0.0) -> None:
         super().__init__()
@@ -631,8 +635,8 @@ class MaxEntResult:
             },
             "config": self.config.to_dict(),
             "state_dict": {k: v.detach().clone() for k, v in self.net.state_dict().items()},
-            "history": _plain(self.history),
-            "extra": _plain(extra or {}),
+            "history": plain(self.history),
+            "extra": plain(extra or {}),
         }
 
     def net_hidden(self) -> list[int]:
@@ -657,22 +661,6 @@ class MaxEntResult:
             "build_time_s": h["build_time_s"],
             "train_time_s": h["train_time_s"],
         }
-
-
-def _plain(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _plain(x.tolist())
-    if isinstance(x, np.bool_):
-        return bool(x)
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.floating):
-        return float(x)
-    return x
 
 
 def root_log_likelihood(

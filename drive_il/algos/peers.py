@@ -44,10 +44,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from drive_il.algos.bc import _check_arrays, _plain, demos_to_arrays
+from drive_il.algos.bc import _check_arrays, demos_to_arrays
 from drive_il.algos.dagger import BETA_SCHEDULES, training_seeds
 from drive_il.envs import OBS_TYPES, DriveILError, get_preset
 from drive_il.features import N_ACTIONS
+from drive_il.policies import plain
 from drive_il.types import Policy, ProbsPolicy, Trajectory
 
 ARCH_FAMILY = "sb3-actor-critic"
@@ -248,10 +249,10 @@ class ImitationPolicy(ProbsPolicy):
             "name": self.name,
             "obs_type": self.obs_type,
             "arch": self.arch(),
-            "config": _plain(self.config),
+            "config": plain(self.config),
             "state_dict": {k: v.detach().clone() for k, v in state.items()},
-            "history": _plain(self.history),
-            "extra": _plain(extra or {}),
+            "history": plain(self.history),
+            "extra": plain(extra or {}),
         }
 
     def save(
