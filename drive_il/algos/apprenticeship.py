@@ -88,20 +88,11 @@ from drive_il.types import ProbsPolicy, Trajectory
 
 KIND = "apprenticeship"
 VARIANTS = ("projection", "max-margin")
-DEFAULT_FEATURES: tuple[str, ...] = (
-    "collision",
-    "speed",
-    "speed_low",
-    "speed_mid",
-    "speed_high",
-    "right_lane",
-    "lane_leftmost",
-    "lane_middle",
-    "lane_rightmost",
-    "lane_change",
-    "ttc_risk",
+DEFAULT_FEATURES: tuple[str, ...] = tuple(
+    n for n in REWARD_FEATURES if n not in ("on_road", "ttc_risk_left", "ttc_risk_right")
 )
-"""Lane/speed subset of :data:`~drive_il.features.REWARD_FEATURES` (with ``collision``)."""
+"""Lane/speed subset of :data:`~drive_il.features.REWARD_FEATURES` (with ``collision``): all but
+on-road (always 1 on a highway) and the adjacent lanes' TTC risks."""
 MIN_LAMBDA = 1e-6
 """Mixture components with a smaller weight are dropped from :class:`MixturePolicy`."""
 _EVAL_SEED_BASE = 1_000_000  # drive_il.eval.EVAL_SEED_BASE (not imported: pulls in pandas)
