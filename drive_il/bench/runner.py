@@ -183,12 +183,31 @@ def _local_map(specs: Sequence[RunSpec], ctx: RunContext, workers: int) -> Itera
             yield f.result()
 
 
+def check_ray_address(address: str | None, timeout: float = 5.0) -> None:
+    """Fail fast on an unreachable ``RAY_ADDRESS`` (``ray.init`` otherwise retries for minutes).
+
+    ``None``, ``auto`` and ``local`` are left to Ray; ``[ray://]host:port`` must accept a TCP
+    connection within ``timeout`` seconds."""
+    import socket
+
+    if not address or address in ("auto", "local"):
+        return
+    hostport = address.split("://", 1)[-1]
+    host, _, port = hostport.rpartition(":")
+    try:
+        with socket.create_connection((host or "127.0.0.1", int(port)), timeout=timeout):
+            return
+    except (OSError, ValueError) as e:
+        raise DriveILError(f"RAY_ADDRESS={address} is not reachable: {e}") from None
+
+
 def _ray_map(specs: Sequence[RunSpec], ctx: RunContext, workers: int) -> Iterable[dict[str, Any]]:
     try:
         import ray
     except ImportError:
         raise DriveILError("--backend ray needs Ray: pip install 'drive-il[ray]'") from None
     if not ray.is_initialized():
+        check_ray_address(os.environ.get("RAY_ADDRESS"))
         try:
             ray.init(address=os.environ.get("RAY_ADDRESS"), log_to_driver=False)
         except Exception as e:  # unreachable cluster, bad address, ...

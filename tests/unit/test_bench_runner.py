@@ -99,3 +99,20 @@ def test_smoke_sweep_uses_disjoint_seed_ranges():
     for s in specs:
         if s.algo == "demos":
             assert max(demo_seeds(s.seed, s.budget)) < EVAL_SEED_BASE
+
+
+def test_ray_address_checked_before_connecting():
+    import socket
+
+    from drive_il.bench.runner import check_ray_address
+
+    with socket.socket() as srv:  # a listening loopback port is reachable ...
+        srv.bind(("127.0.0.1", 0))
+        srv.listen()
+        port = srv.getsockname()[1]
+        check_ray_address(f"127.0.0.1:{port}")
+        check_ray_address(f"ray://127.0.0.1:{port}")
+    with pytest.raises(DriveILError, match="not reachable"):  # ... a closed one is not
+        check_ray_address(f"127.0.0.1:{port}", timeout=1.0)
+    check_ray_address(None)
+    check_ray_address("auto")
