@@ -229,8 +229,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_video)
     from drive_il.algos.train_cli import add_train_parser
+    from drive_il.ope.cli import add_log_parser, add_ope_parser
 
     add_train_parser(sub)
+    add_log_parser(sub)
+    add_ope_parser(sub)
 
     p = sub.add_parser("bench", help="run a benchmark sweep and write its report")
     p.add_argument("--preset", default="smoke", help="smoke | quick | full")

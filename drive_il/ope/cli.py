@@ -1,0 +1,263 @@
+"""``drive-il log`` and ``drive-il ope``: log noisy-expert behavior data, estimate policies on it.
+
+::
+
+    drive-il log --expert fast --temperature 0.05 --episodes 200 --preset fast --out data/log-T05
+    drive-il ope --logged data/log-T05 --policy expert:fast --policy random --json
+
+``add_log_parser`` / ``add_ope_parser`` add the sub-commands to the ``drive-il`` parser; each sets
+``func`` (args -> result dict). Bad input (missing file, unknown estimator, a target that puts
+mass where the behavior never goes, invalid behavior probabilities, a re-simulation that does
+not reproduce the log) raises :class:`~drive_il.envs.DriveILError` (exit code 2).
+
+``ope`` prints its table (value, 95% bootstrap CI, ESS) on stdout unless ``--json`` is given, in
+which case stdout holds exactly one JSON object (the returned dict, with the table rows under
+``results`` and the rendered table under ``table``); warnings (ESS/n < 0.1, or a mean
+importance weight below 0.1 where its expectation is 1) go to stderr, and into ``warnings``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from drive_il.envs import OBS_TYPES, PRESETS, DriveILError
+from drive_il.ope.estimators import ESTIMATORS, OPEInputError
+from drive_il.ope.offline import LOG_SEED_BASE, LOG_SEED_END
+
+
+def _positive(name: str, value: int) -> None:
+    if value < 1:
+        raise DriveILError(f"{name} must be >= 1, got {value}")
+
+
+# -- log -----------------------------------------------------------------------------------------
+def cmd_log(args: argparse.Namespace) -> dict[str, Any]:
+    from drive_il.data import save_dataset
+    from drive_il.envs import get_preset
+    from drive_il.ope.offline import behavior_spec, log_behavior, log_seeds
+
+    _positive("--episodes", args.episodes)
+    _positive("--workers", args.workers)
+    get_preset(args.preset)
+    spec = behavior_spec(args.expert, temperature=args.temperature, epsilon=args.epsilon)
+    seeds = log_seeds(args.episodes, args.seed)
+    out = Path(args.out)
+    if (out.exists() or out.is_symlink()) and not args.overwrite:
+        raise DriveILError(f"{out} exists; pass --overwrite to replace it")
+    t0 = time.perf_counter()
+    trajs = log_behavior(
+        args.expert,
+        temperature=args.temperature,
+        epsilon=args.epsilon,
+        preset=args.preset,
+        episodes=args.episodes,
+        seed=args.seed,
+        workers=args.workers,
+        obs_type=args.obs_type,
+        progress=not args.quiet,
+    )
+    wall = time.perf_counter() - t0
+    meta = {
+        "kind": "ope-behavior",
+        "expert": args.expert,
+        "behavior": spec,
+        "behavior_kind": "softmax" if args.temperature is not None else "epsilon-greedy",
+        "temperature": args.temperature,
+        "epsilon": args.epsilon,
+        "preset": args.preset,
+        "obs_type": args.obs_type,
+        "seeds": seeds,
+        "seed_range": [LOG_SEED_BASE, LOG_SEED_END],
+        "workers": args.workers,
+        "wall_time_s": wall,
+    }
+    path = save_dataset(out, trajs, meta, overwrite=args.overwrite)
+    rets = [t.ret for t in trajs]
+    return {
+        "out": str(path),
+        "behavior": spec,
+        "preset": args.preset,
+        "episodes": len(trajs),
+        "steps": int(sum(len(t) for t in trajs)),
+        "first_seed": seeds[0],
+        "mean_return": sum(rets) / len(rets),
+        "crash_rate": sum(t.crashed for t in trajs) / len(trajs),
+        "wall_time_s": wall,
+    }
+
+
+def add_log_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """``drive-il log``: record noisy-expert behavior data with its full action distributions."""
+    p = subparsers.add_parser(
+        "log",
+        help="log noisy-expert behavior data for off-policy evaluation",
+        description=(
+            "Roll out the expert with softmax (--temperature) or epsilon-greedy (--epsilon) "
+            "noise and save every step's full behavior distribution. Seeds lie in the logging "
+            f"range [{LOG_SEED_BASE}, {LOG_SEED_END}), apart from training and evaluation seeds."
+        ),
+    )
+    p.add_argument("--expert", default="fast", help="expert name (experts/NAME.toml)")
+    noise = p.add_mutually_exclusive_group(required=True)
+    noise.add_argument(
+        "--temperature", type=float, default=None, help="softmax temperature over Q (expert@T)"
+    )
+    noise.add_argument(
+        "--epsilon", type=float, default=None, help="epsilon-greedy around the greedy expert"
+    )
+    p.add_argument("--episodes", type=int, default=100, help="number of episodes")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=LOG_SEED_BASE,
+        help=f"first seed (episode i uses seed + i), in [{LOG_SEED_BASE}, {LOG_SEED_END})",
+    )
+    p.add_argument("--preset", default="fast", help=f"environment preset: {', '.join(PRESETS)}")
+    p.add_argument("--workers", type=int, default=1, help="worker processes")
+    p.add_argument("--obs-type", default="features", choices=OBS_TYPES, help="observation stored")
+    p.add_argument("--out", required=True, help="dataset directory (Minari format)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing dataset")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_log)
+    return p
+
+
+# -- ope -----------------------------------------------------------------------------------------
+def format_table(rows: list[dict[str, Any]]) -> str:
+    """Plain-text table: policy, estimator, value [95% CI], ESS, ESS/n, max and mean weight."""
+    head = (
+        f"{'policy':<26}{'estimator':>10}{'value':>11}{'95% CI':>22}{'ESS':>9}{'ESS/n':>8}"
+        f"{'max w':>8}{'mean w':>10}"
+    )
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        ci = f"[{r['ci_lo']:.3f}, {r['ci_hi']:.3f}]"
+        lines.append(
+            f"{str(r['policy'])[:25]:<26}{r['estimator']:>10}{r['value']:>11.3f}{ci:>22}"
+            f"{r['ess']:>9.1f}{r['ess_over_n']:>8.3f}{r['max_weight']:>8.3f}"
+            f"{r['mean_weight']:>10.3g}"
+        )
+    return "\n".join(lines)
+
+
+def cmd_ope(args: argparse.Namespace) -> dict[str, Any]:
+    from drive_il.data import load_dataset
+    from drive_il.ope.offline import (
+        check_behavior,
+        ess_warning,
+        evaluate_offline,
+        load_target,
+        parse_estimators,
+        target_probs_many,
+    )
+
+    estimators = parse_estimators(args.estimators)
+    if not 0.0 <= args.gamma <= 1.0:
+        raise DriveILError(f"--gamma must be in [0, 1], got {args.gamma}")
+    _positive("--workers", args.workers)
+    if args.n_bootstrap < 0:
+        raise DriveILError(f"--n-bootstrap must be >= 0, got {args.n_bootstrap}")
+    if not Path(args.logged).exists():
+        raise DriveILError(f"logged dataset not found: {args.logged}")
+    trajs, meta = load_dataset(args.logged)
+    check_behavior(trajs)
+    preset = args.preset or meta.get("preset")
+    if not preset:
+        raise DriveILError(f"{args.logged} does not record its preset; pass --preset")
+    policies = [load_target(spec) for spec in args.policy]
+    t0 = time.perf_counter()
+    try:
+        dists = target_probs_many(
+            policies, trajs, preset=preset, workers=args.workers, progress=not args.quiet
+        )
+        rows: list[dict[str, Any]] = []
+        warnings: list[str] = []
+        for spec, d in zip(args.policy, dists):
+            df = evaluate_offline(
+                trajs,
+                d,
+                estimators=estimators,
+                gamma=args.gamma,
+                on_uncovered="report" if args.allow_uncovered else "raise",
+                n_bootstrap=args.n_bootstrap,
+                seed=args.bootstrap_seed,
+            )
+            label = spec
+            for rec in df.to_dict("records"):
+                rows.append({"policy": label, **rec})
+            w = ess_warning(label, df)
+            if w:
+                warnings.append(w)
+    except OPEInputError as e:
+        raise DriveILError(str(e)) from None
+    wall = time.perf_counter() - t0
+    table = format_table(rows)
+    for w in warnings:
+        print(f"drive-il: {w}", file=sys.stderr)
+    result: dict[str, Any] = {
+        "logged": str(args.logged),
+        "behavior": meta.get("behavior", meta.get("policy")),
+        "preset": preset,
+        "episodes": len(trajs),
+        "gamma": args.gamma,
+        "policies": list(args.policy),
+        "estimators": list(estimators),
+        "results": rows,
+        "warnings": warnings,
+        "table": table,
+        "wall_time_s": wall,
+    }
+    if not args.json:
+        print(table)
+        for w in warnings:
+            print(w)
+        result = {k: v for k, v in result.items() if k not in ("results", "table", "warnings")}
+    return result
+
+
+def add_ope_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """``drive-il ope``: off-policy estimates of target policies from logged behavior data."""
+    p = subparsers.add_parser(
+        "ope",
+        help="estimate policies' values from logged behavior data (off-policy evaluation)",
+        description=(
+            "Importance-sampling and doubly robust estimates, with 95% bootstrap intervals and "
+            "the effective sample size, of each --policy from a dataset written by 'drive-il "
+            "log'. Planner targets are queried by re-simulating the logged episodes."
+        ),
+    )
+    p.add_argument("--logged", required=True, help="dataset directory written by 'drive-il log'")
+    p.add_argument(
+        "--policy",
+        required=True,
+        action="append",
+        metavar="POLICY",
+        help="random | expert:NAME[@T] | expert:NAME+eps=E | model path; repeat for several",
+    )
+    p.add_argument(
+        "--estimators",
+        default=",".join(ESTIMATORS),
+        help=f"comma-separated, from {','.join(ESTIMATORS)} (default: all)",
+    )
+    p.add_argument("--gamma", type=float, default=1.0, help="discount in [0, 1]")
+    p.add_argument("--preset", default=None, help="re-simulation preset (default: the dataset's)")
+    p.add_argument("--workers", type=int, default=1, help="re-simulation worker processes")
+    p.add_argument("--n-bootstrap", type=int, default=200, help="bootstrap resamples for the CI")
+    p.add_argument("--bootstrap-seed", type=int, default=0, help="seed of the bootstrap")
+    p.add_argument(
+        "--allow-uncovered",
+        action="store_true",
+        help="estimate even where the target uses actions the behavior never takes (biased)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_ope)
+    return p
+
+
+__all__ = ["add_log_parser", "add_ope_parser", "cmd_log", "cmd_ope", "format_table"]

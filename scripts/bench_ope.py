@@ -1,0 +1,661 @@
+"""Off-policy evaluation benchmark: accuracy on driving, estimator statistics on a tabular MDP.
+
+    python scripts/bench_ope.py --out reports/ope [--episodes 200] [--truth-episodes 200]
+        [--preset fast] [--temperature 0.05 | --epsilon E]
+        [--targets expert:fast,expert:fast@0.1,random] [--models model.pt ...]
+        [--skip-driving | --skip-tabular] [--reps 200] [--quiet]
+
+(a) Driving. The behavior is the expert softmax at ``--temperature`` (or epsilon-greedy around
+    it with ``--epsilon``), logged for ``--episodes``
+    episodes on the logging seed range (``drive_il.ope.offline.LOG_SEED_BASE`` upwards). Each
+    target (by default the expert greedy, at several temperatures and epsilon-greedy at several
+    epsilons, and random; plus ``--models``) gets
+    every estimator's value, 95% bootstrap interval and ESS/n, against an on-policy Monte Carlo
+    truth on the evaluation seeds (``EVAL_SEED_BASE`` upwards, ``--truth-episodes`` episodes, with
+    its standard error). Across targets: Spearman rank correlation of the estimates with the truth
+    and regret@1 (the DOPE metrics; regret also normalized by the truth's range).
+(b) Tabular. On the small MDP of :mod:`drive_il.ope.tabular` (exact values), ``--reps``
+    independent logs per setting: bias, spread (std over replications), RMSE and CI coverage of
+    every estimator for n = 10 .. 1000 episodes and for several horizons; the n = 1 WIS fact
+    (its mean over replications is the behavior's value, not the target's). "dr"/"wdr" use a
+    tabular FQE (one-hot (time, state) features) cross-fitted on 2 folds, "dr_insample" the same
+    FQE fitted in-sample, "dr_oracle" / "wdr_oracle" the exact Q.
+
+Writes under ``--out``: ``driving_estimates.csv``, ``driving_ranking.csv``, ``tabular_vs_n.csv``,
+``tabular_vs_horizon.csv``, ``tabular_wis_n1.csv``, ``summary.md``, ``manifest.json`` and
+``plots/*.png``. The logged dataset, the targets' probabilities on it and the truth are cached
+under ``--out``/data and reused by a rerun with the same settings (delete them to recompute).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import re
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from scipy import stats  # noqa: E402
+
+from drive_il.ope import ESTIMATORS, estimate  # noqa: E402
+from drive_il.ope import tabular as tb  # noqa: E402
+from drive_il.ope.offline import fqe_values  # noqa: E402
+
+DEFAULT_TARGETS = (
+    "expert:{e},expert:{e}@0.05,expert:{e}@0.3,expert:{e}@1,"
+    "expert:{e}+eps=0.1,expert:{e}+eps=0.3,expert:{e}+eps=0.6,random"
+)
+TAB_NS = (10, 20, 50, 100, 200, 500, 1000)
+TAB_HORIZONS = (2, 5, 10, 20, 40)
+TAB_ESTIMATORS = (*ESTIMATORS, "dr_insample", "dr_oracle", "wdr_oracle")
+
+
+# =============================================================================== (b) tabular
+def tabular_problem(horizon: int) -> tuple[tb.TabularMDP, np.ndarray, np.ndarray]:
+    """A fixed random MDP (5 states, 3 actions) with the given horizon; a random behavior, and
+    a target that moves 30% of its mass to the action that is greedy for the behavior's Q at
+    H = 10 (an improved policy: about 20% more value, so behavior and target values differ)."""
+    mdp = tb.random_mdp(seed=7, n_states=5, n_actions=3, horizon=horizon, max_terminate=0.1)
+    behavior = tb.random_policy(seed=1, n_states=5, n_actions=3, min_prob=0.15)
+    ref = tb.random_mdp(seed=7, n_states=5, n_actions=3, horizon=10, max_terminate=0.1)
+    greedy = np.eye(3)[tb.exact_q(ref, behavior)[0].argmax(axis=1)]
+    return mdp, behavior, 0.7 * behavior + 0.3 * greedy
+
+
+def tabular_fqe(
+    mdp: tb.TabularMDP, batch: tb.EpisodeBatch, folds: int = 2
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """FQE with one-hot (time, state) features (the tabular, time-indexed Q of the target),
+    cross-fitted over ``folds`` folds of episodes (1: in-sample)."""
+    h, s = mdp.horizon, mdp.n_states
+    feats = []
+    for st, a in zip(batch.states, batch.actions):
+        x = np.zeros((len(a), h * s))
+        x[np.arange(len(a)), np.arange(len(a)) * s + st[:-1]] = 1.0
+        feats.append(x)
+    return fqe_values(
+        feats,
+        batch.actions,
+        batch.rewards,
+        batch.dones,
+        batch.target_dists,
+        n_iterations=h,
+        ridge=1e-6,
+        folds=folds,
+        fit_intercept=False,
+    )
+
+
+def tabular_replication(
+    mdp: tb.TabularMDP,
+    behavior: np.ndarray,
+    target: np.ndarray,
+    n: int,
+    seed: int,
+    n_bootstrap: int,
+) -> list[dict[str, Any]]:
+    batch = tb.sample_episodes(mdp, behavior, target, n, seed=seed)
+    qs = {
+        "": tabular_fqe(mdp, batch),
+        "insample": tabular_fqe(mdp, batch, folds=1),
+        "oracle": tb.oracle_q_values(mdp, target, batch),
+    }
+    rows = []
+    for name in TAB_ESTIMATORS:
+        base, _, variant = name.partition("_")
+        qv: dict[str, Any] = {}
+        if base in ("dr", "wdr"):
+            qv = dict(zip(("q_values", "v_values"), qs[variant]))
+        r = estimate(
+            **batch.estimate_inputs(),
+            estimator=base,
+            n_bootstrap=n_bootstrap,
+            seed=seed,
+            **qv,
+        )
+        rows.append(
+            {
+                "estimator": name,
+                "value": r.value,
+                "ci_lo": r.ci[0],
+                "ci_hi": r.ci[1],
+                "ess_over_n": r.ess / r.n,
+            }
+        )
+    return rows
+
+
+def summarize_reps(raw: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+    def agg(g: pd.DataFrame) -> pd.Series:
+        err = g["value"] - g["truth"]
+        covered = (g["ci_lo"] <= g["truth"]) & (g["truth"] <= g["ci_hi"])
+        return pd.Series(
+            {
+                "truth": g["truth"].iloc[0],
+                "mean": g["value"].mean(),
+                "bias": err.mean(),
+                "std": g["value"].std(ddof=1),
+                "rmse": float(np.sqrt(np.mean(err**2))),
+                "rel_rmse": float(np.sqrt(np.mean(err**2)) / abs(g["truth"].iloc[0])),
+                "coverage": covered.mean(),
+                "ci_width": (g["ci_hi"] - g["ci_lo"]).mean(),
+                "ess_over_n": g["ess_over_n"].mean(),
+                "reps": len(g),
+            }
+        )
+
+    return raw.groupby(keys, sort=False).apply(agg, include_groups=False).reset_index()
+
+
+def run_tabular(reps: int, n_bootstrap: int, quiet: bool) -> dict[str, pd.DataFrame]:
+    from tqdm import tqdm
+
+    settings = [("n", n, 10) for n in TAB_NS] + [("horizon", 200, h) for h in TAB_HORIZONS]
+    raw: dict[str, list[dict[str, Any]]] = {"n": [], "horizon": []}
+    bar = tqdm(total=len(settings) * reps, desc="tabular", disable=quiet, leave=False)
+    for sweep, n, h in settings:
+        mdp, behavior, target = tabular_problem(h)
+        truth = tb.exact_value(mdp, target)
+        for rep in range(reps):
+            seed = 1_000 * rep + n + 7 * h
+            for row in tabular_replication(mdp, behavior, target, n, seed, n_bootstrap):
+                raw[sweep].append({"n": n, "horizon": h, "rep": rep, "truth": truth, **row})
+            bar.update()
+    bar.close()
+    vs_n = summarize_reps(pd.DataFrame(raw["n"]), ["estimator", "n", "horizon"])
+    vs_h = summarize_reps(pd.DataFrame(raw["horizon"]), ["estimator", "n", "horizon"])
+    return {"vs_n": vs_n, "vs_horizon": vs_h, "wis_n1": wis_one_episode(reps * 25)}
+
+
+def wis_one_episode(reps: int) -> pd.DataFrame:
+    """With n = 1, WIS (and WPDIS) return the episode's own return: their mean over
+    replications is the behavior's value, whatever the target. IS stays unbiased."""
+    mdp, behavior, target = tabular_problem(10)
+    batch = tb.sample_episodes(mdp, behavior, target, reps, seed=12345)
+    rows = []
+    for name in ("is", "pdis", "wis", "wpdis"):
+        vals = np.array(
+            [
+                estimate(
+                    [batch.rewards[i]],
+                    [batch.behavior_probs[i]],
+                    [batch.target_probs[i]],
+                    estimator=name,
+                    n_bootstrap=0,
+                ).value
+                for i in range(reps)
+            ]
+        )
+        rows.append(
+            {
+                "estimator": name,
+                "n": 1,
+                "reps": reps,
+                "mean": vals.mean(),
+                "se": vals.std(ddof=1) / np.sqrt(reps),
+                "behavior_value": tb.exact_value(mdp, behavior),
+                "target_value": tb.exact_value(mdp, target),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def plot_tabular(res: dict[str, pd.DataFrame], plots: Path) -> list[Path]:
+    out = []
+    vs_n, vs_h = res["vs_n"], res["vs_horizon"]
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    for est, g in vs_n.groupby("estimator", sort=False):
+        style = "-" if "_" not in str(est) else "--"
+        axes[0].loglog(g["n"], g["rmse"], style, marker="o", label=est)
+        axes[1].semilogx(g["n"], g["bias"].abs(), style, marker="o", label=est)
+        axes[2].semilogx(g["n"], g["coverage"], style, marker="o", label=est)
+    axes[0].set(xlabel="episodes n", ylabel="RMSE", title="RMSE vs n (H = 10)")
+    axes[1].set(xlabel="episodes n", ylabel="|bias|", title="|bias| vs n")
+    axes[2].axhline(0.95, color="k", lw=0.8)
+    axes[2].set(xlabel="episodes n", ylabel="coverage", title="95% bootstrap CI coverage")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    out.append(plots / "tabular_vs_n.png")
+    fig.savefig(out[-1], dpi=110)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    for est, g in vs_h.groupby("estimator", sort=False):
+        style = "-" if "_" not in str(est) else "--"
+        axes[0].semilogy(g["horizon"], g["std"], style, marker="o", label=est)
+        axes[2].plot(g["horizon"], g["coverage"], style, marker="o", label=est)
+    g = vs_h[vs_h["estimator"] == "is"]
+    axes[1].semilogy(g["horizon"], g["ess_over_n"], marker="o")
+    axes[0].set(xlabel="horizon H", ylabel="std over replications", title="spread vs H (n = 200)")
+    axes[1].set(xlabel="horizon H", ylabel="ESS / n", title="Kish ESS / n of the final weights")
+    axes[2].axhline(0.95, color="k", lw=0.8)
+    axes[2].set(xlabel="horizon H", ylabel="coverage", title="95% CI coverage vs H")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    out.append(plots / "tabular_vs_horizon.png")
+    fig.savefig(out[-1], dpi=110)
+    plt.close(fig)
+    return out
+
+
+# =============================================================================== (a) driving
+def run_driving(args: argparse.Namespace, out: Path) -> dict[str, Any]:
+    from drive_il.data import load_dataset, read_metadata, save_dataset
+    from drive_il.eval import EVAL_SEED_BASE, evaluate
+    from drive_il.ope.offline import (
+        LOG_SEED_BASE,
+        behavior_spec,
+        evaluate_offline,
+        load_target,
+        log_behavior,
+        target_probs_many,
+    )
+
+    timings: dict[str, float] = {}
+    specs = [s.strip() for s in args.targets.format(e=args.expert).split(",") if s.strip()]
+    specs += list(args.models or [])
+    policies = [load_target(s) for s in specs]
+
+    behavior = behavior_spec(args.expert, temperature=args.temperature, epsilon=args.epsilon)
+    tag = re.sub(r"[^A-Za-z0-9_.@=-]+", "_", behavior)
+    data_dir = out / "data" / f"logged-{args.preset}-{tag}-n{args.episodes}"
+    t0 = time.perf_counter()
+    if data_dir.exists() and read_metadata(data_dir).get("behavior") == behavior:
+        trajs, _ = load_dataset(data_dir)
+    else:
+        trajs = log_behavior(
+            args.expert,
+            temperature=args.temperature,
+            epsilon=args.epsilon,
+            preset=args.preset,
+            episodes=args.episodes,
+            seed=LOG_SEED_BASE,
+            workers=args.workers,
+            progress=not args.quiet,
+        )
+        save_dataset(
+            data_dir,
+            trajs,
+            {"behavior": behavior, "preset": args.preset},
+            overwrite=True,
+        )
+    timings["log_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    cache = data_dir / "target_probs"
+    cache.mkdir(exist_ok=True)
+    files = [cache / (re.sub(r"[^A-Za-z0-9_.@=-]+", "_", s) + ".npz") for s in specs]
+    todo = [k for k, f in enumerate(files) if not f.is_file()]
+    if todo:
+        fresh = target_probs_many(
+            [policies[k] for k in todo],
+            trajs,
+            preset=args.preset,
+            workers=args.workers,
+            progress=not args.quiet,
+        )
+        for k, d in zip(todo, fresh):
+            np.savez(files[k], *d)
+    dists = []
+    for f in files:
+        with np.load(f) as z:
+            dists.append([z[f"arr_{i}"] for i in range(len(trajs))])
+    timings["target_probs_s"] = time.perf_counter() - t0
+
+    truth_rows = []
+    truth_file = out / "data" / f"truth-{args.preset}-n{args.truth_episodes}.csv"
+    cached = pd.read_csv(truth_file).set_index("policy") if truth_file.is_file() else None
+    t0 = time.perf_counter()
+    for spec, pol in zip(specs, policies):
+        if cached is not None and spec in cached.index:
+            truth_rows.append({"policy": spec, **cached.loc[spec].to_dict()})
+            continue
+        df = evaluate(
+            pol,
+            args.preset,
+            args.truth_episodes,
+            EVAL_SEED_BASE,
+            obs_type=getattr(pol, "obs_type", "features"),
+            workers=args.workers,
+            progress=not args.quiet,
+        )
+        ret = df["return"].to_numpy()
+        truth_rows.append(
+            {
+                "policy": spec,
+                "truth": float(ret.mean()),
+                "truth_se": float(ret.std(ddof=1) / np.sqrt(len(ret))),
+                "truth_episodes": len(ret),
+                "crash_rate": float(df["crashed"].mean()),
+            }
+        )
+        known = pd.DataFrame(truth_rows).set_index("policy")
+        if cached is not None:
+            known = pd.concat([cached[~cached.index.isin(known.index)], known])
+        known.reset_index().to_csv(truth_file, index=False)  # after each target: resumable
+    timings["truth_s"] = time.perf_counter() - t0
+    truth = pd.DataFrame(truth_rows).set_index("policy")
+
+    rows = []
+    t0 = time.perf_counter()
+    for spec, d in zip(specs, dists):
+        df = evaluate_offline(
+            trajs,
+            d,
+            gamma=1.0,
+            on_uncovered="report",
+            fqe_ridge=args.fqe_ridge,
+            fqe_folds=args.fqe_folds,
+        )
+        for rec in df.to_dict("records"):
+            tr = truth.loc[spec]
+            rows.append(
+                {
+                    "policy": spec,
+                    **rec,
+                    "truth": tr["truth"],
+                    "truth_se": tr["truth_se"],
+                    "abs_error": abs(rec["value"] - tr["truth"]),
+                    "rel_error": abs(rec["value"] - tr["truth"]) / abs(tr["truth"]),
+                    "ci_covers_truth": bool(rec["ci_lo"] <= tr["truth"] <= rec["ci_hi"]),
+                }
+            )
+    timings["estimate_s"] = time.perf_counter() - t0
+    est = pd.DataFrame(rows)
+    ranking = ranking_metrics(est)
+    behavior_mean = float(np.mean([t.ret for t in trajs]))
+    return {
+        "estimates": est,
+        "ranking": ranking,
+        "truth": truth.reset_index(),
+        "timings": timings,
+        "behavior_mean_return": behavior_mean,
+        "behavior": behavior,
+        "specs": specs,
+        "n_logged": len(trajs),
+        "log_seeds": [int(trajs[0].seed), int(trajs[-1].seed)],
+        "truth_seeds": [EVAL_SEED_BASE, EVAL_SEED_BASE + args.truth_episodes - 1],
+    }
+
+
+def ranking_metrics(est: pd.DataFrame) -> pd.DataFrame:
+    rows = []
+    for name, g in est.groupby("estimator", sort=False):
+        truth, value = g["truth"].to_numpy(), g["value"].to_numpy()
+        rho = stats.spearmanr(value, truth).statistic if len(g) > 2 else float("nan")
+        best_true = truth.max()
+        regret = best_true - truth[int(np.argmax(value))]
+        span = truth.max() - truth.min()
+        reliable = g["ess_over_n"] >= 0.1
+        rows.append(
+            {
+                "estimator": name,
+                "policies": len(g),
+                "spearman": float(rho),
+                "regret_at_1": float(regret),
+                "regret_at_1_normalized": float(regret / span) if span > 0 else float("nan"),
+                "coverage": float(g["ci_covers_truth"].mean()),
+                "reliable_policies": int(reliable.sum()),
+                "max_rel_error_reliable": float(g.loc[reliable, "rel_error"].max())
+                if reliable.any()
+                else float("nan"),
+                "mean_rel_error": float(g["rel_error"].mean()),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def plot_driving(est: pd.DataFrame, path: Path) -> Path:
+    names = list(dict.fromkeys(est["estimator"]))
+    fig, axes = plt.subplots(2, 3, figsize=(14, 8))
+    lo = min(est["truth"].min(), est["ci_lo"].clip(lower=-1e9).min())
+    hi = max(est["truth"].max(), est["ci_hi"].max())
+    for ax, name in zip(axes.ravel(), names):
+        g = est[est["estimator"] == name]
+        yerr = np.vstack([g["value"] - g["ci_lo"], g["ci_hi"] - g["value"]]).clip(min=0)
+        ax.errorbar(g["truth"], g["value"], yerr=yerr, xerr=1.96 * g["truth_se"], fmt="o")
+        for _, r in g.iterrows():
+            ax.annotate(
+                str(r["policy"]).replace("expert:", ""), (r["truth"], r["value"]), fontsize=7
+            )
+        ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)
+        ax.set(title=name, xlabel="on-policy truth", ylabel="estimate")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# =============================================================================== report
+def md_table(df: pd.DataFrame, floatfmt: str = ".3f") -> str:
+    return df.to_markdown(index=False, floatfmt=floatfmt)
+
+
+def git_commit(repo: Path) -> str:
+    """HEAD's commit read from .git (no git subprocess); 'unknown' when unavailable."""
+    try:
+        head = (repo / ".git" / "HEAD").read_text().strip()
+        if head.startswith("ref: "):
+            ref = head[5:]
+            p = repo / ".git" / ref
+            if p.is_file():
+                return p.read_text().strip()
+            packed = (repo / ".git" / "packed-refs").read_text().splitlines()
+            return next(ln.split()[0] for ln in packed if ln.endswith(" " + ref))
+        return head
+    except (OSError, StopIteration):
+        return "unknown"
+
+
+def write_summary(out: Path, args: argparse.Namespace, drv: dict | None, tab: dict | None) -> str:
+    lines = ["# Off-policy evaluation benchmark", ""]
+    lines.append(f"Command: `{' '.join(sys.argv)}`")
+    lines.append("")
+    if drv is not None:
+        est, rk = drv["estimates"], drv["ranking"]
+        lines += [
+            "## (a) Driving",
+            "",
+            f"Behavior: `{drv['behavior']}` "
+            + ("(softmax over the planner's Q), " if args.epsilon is None else "(eps-greedy), ")
+            + f"{drv['n_logged']} logged episodes on preset `{args.preset}`, seeds "
+            f"{drv['log_seeds'][0]}..{drv['log_seeds'][1]} (logging range); mean logged return "
+            f"{drv['behavior_mean_return']:.3f}. Truth: on-policy Monte Carlo, "
+            f"{args.truth_episodes} episodes per target on evaluation seeds "
+            f"{drv['truth_seeds'][0]}..{drv['truth_seeds'][1]} (SE = std / sqrt(n)). Planner "
+            "targets are scored by re-simulating the logged episodes, with equivalent actions "
+            "merged (same value, see `drive_il.ope.offline.merge_equivalent`). Undiscounted "
+            "returns (gamma = 1).",
+            "",
+            "### Truth",
+            "",
+            md_table(drv["truth"]),
+            "",
+            "### Estimates",
+            "",
+            md_table(
+                est[
+                    [
+                        "policy",
+                        "estimator",
+                        "value",
+                        "ci_lo",
+                        "ci_hi",
+                        "truth",
+                        "rel_error",
+                        "ci_covers_truth",
+                        "ess_over_n",
+                        "mean_weight",
+                    ]
+                ]
+            ),
+            "",
+            "### Across targets (DOPE metrics)",
+            "",
+            "Spearman rank correlation of estimates with the truth, regret@1 (truth of the best "
+            "policy minus truth of the policy the estimator ranks first; normalized by the "
+            "truth's range), coverage of the 95% CI, and the largest relative error among "
+            "policies with ESS/n >= 0.1.",
+            "",
+            md_table(rk),
+            "",
+        ]
+        ok = []
+        reliable = est[est["ess_over_n"] >= 0.1]
+        for pol, g in reliable.groupby("policy", sort=False):
+            best = g[g["estimator"].isin(["wpdis", "wdr"])]["rel_error"].min()
+            ok.append((pol, best))
+        lines.append(
+            "Target: WPDIS or WDR within 10% relative error for every policy with ESS/n >= 0.1: "
+            + ", ".join(f"`{p}` {e:.1%} {'ok' if e <= 0.1 else 'MISSED'}" for p, e in ok)
+        )
+        lines += ["", "![estimates](plots/driving_estimates.png)", ""]
+        t = drv["timings"]
+        lines.append(
+            "Wall times: " + ", ".join(f"{k.removesuffix('_s')} {v:.0f} s" for k, v in t.items())
+        )
+        lines.append("")
+    if tab is not None:
+        mdp, behavior, target = tabular_problem(10)
+        lines += [
+            "## (b) Tabular MDP",
+            "",
+            f"`drive_il.ope.tabular.random_mdp(seed=7, n_states=5, n_actions=3, "
+            f"max_terminate=0.1)`; behavior `random_policy(seed=1, min_prob=0.15)`, target "
+            "0.7 behavior + 0.3 greedy(Q of the behavior); exact values by dynamic programming "
+            f"(H = 10: target "
+            f"{tb.exact_value(mdp, target):.4f}, behavior {tb.exact_value(mdp, behavior):.4f}). "
+            f"{args.reps} independent logs per setting; 95% percentile-bootstrap CIs with "
+            f"{args.n_bootstrap} resamples. dr / wdr: tabular FQE cross-fitted on 2 folds of the "
+            "log; dr_insample: the same FQE fitted in-sample; *_oracle: exact Q.",
+            "",
+            "### Versus n (H = 10)",
+            "",
+            md_table(
+                tab["vs_n"][["estimator", "n", "bias", "std", "rmse", "rel_rmse", "coverage"]],
+                ".4f",
+            ),
+            "",
+            "### Versus horizon (n = 200)",
+            "",
+            md_table(
+                tab["vs_horizon"][
+                    [
+                        "estimator",
+                        "horizon",
+                        "truth",
+                        "bias",
+                        "std",
+                        "rmse",
+                        "coverage",
+                        "ess_over_n",
+                    ]
+                ],
+                ".4f",
+            ),
+            "",
+            "### One episode (n = 1)",
+            "",
+            "WIS and WPDIS on a single episode return that episode's return, so their mean over "
+            "replications is the behavior's value; IS and PDIS stay unbiased for the target.",
+            "",
+            md_table(tab["wis_n1"], ".4f"),
+            "",
+            "![vs n](plots/tabular_vs_n.png)",
+            "",
+            "![vs horizon](plots/tabular_vs_horizon.png)",
+            "",
+        ]
+    text = "\n".join(lines)
+    (out / "summary.md").write_text(text)
+    return text
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default="reports/ope", help="output folder")
+    ap.add_argument("--episodes", type=int, default=200, help="logged behavior episodes")
+    ap.add_argument("--truth-episodes", type=int, default=200, help="on-policy episodes per target")
+    ap.add_argument("--preset", default="fast", help="environment preset")
+    ap.add_argument("--expert", default="fast", help="expert name")
+    noise = ap.add_mutually_exclusive_group()
+    noise.add_argument(
+        "--temperature", type=float, default=None, help="behavior softmax temperature (0.05)"
+    )
+    noise.add_argument("--epsilon", type=float, default=None, help="eps-greedy behavior instead")
+    ap.add_argument(
+        "--targets",
+        default=DEFAULT_TARGETS,
+        help="comma-separated target policy specs ({e} is the expert's name)",
+    )
+    ap.add_argument("--models", nargs="*", default=[], help="model paths to add as targets")
+    ap.add_argument("--workers", type=int, default=1, help="rollout / re-simulation processes")
+    ap.add_argument("--fqe-ridge", type=float, default=1.0, help="FQE L2 penalty (driving)")
+    ap.add_argument("--fqe-folds", type=int, default=2, help="FQE cross-fitting folds (driving)")
+    ap.add_argument("--reps", type=int, default=200, help="tabular replications per setting")
+    ap.add_argument("--n-bootstrap", type=int, default=200, help="tabular bootstrap resamples")
+    ap.add_argument("--skip-driving", action="store_true")
+    ap.add_argument("--skip-tabular", action="store_true")
+    ap.add_argument("--quiet", action="store_true", help="no progress bars")
+    args = ap.parse_args(argv)
+    if args.temperature is None and args.epsilon is None:
+        args.temperature = 0.05
+
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover
+        pass
+    out = Path(args.out)
+    plots = out / "plots"
+    plots.mkdir(parents=True, exist_ok=True)
+    wall: dict[str, float] = {}
+    tab = drv = None
+    if not args.skip_tabular:
+        t0 = time.perf_counter()
+        tab = run_tabular(args.reps, args.n_bootstrap, args.quiet)
+        wall["tabular_s"] = time.perf_counter() - t0
+        tab["vs_n"].to_csv(out / "tabular_vs_n.csv", index=False)
+        tab["vs_horizon"].to_csv(out / "tabular_vs_horizon.csv", index=False)
+        tab["wis_n1"].to_csv(out / "tabular_wis_n1.csv", index=False)
+        plot_tabular(tab, plots)
+    if not args.skip_driving:
+        t0 = time.perf_counter()
+        drv = run_driving(args, out)
+        wall["driving_s"] = time.perf_counter() - t0
+        drv["estimates"].to_csv(out / "driving_estimates.csv", index=False)
+        drv["ranking"].to_csv(out / "driving_ranking.csv", index=False)
+        drv["truth"].to_csv(out / "driving_truth.csv", index=False)
+        plot_driving(drv["estimates"], plots / "driving_estimates.png")
+    text = write_summary(out, args, drv, tab)
+    from drive_il.data.io import package_versions
+
+    manifest = {
+        "script": "scripts/bench_ope.py",
+        "argv": sys.argv,
+        "args": vars(args),
+        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(),
+        "git_commit": git_commit(Path(__file__).resolve().parent.parent),
+        "package_versions": package_versions(),
+        "wall_time_s": wall,
+        "driving_timings_s": drv["timings"] if drv else None,
+        "seeds": {"logged": drv["log_seeds"], "truth": drv["truth_seeds"]} if drv else None,
+    }
+    (out / "manifest.json").write_text(json.dumps(manifest, indent=1, default=str))
+    if not args.quiet:
+        print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

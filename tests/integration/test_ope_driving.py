@@ -1,0 +1,297 @@
+"""Off-policy evaluation on logged driving data (tiny preset): logging, target probabilities by
+re-simulation, estimates, and the bad-input contract of ``drive-il log`` / ``drive-il ope``."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from drive_il.data import load_dataset, save_dataset
+from drive_il.envs import DriveILError, make_env
+from drive_il.experts import load_expert
+from drive_il.features import N_ACTIONS
+from drive_il.ope import OPEInputError
+from drive_il.ope.cli import add_log_parser, add_ope_parser
+from drive_il.ope.offline import (
+    COLUMNS,
+    LOG_SEED_BASE,
+    LOG_SEED_END,
+    EpsilonGreedyPolicy,
+    ResimulationError,
+    action_classes,
+    check_behavior,
+    ess_warning,
+    evaluate_offline,
+    load_target,
+    log_behavior,
+    target_probs,
+    target_probs_many,
+)
+from drive_il.planners.ttc_vi import q_to_probs
+from drive_il.types import ProbsPolicy, RandomPolicy
+
+T_B = 0.05
+N_EPISODES = 4
+
+
+@pytest.fixture(scope="module")
+def logged():
+    return log_behavior("fast", temperature=T_B, preset="tiny", episodes=N_EPISODES)
+
+
+@pytest.fixture(scope="module")
+def logged_dir(tmp_path_factory, logged):
+    path = tmp_path_factory.mktemp("ope") / "log"
+    save_dataset(path, logged, {"behavior": f"expert:fast@{T_B}", "preset": "tiny"})
+    return path
+
+
+def parse(*argv: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="drive-il")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_log_parser(sub)
+    add_ope_parser(sub)
+    return parser.parse_args(list(argv))
+
+
+# ---------------------------------------------------------------------------------- logging
+def test_logging_records_valid_distributions(logged):
+    assert [tr.seed for tr in logged] == list(range(LOG_SEED_BASE, LOG_SEED_BASE + N_EPISODES))
+    for tr in logged:
+        p = tr.behavior_probs
+        assert p.shape == (len(tr), N_ACTIONS)
+        np.testing.assert_allclose(p.sum(axis=1), 1.0, atol=1e-9)
+        assert (p[np.arange(len(tr)), tr.acts] > 0).all()
+        assert (p > 0).all()  # a softmax: every action keeps some probability
+    check_behavior(logged)
+
+
+def test_epsilon_greedy_logging():
+    eps = 0.2
+    trs = log_behavior("fast", epsilon=eps, preset="tiny", episodes=1, seed=LOG_SEED_BASE + 50)
+    p = trs[0].behavior_probs
+    np.testing.assert_allclose(np.sort(p, axis=1)[:, :-1], eps / N_ACTIONS)
+    np.testing.assert_allclose(p.max(axis=1), 1 - eps + eps / N_ACTIONS)
+
+
+@pytest.mark.parametrize(
+    "kw,needle",
+    [
+        ({"temperature": 0.05, "epsilon": 0.1}, "exactly one"),
+        ({}, "exactly one"),
+        ({"epsilon": 1.5}, "epsilon"),
+        ({"temperature": 0.05, "seed": 0}, "logged behavior seeds"),
+        ({"temperature": 0.05, "seed": LOG_SEED_END - 1, "episodes": 2}, "logged behavior seeds"),
+    ],
+)
+def test_logging_rejects_bad_arguments(kw, needle):
+    kw = {"preset": "tiny", "episodes": 1, **kw}
+    with pytest.raises(DriveILError, match=needle):
+        log_behavior("fast", **kw)
+
+
+def test_check_behavior_rejects_zero_probability_of_logged_action(logged):
+    tr = logged[0]
+    p = tr.behavior_probs.copy()
+    a = int(tr.acts[2])
+    p[2] = 1.0 / (N_ACTIONS - 1)
+    p[2, a] = 0.0
+    bad = dataclasses.replace(tr, behavior_probs=p)
+    with pytest.raises(DriveILError, match="step 2: the logged action has behavior probability 0"):
+        check_behavior([bad])
+
+
+# ---------------------------------------------------------------------------------- targets
+def test_behavior_as_target_reproduces_logged_probs_and_on_policy_average(logged):
+    dists = target_probs(load_expert("fast", temperature=T_B), logged, preset="tiny")
+    for d, tr in zip(dists, logged):
+        np.testing.assert_allclose(d, tr.behavior_probs, rtol=0, atol=1e-12)
+    df = evaluate_offline(logged, dists, n_bootstrap=50)
+    assert list(df.columns) == list(COLUMNS)
+    on_policy = np.mean([tr.ret for tr in logged])
+    by = df.set_index("estimator")
+    for est in ("is", "pdis", "wis", "wpdis"):
+        assert by.loc[est, "value"] == pytest.approx(on_policy, rel=1e-9)
+    # all weights 1: weighted DR normalizes by n, so it is ordinary DR
+    assert by.loc["wdr", "value"] == pytest.approx(by.loc["dr", "value"], rel=1e-9)
+    np.testing.assert_allclose(df["ess"], N_EPISODES)
+    np.testing.assert_allclose(df["ess_over_n"], 1.0)
+    assert (df["ci_lo"] <= df["value"]).all() and (df["value"] <= df["ci_hi"]).all()
+    assert (df["uncovered_mass"] == 0).all()
+
+
+def test_planners_differing_in_temperature_share_q(logged):
+    pols = [load_expert("fast", temperature=t) for t in (0.2, 0.0, T_B)]
+    eps_greedy = load_target("expert:fast+eps=0.3")
+    assert isinstance(eps_greedy, EpsilonGreedyPolicy) and eps_greedy.epsilon == 0.3
+    raw = target_probs_many(
+        [*pols, eps_greedy, RandomPolicy()], logged, preset="tiny", merge_equivalent_actions=False
+    )
+    steps = sum(len(tr) for tr in logged)
+    # one Q computation per step, by the group's first planner
+    assert pols[0].timings.decisions == steps
+    assert pols[1].timings.decisions == pols[2].timings.decisions == 0
+    assert eps_greedy.base.timings.decisions == 0
+    for d, tr in zip(raw[2], logged):
+        np.testing.assert_allclose(d, tr.behavior_probs, atol=1e-12)
+    for d_greedy, d_eps in zip(raw[1], raw[3]):
+        assert set(np.unique(d_greedy)) <= {0.0, 1.0}
+        np.testing.assert_allclose(d_eps, 0.7 * d_greedy + 0.3 / N_ACTIONS)
+    for d in raw[4]:
+        np.testing.assert_allclose(d, 1.0 / N_ACTIONS)
+    # a softmax over the same Q: temperature 0.2 is log-linear in temperature 0.05's
+    for hot, cold in zip(raw[0], raw[2]):
+        np.testing.assert_allclose(hot, np.array([q_to_probs(np.log(c) / 4, 1.0) for c in cold]))
+
+
+def test_merging_equivalent_actions_keeps_class_mass(logged):
+    greedy = load_expert("fast")
+    raw = target_probs(greedy, logged, preset="tiny", merge_equivalent_actions=False)
+    merged = target_probs(greedy, logged, preset="tiny")
+    env = make_env("tiny")
+    n_merged = 0
+    for tr, r, m in zip(logged, raw, merged):
+        env.reset(seed=tr.seed)
+        for t, a in enumerate(tr.acts):
+            cls = action_classes(env)
+            assert (cls[cls] == cls).all() and (cls <= np.arange(N_ACTIONS)).all()
+            for c in np.unique(cls):
+                np.testing.assert_allclose(m[t, cls == c].sum(), r[t, cls == c].sum())
+            n_merged += int(not np.array_equal(r[t], m[t]))
+            env.step(int(a))
+    env.close()
+    assert n_merged > 0  # top speed: FASTER is IDLE, and the softmax behavior splits them
+    df = evaluate_offline(logged, merged, estimators=("wpdis",), n_bootstrap=0)
+    assert df["ess"].iloc[0] > evaluate_offline(logged, raw, estimators=("wpdis",))["ess"].iloc[0]
+
+
+def test_resimulation_mismatch_raises(logged):
+    greedy = load_expert("fast")
+    with pytest.raises(ResimulationError, match="diverges from the log at step 1"):
+        target_probs(greedy, logged[:1], preset="fast")
+    obs = logged[1].obs.copy()
+    obs[3, 0] += 0.25
+    tampered = dataclasses.replace(logged[1], obs=obs)
+    with pytest.raises(ResimulationError, match=r"episode 1 .* step 3"):
+        target_probs(greedy, [logged[0], tampered], preset="tiny")
+
+
+def test_observation_policies_are_evaluated_without_simulation(logged):
+    class ObsPolicy(ProbsPolicy):
+        name = "obs-policy"
+
+        def __init__(self, obs_type: str) -> None:
+            self.obs_type = obs_type
+
+        def action_probs(self, obs, env):
+            assert env is None and obs.shape == logged[0].obs.shape[1:]
+            return np.eye(N_ACTIONS)[int(obs[0] > 0.5)]
+
+    with pytest.raises(DriveILError, match="'kinematics' observations"):
+        target_probs(ObsPolicy("kinematics"), logged, preset="tiny")
+    dists = target_probs(ObsPolicy("features"), logged, preset="full")
+    for d, tr in zip(dists, logged):
+        np.testing.assert_array_equal(d.argmax(axis=1), tr.obs[:-1, 0] > 0.5)
+    dists = target_probs(RandomPolicy(), logged, preset="full")  # no simulation, no preset check
+    assert all(np.allclose(d, 0.2) for d in dists)
+
+
+# ---------------------------------------------------------------------------------- estimates
+@pytest.mark.parametrize("spec", ["expert:fast@0.1+eps=0.2", "random+eps=0.1", "expert:fast+eps=x"])
+def test_load_target_rejects_bad_epsilon_specs(spec):
+    with pytest.raises(DriveILError, match="eps"):
+        load_target(spec)
+
+
+def test_coverage_failure_and_report(logged):
+    onehot = []
+    for tr in logged:
+        p = np.zeros_like(tr.behavior_probs)
+        p[np.arange(len(tr)), tr.acts] = 1.0
+        onehot.append(dataclasses.replace(tr, behavior_probs=p))
+    uniform = [np.full((len(tr), N_ACTIONS), 0.2) for tr in onehot]
+    with pytest.raises(OPEInputError, match="coverage"):
+        evaluate_offline(onehot, uniform)
+    df = evaluate_offline(onehot, uniform, estimators=("wis",), on_uncovered="report")
+    assert df["uncovered_mass"].iloc[0] == pytest.approx(0.8)
+    with pytest.raises(DriveILError, match="unknown estimator"):
+        evaluate_offline(logged, uniform, estimators=("is", "snis"))
+
+
+def test_ess_warning():
+    def row(ess: float, mean_w: float) -> pd.DataFrame:
+        return pd.DataFrame(
+            [{"ess": ess, "ess_over_n": ess / 100, "n": 100, "mean_weight": mean_w}]
+        )
+
+    assert ess_warning("p", row(50.0, 0.8)) is None
+    assert "ESS/n = 0.05 < 0.1" in ess_warning("p", row(5.0, 1.0))
+    assert "mean importance weight 0.001" in ess_warning("p", row(50.0, 0.001))
+
+
+# ---------------------------------------------------------------------------------- CLI
+def test_cli_log_then_ope(tmp_path, capsys):
+    out = tmp_path / "log"
+    args = parse(
+        "log", "--epsilon", "0.1", "--episodes", "2", "--preset", "tiny", "--out", str(out),
+        "--quiet", "--seed", str(LOG_SEED_BASE + 7),
+    )  # fmt: skip
+    res = args.func(args)
+    assert res["episodes"] == 2 and res["behavior"] == "expert:fast+eps=0.1"
+    trajs, meta = load_dataset(out)
+    assert meta["epsilon"] == 0.1 and meta["temperature"] is None and meta["preset"] == "tiny"
+    assert meta["seeds"] == [LOG_SEED_BASE + 7, LOG_SEED_BASE + 8]
+    assert meta["seed_range"] == [LOG_SEED_BASE, LOG_SEED_END]
+    with pytest.raises(DriveILError, match="exists"):
+        args.func(args)
+    args = parse("ope", "--logged", str(out), "--policy", "expert:fast", "--json", "--quiet")
+    res = args.func(args)
+    assert [r["estimator"] for r in res["results"]] == ["is", "pdis", "wis", "wpdis", "dr", "wdr"]
+    assert res["preset"] == "tiny" and res["episodes"] == 2
+    assert capsys.readouterr().out == ""  # --json: the caller prints the one JSON object
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (("--policy", "random", "--estimators", "is,foo"), "unknown estimator 'foo'"),
+        (("--policy", "random", "--gamma", "1.5"), "--gamma"),
+        (("--policy", "expert:nobody"), "unknown expert"),
+        (("--policy", "random", "--preset", "huge"), "unknown preset"),
+        (("--policy", "expert:fast", "--preset", "fast"), "diverges from the log"),
+    ],
+)
+def test_cli_ope_bad_input(logged_dir, argv, needle):
+    args = parse("ope", "--logged", str(logged_dir), "--quiet", *argv)
+    with pytest.raises(DriveILError, match=needle):
+        args.func(args)
+
+
+def test_cli_ope_missing_file(tmp_path):
+    args = parse("ope", "--logged", str(tmp_path / "nothing"), "--policy", "random")
+    with pytest.raises(DriveILError, match="not found"):
+        args.func(args)
+
+
+def test_cli_ope_zero_behavior_probability_and_coverage(tmp_path, logged):
+    tr = logged[0]
+    p = tr.behavior_probs.copy()
+    p[0] = 0.25
+    p[0, int(tr.acts[0])] = 0.0
+    path = tmp_path / "bad"
+    save_dataset(path, [dataclasses.replace(tr, behavior_probs=p)], {"preset": "tiny"})
+    args = parse("ope", "--logged", str(path), "--policy", "random", "--quiet")
+    with pytest.raises(DriveILError, match="behavior probability 0"):
+        args.func(args)
+    p = np.zeros_like(tr.behavior_probs)
+    p[np.arange(len(tr)), tr.acts] = 1.0  # a greedy behavior: nothing else is covered
+    path = tmp_path / "greedy"
+    save_dataset(path, [dataclasses.replace(tr, behavior_probs=p)], {"preset": "tiny"})
+    args = parse("ope", "--logged", str(path), "--policy", "random", "--quiet")
+    with pytest.raises(DriveILError, match="coverage") as info:
+        args.func(args)
+    assert type(info.value) is DriveILError  # OPEInputError converted, message kept
