@@ -456,10 +456,11 @@ def run_ope(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
         preset=spec.preset,
         episodes=spec.budget,
         seed=LOG_SEED_BASE + spec.seed * DEMO_SEED_STRIDE,
+        workers=ctx.workers,
     )
     targets = _ope_targets(ctx, spec.eval_preset)
     policies = [load_policy(p) for _, p, _ in targets]
-    dists = target_probs_many(policies, logged, preset=spec.preset)
+    dists = target_probs_many(policies, logged, preset=spec.preset, workers=ctx.workers)
     recs = []
     for (lab, _, rets), d in zip(targets, dists):
         truth = float(np.mean(rets))

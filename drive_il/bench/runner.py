@@ -30,6 +30,17 @@ from drive_il.envs import DriveILError
 
 BENCH_FORMAT = 1
 BACKENDS = ("local", "ray")
+COST_HINT = {
+    "ope": 9,
+    "apprenticeship": 8,
+    "imitation-dagger": 7,
+    "dagger": 7,
+    "maxent": 6,
+    "maxent-linear": 6,
+    "expert": 5,
+    "demos": 5,
+}
+"""Relative run cost for ordering within a phase (unlisted algorithms: 1)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,7 +70,9 @@ class RunSpec:
 
     @property
     def run_id(self) -> str:
-        payload = json.dumps(dataclasses.asdict(self), sort_keys=True, default=str)
+        """Stable name of what the run computes (the phase is scheduling, not identity)."""
+        ident = {k: v for k, v in dataclasses.asdict(self).items() if k != "phase"}
+        payload = json.dumps(ident, sort_keys=True, default=str)
         digest = hashlib.sha1(payload.encode()).hexdigest()[:8]
         label = self.opts.get("label")
         name = f"{self.algo}-{label}" if label else self.algo
@@ -76,6 +89,9 @@ class RunContext:
     """What a run may touch: its output folder (for caches, models, artifacts)."""
 
     out: str
+    workers: int = 1
+    """Worker processes a run may use itself (the sweep's count for a run alone in its phase,
+    else 1: the pool already runs several at once)."""
 
     @property
     def root(self) -> Path:
@@ -173,9 +189,9 @@ class RowStore:
 
 
 def _local_map(specs: Sequence[RunSpec], ctx: RunContext, workers: int) -> Iterable[dict[str, Any]]:
-    if workers <= 1:
+    if workers <= 1 or len(specs) <= 1:
         for s in specs:
-            yield execute(s, ctx)
+            yield execute(s, dataclasses.replace(ctx, workers=workers))
         return
     with cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork")) as pool:
         futures = [pool.submit(execute, s, ctx) for s in specs]
@@ -243,7 +259,10 @@ def run_sweep(
 
         bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc="sweep", unit="run")
     for phase in sorted({s.phase for s in todo}):
-        batch = [s for s in todo if s.phase == phase]
+        # Longest runs first (a cost hint per algorithm), so the pool does not end on a straggler.
+        batch = sorted(
+            (s for s in todo if s.phase == phase), key=lambda s: -COST_HINT.get(s.algo, 1)
+        )
         if bar is not None:
             bar.set_postfix_str(f"phase {phase}: {batch[0].run_id} ...")
         for row in mapper(batch, ctx, workers):

@@ -133,7 +133,7 @@ def build_sweep(name: str) -> list[RunSpec]:
             specs.append(
                 make_spec(
                     "expert",
-                    phase=0,
+                    phase=1,
                     seed=0,
                     budget=0,
                     preset=sw.preset,
@@ -145,7 +145,7 @@ def build_sweep(name: str) -> list[RunSpec]:
         specs.append(
             make_spec(
                 "random",
-                phase=0,
+                phase=1,
                 seed=0,
                 budget=0,
                 preset=sw.preset,

@@ -95,7 +95,7 @@ def test_smoke_sweep_uses_disjoint_seed_ranges():
     from drive_il.eval import EVAL_SEED_BASE
 
     specs = build_sweep("smoke")
-    assert {s.phase for s in specs} >= {0}
+    assert {s.phase for s in specs} == {0, 1, 2}
     for s in specs:
         if s.algo == "demos":
             assert max(demo_seeds(s.seed, s.budget)) < EVAL_SEED_BASE
