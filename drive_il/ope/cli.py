@@ -12,8 +12,9 @@ not reproduce the log) raises :class:`~drive_il.envs.DriveILError` (exit code 2)
 
 ``ope`` prints its table (value, 95% bootstrap CI, ESS) on stdout unless ``--json`` is given, in
 which case stdout holds exactly one JSON object (the returned dict, with the table rows under
-``results`` and the rendered table under ``table``); warnings (ESS/n < 0.1, or a mean
-importance weight below 0.1 where its expectation is 1) go to stderr, and into ``warnings``.
+``results`` and the rendered table under ``table``). Warnings (ESS/n < 0.1, or a mean
+importance weight below 0.1 where its expectation is 1) follow the table, or with ``--json`` go
+to stderr and into ``warnings``.
 """
 
 from __future__ import annotations
@@ -189,7 +190,8 @@ def cmd_ope(args: argparse.Namespace) -> dict[str, Any]:
             )
             label = spec
             for rec in df.to_dict("records"):
-                rows.append({"policy": label, **rec})
+                plain = {k: v.item() if hasattr(v, "item") else v for k, v in rec.items()}
+                rows.append({"policy": label, **plain})
             w = ess_warning(label, df)
             if w:
                 warnings.append(w)
@@ -197,8 +199,6 @@ def cmd_ope(args: argparse.Namespace) -> dict[str, Any]:
         raise DriveILError(str(e)) from None
     wall = time.perf_counter() - t0
     table = format_table(rows)
-    for w in warnings:
-        print(f"drive-il: {w}", file=sys.stderr)
     result: dict[str, Any] = {
         "logged": str(args.logged),
         "behavior": meta.get("behavior", meta.get("policy")),
@@ -212,7 +212,10 @@ def cmd_ope(args: argparse.Namespace) -> dict[str, Any]:
         "table": table,
         "wall_time_s": wall,
     }
-    if not args.json:
+    if args.json:  # stdout is the one JSON object; the warnings also go to stderr
+        for w in warnings:
+            print(f"drive-il: {w}", file=sys.stderr)
+    else:
         print(table)
         for w in warnings:
             print(w)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 
 import numpy as np
 import pandas as pd
@@ -252,6 +253,7 @@ def test_cli_log_then_ope(tmp_path, capsys):
     res = args.func(args)
     assert [r["estimator"] for r in res["results"]] == ["is", "pdis", "wis", "wpdis", "dr", "wdr"]
     assert res["preset"] == "tiny" and res["episodes"] == 2
+    assert json.loads(json.dumps(res))["results"][0]["n"] == 2  # plain JSON types
     assert capsys.readouterr().out == ""  # --json: the caller prints the one JSON object
 
 
