@@ -74,3 +74,23 @@ def test_help_everywhere():
     for cmd in ((), ("collect",), ("eval",), ("video",)):
         p = run(*cmd, "--help")
         assert p.returncode == 0 and "usage: drive-il" in p.stdout
+
+
+def test_every_subcommand_formats_its_help():
+    """In process (one subprocess per command would take a minute): every parser's help renders;
+    a '%' in a docstring-derived help text once broke ``drive-il train bc --help``."""
+    import argparse
+
+    from drive_il.cli import build_parser
+
+    def walk(parser: argparse.ArgumentParser, path: tuple[str, ...]) -> list[tuple[str, ...]]:
+        assert parser.format_help().startswith("usage: drive-il"), path
+        seen = [path]
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for name, sub in action.choices.items():
+                    seen += walk(sub, (*path, name))
+        return seen
+
+    paths = walk(build_parser(), ())
+    assert ("train", "bc") in paths and ("train", "maxent") in paths and ("bench",) in paths
