@@ -293,19 +293,34 @@ def check_obs_shape(obs_type: str, shape: tuple[int, ...]) -> None:
 
 
 def _check_arrays(obs: np.ndarray, acts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Flattened float32 observations and the labels: int64 actions ``(N,)``, or float32 action
+    distributions ``(N, N_ACTIONS)`` (soft targets, each row on the simplex)."""
     obs = np.asarray(obs)
     acts = np.asarray(acts)
     if obs.ndim < 1 or obs.shape[0] == 0:
         raise DriveILError("empty dataset: no samples to learn from")
-    if acts.shape != (obs.shape[0],):
-        raise DriveILError(f"{obs.shape[0]} observations but actions of shape {acts.shape}")
-    if not np.issubdtype(acts.dtype, np.integer) or (acts < 0).any() or (acts >= N_ACTIONS).any():
+    if acts.shape not in ((obs.shape[0],), (obs.shape[0], N_ACTIONS)):
+        raise DriveILError(
+            f"{obs.shape[0]} observations but labels of shape {acts.shape}: expected "
+            f"({obs.shape[0]},) actions or ({obs.shape[0]}, {N_ACTIONS}) action distributions"
+        )
+    if acts.ndim == 2:
+        bad = ~np.isfinite(acts).all(1) | (acts < 0).any(1) | (np.abs(acts.sum(1) - 1) > 1e-5)
+        if bad.any():
+            raise DriveILError(
+                f"label distribution of sample {int(np.flatnonzero(bad)[0])} is not a "
+                "probability vector"
+            )
+        labels = acts.astype(np.float32)
+    elif not np.issubdtype(acts.dtype, np.integer) or (acts < 0).any() or (acts >= N_ACTIONS).any():
         raise DriveILError(f"actions must be integers in [0, {N_ACTIONS})")
+    else:
+        labels = acts.astype(np.int64)
     x = obs.reshape(obs.shape[0], -1).astype(np.float32)
     if not np.isfinite(x).all():
-        bad = int((~np.isfinite(x)).any(axis=1).sum())
-        raise DriveILError(f"non-finite observations in {bad} of {len(x)} samples")
-    return x, acts.astype(np.int64)
+        bad_x = int((~np.isfinite(x)).any(axis=1).sum())
+        raise DriveILError(f"non-finite observations in {bad_x} of {len(x)} samples")
+    return x, labels
 
 
 # -- training ------------------------------------------------------------------------------------
@@ -351,12 +366,17 @@ def split_groups(
     return ~val, val
 
 
+def _hard(y: torch.Tensor) -> torch.Tensor:
+    """Integer labels; the most likely action of soft (distribution) labels."""
+    return y.argmax(1) if y.ndim == 2 else y
+
+
 def _evaluate(model: MLP, x: torch.Tensor, y: torch.Tensor) -> tuple[float, float]:
     model.eval()
     with torch.inference_mode():
         logits = model(x)
         loss = float(nn.functional.cross_entropy(logits, y))
-        acc = float((logits.argmax(1) == y).float().mean())
+        acc = float((logits.argmax(1) == _hard(y)).float().mean())
     return loss, acc
 
 
@@ -372,7 +392,11 @@ def train_on_arrays(
     name: str = "bc",
     progress: bool = False,
 ) -> TrainResult:
-    """Fit a :class:`BCPolicy` to ``obs (N, ...)`` and integer labels ``acts (N,)``.
+    """Fit a :class:`BCPolicy` to ``obs (N, ...)`` and labels ``acts``: integer actions ``(N,)``
+    or action distributions ``(N, N_ACTIONS)``. Either way the loss is the cross-entropy
+    ``-sum_a y(a) log pi(a|s)``; with distributions it is policy distillation (Rusu et al. 2016):
+    the learner also learns how bad the actions the expert did not take are. Accuracies count
+    agreement with the label's most likely action.
 
     ``groups`` (N,) names each sample's episode so validation holds out whole episodes (without
     it single samples are held out). ``init`` warm-starts from a policy with the same input size

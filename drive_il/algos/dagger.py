@@ -31,6 +31,8 @@ import numpy as np
 
 from drive_il.algos.bc import BCConfig, BCPolicy, TrainResult, demos_to_arrays, train_on_arrays
 from drive_il.envs import OBS_TYPES, DriveILError, get_preset
+from drive_il.features import N_ACTIONS
+from drive_il.planners.ttc_vi import TTCPlanner, q_to_probs
 from drive_il.types import Policy, ProbsPolicy, Trajectory
 
 BetaSchedule = Callable[[int], float]
@@ -67,6 +69,11 @@ class DAggerConfig:
     """p of the exponential schedule."""
     bc: BCConfig = dataclasses.field(default_factory=BCConfig)
     """Behavioral cloning settings for retraining on the aggregated data."""
+    label_temperature: float = 0.0
+    """0: the learner fits the expert's action (hard labels). T > 0: it fits the expert's
+    Boltzmann distribution ``softmax(Q / T)`` over the planner's Q-values (policy distillation),
+    so states where several actions are near-equal -- or every action but one crashes -- teach
+    the ranking, not an arbitrary winner. The expert part of the rollouts stays greedy."""
     warm_start: bool = False
     """Retrain from the previous round's weights instead of from scratch."""
     eval_episodes: int = 10
@@ -100,6 +107,8 @@ class DAggerConfig:
             raise DriveILError("rounds and episodes_per_round must be >= 1")
         if self.eval_episodes < 0:
             raise DriveILError("eval_episodes must be >= 0")
+        if not self.label_temperature >= 0:
+            raise DriveILError(f"label_temperature must be >= 0, got {self.label_temperature}")
         if self.obs_type not in OBS_TYPES:
             raise DriveILError(
                 f"unknown observation type {self.obs_type!r}; choose from {OBS_TYPES}"
@@ -150,6 +159,28 @@ class ExpertCache(ProbsPolicy):
         d = dict(self.__dict__)
         d.update(_obs=None, _key=None, _probs=None)
         return d
+
+
+class Greedy(ProbsPolicy):
+    """The most likely action of ``policy`` (ties to IDLE, as the greedy planner breaks them)."""
+
+    def __init__(self, policy: Policy) -> None:
+        self.policy = policy
+        self.name = policy.name
+
+    def action_probs(self, obs: np.ndarray, env: Any) -> np.ndarray:
+        return q_to_probs(np.asarray(self.policy.action_probs(obs, env), dtype=np.float64), 0.0)
+
+
+def soft_expert(expert: Policy, temperature: float) -> Policy:
+    """The planner ``expert`` answering with ``softmax(Q / temperature)``."""
+    if not isinstance(expert, TTCPlanner):
+        raise DriveILError(
+            f"soft labels need a planner expert with Q-values; {expert.name!r} is not one"
+        )
+    return TTCPlanner(
+        expert.reward, dataclasses.replace(expert.cfg, temperature=temperature), expert.name
+    )
 
 
 class MixturePolicy(ProbsPolicy):
@@ -286,7 +317,11 @@ def train(
     cfg.validate()
     schedule = cfg.schedule()
     t_start = time.perf_counter()
-    cache = ExpertCache(expert)
+    soft = cfg.label_temperature > 0
+    # One planner query per state serves both the label (soft or hard) and the rollout's
+    # expert action (greedy).
+    cache = ExpertCache(soft_expert(expert, cfg.label_temperature) if soft else expert)
+    driver = Greedy(cache) if soft else cache
 
     obs_parts: list[np.ndarray] = []
     label_parts: list[np.ndarray] = []
@@ -299,7 +334,7 @@ def train(
     if initial_demos:
         obs0, acts0, groups0, _ = demos_to_arrays(initial_demos, obs_type=cfg.obs_type)
         obs_parts.append(obs0)
-        label_parts.append(acts0)
+        label_parts.append(np.eye(N_ACTIONS)[acts0] if soft else acts0)
         group_parts.append(groups0)
         n_groups = int(groups0.max()) + 1
         labels_total = len(acts0)
@@ -320,7 +355,7 @@ def train(
         t0 = time.perf_counter()
         beta = float(schedule(r)) if learner is not None else 1.0
         seeds = all_seeds[r * cfg.episodes_per_round : (r + 1) * cfg.episodes_per_round]
-        mixture = MixturePolicy(cache, learner, beta, name=f"{name}-mixture-r{r}")
+        mixture = MixturePolicy(driver, learner, beta, name=f"{name}-mixture-r{r}")
         eps = collect(
             mixture,
             cfg.preset,
@@ -337,11 +372,12 @@ def train(
         dis = None
         if kept:
             obs_new = np.concatenate(new_obs).astype(np.float32)
-            lab_new = np.concatenate([e.labels.argmax(1) for e in kept if e.labels is not None])
+            dist_new = np.concatenate([e.labels for e in kept if e.labels is not None])
+            lab_new = np.array([int(q_to_probs(p, 0.0).argmax()) for p in dist_new])
             if learner is not None:
                 dis = disagreement(learner, obs_new, lab_new)
             obs_parts.append(obs_new)
-            label_parts.append(lab_new.astype(np.int64))
+            label_parts.append(dist_new if soft else lab_new.astype(np.int64))
             group_parts.append(
                 np.concatenate([np.full(len(o), n_groups + i) for i, o in enumerate(new_obs)])
             )
@@ -400,10 +436,12 @@ __all__ = [
     "DAggerConfig",
     "DAggerResult",
     "ExpertCache",
+    "Greedy",
     "MixturePolicy",
     "disagreement",
     "exponential_beta",
     "linear_beta",
+    "soft_expert",
     "train",
     "training_seeds",
 ]

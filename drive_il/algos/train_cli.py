@@ -143,7 +143,8 @@ def add_config_options(
         default = overrides.get(f.name, f.default)
         if isinstance(default, tuple):
             default = " ".join(map(str, default))
-        help_ = f"{f.doc or f.name} (default: {default})".replace("%", "%%")  # argparse formats help
+        # argparse %-formats help texts
+        help_ = f"{f.doc or f.name} (default: {default})".replace("%", "%%")
         kw: dict[str, Any] = {"dest": prefix + f.name, "default": None, "help": help_}
         if f.annotation == "bool":
             group.add_argument(*flags, action=argparse.BooleanOptionalAction, **kw)

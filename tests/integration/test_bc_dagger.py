@@ -120,6 +120,43 @@ def test_dagger_two_rounds(expert) -> None:
     assert _strip_times(again.records) == _strip_times(recs)
 
 
+def test_dagger_soft_labels(expert) -> None:
+    """With a label temperature the learner fits softmax(Q / T), while the rollouts' expert part
+    stays greedy: the pure-expert round 0 drives exactly as with hard labels."""
+    cfg = dataclasses.replace(dagger.DAggerConfig.fast(), eval_episodes=0)
+    hard = dagger.train(cfg, expert=expert, seed=0)
+    soft = dagger.train(dataclasses.replace(cfg, label_temperature=0.05), expert=expert, seed=0)
+    keys = ("steps", "behavior_return", "behavior_crash_rate", "first_seed", "last_seed")
+    assert [soft.records[0][k] for k in keys] == [hard.records[0][k] for k in keys]
+    assert soft.records[1]["disagreement"] is not None
+    assert soft.config.label_temperature == 0.05
+    with pytest.raises(DriveILError, match="soft labels need a planner expert"):
+        dagger.train(
+            dataclasses.replace(cfg, label_temperature=0.05), expert=CountingPolicy(expert), seed=0
+        )
+    with pytest.raises(DriveILError, match="label_temperature"):
+        dagger.train(dataclasses.replace(cfg, label_temperature=-1.0), expert=expert, seed=0)
+
+
+def test_greedy_of_soft_is_the_greedy_planner(expert) -> None:
+    """The driver DAgger builds from the soft labeler picks the greedy planner's action."""
+    from drive_il.envs import make_env
+
+    soft = dagger.ExpertCache(dagger.soft_expert(expert, 0.05))
+    driver = dagger.Greedy(soft)
+    env = make_env(PRESET)
+    obs, _ = env.reset(seed=3)
+    for _ in range(4):
+        p_soft = soft.action_probs(obs, env)
+        p_drive = driver.action_probs(obs, env)
+        assert soft.queries == _ + 1  # the driver's query was a cache hit
+        np.testing.assert_array_equal(p_drive, expert.action_probs(obs, env))
+        assert p_soft.sum() == pytest.approx(1.0)
+        assert p_soft[p_drive.argmax()] == p_soft.max()  # the greedy action is a most likely one
+        obs, *_ = env.step(int(p_drive.argmax()))
+    env.close()
+
+
 def test_dagger_with_initial_demos(expert, demos, tmp_path) -> None:
     init = demos["features"][:2]  # seeds 0, 1
     n0 = sum(len(t) for t in init)

@@ -245,6 +245,32 @@ def test_bad_arrays_and_config() -> None:
         bc.train_on_arrays(CFG, x, y, seed=0, obs_type="features")
     with pytest.raises(DriveILError, match="val_fraction"):
         bc.train_on_arrays(dataclasses.replace(CFG, val_fraction=1.0), x, y, seed=0)
+    soft = np.eye(N_ACTIONS)[y]
+    soft[3] = 0.3  # sums to 1.5
+    with pytest.raises(DriveILError, match="sample 3 is not a probability vector"):
+        bc.train_on_arrays(CFG, x, soft, seed=0, obs_type="synthetic")
+    with pytest.raises(DriveILError, match="labels of shape"):
+        bc.train_on_arrays(CFG, x, np.eye(N_ACTIONS)[y][:, :3], seed=0, obs_type="synthetic")
+
+
+def test_one_hot_soft_labels_train_like_integer_labels(fitted: bc.TrainResult) -> None:
+    """Cross-entropy against a one-hot distribution is the integer-label loss: same seed, same
+    model (up to float rounding)."""
+    x, y = separable()
+    soft = bc.train_on_arrays(CFG, x, np.eye(N_ACTIONS)[y], seed=0, obs_type="synthetic")
+    assert soft.history["epochs"] == fitted.history["epochs"]
+    assert soft.history["train_acc"] == pytest.approx(fitted.history["train_acc"], abs=1e-2)
+    np.testing.assert_allclose(soft.policy.batch_probs(x), fitted.policy.batch_probs(x), atol=1e-3)
+
+
+def test_soft_labels_teach_the_distribution() -> None:
+    """Fitted to a fixed distribution everywhere, the policy's probabilities approach it (hard
+    labels could only teach its argmax)."""
+    x, _ = separable(n=400)
+    target = np.array([0.05, 0.5, 0.05, 0.3, 0.1])
+    cfg = dataclasses.replace(CFG, max_epochs=40, val_fraction=0.0)
+    res = bc.train_on_arrays(cfg, x, np.tile(target, (len(x), 1)), seed=0, obs_type="synthetic")
+    np.testing.assert_allclose(res.policy.batch_probs(x).mean(0), target, atol=0.03)
 
 
 # -- dagger pieces -------------------------------------------------------------------------------
