@@ -32,6 +32,19 @@ def _common_rollout(p: argparse.ArgumentParser, *, seed_default: int | None) -> 
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def _names(text: str) -> tuple[str, ...]:
+    """A comma-separated list of names (empty items dropped)."""
+    return tuple(x.strip() for x in text.split(",") if x.strip())
+
+
+def _ints(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(x) for x in _names(text))
+    except ValueError:
+        msg = f"not a comma-separated list of integers: {text!r}"
+        raise argparse.ArgumentTypeError(msg) from None
+
+
 def _positive(name: str, value: int) -> None:
     if value < 1:
         raise DriveILError(f"{name} must be >= 1, got {value}")
@@ -156,29 +169,38 @@ def cmd_video(args: argparse.Namespace) -> dict[str, Any]:
 
 
 # -- bench ---------------------------------------------------------------------------------------
+def _show(v: Any) -> str:
+    return ",".join(map(str, v)) if isinstance(v, tuple) else str(v)
+
+
 def cmd_bench(args: argparse.Namespace) -> dict[str, Any]:
     from drive_il.bench.report import write_report
     from drive_il.bench.runner import run_sweep
-    from drive_il.bench.sweeps import SWEEPS, build_sweep, skipped_learners
+    from drive_il.bench.sweeps import OVERRIDABLE, build_sweep, skipped_learners, sweep_preset
 
-    specs = build_sweep(args.preset)
+    overrides = {k: getattr(args, k) for k in OVERRIDABLE if getattr(args, k) is not None}
+    sw = sweep_preset(args.preset, overrides)
+    specs = build_sweep(args.preset, overrides)
     _positive("--workers", args.workers)
     out = args.out or f"reports/{args.preset}"
+    label = args.preset
+    if overrides:
+        label += " (" + "; ".join(f"{k}={_show(v)}" for k, v in overrides.items()) + ")"
     t0 = time.perf_counter()
     rows = run_sweep(specs, out, backend=args.backend, workers=args.workers, quiet=args.quiet)
     wall = time.perf_counter() - t0
     notes = [
         f"learners not in this version (left out): {', '.join(s)}"
-        for s in [skipped_learners(args.preset)]
+        for s in [skipped_learners(args.preset, overrides)]
         if s
     ]
     summary = write_report(
         rows,
         out,
-        sweep=args.preset,
+        sweep=label,
         wall=wall,
         videos=not args.no_videos,
-        video_preset=SWEEPS[args.preset].eval_presets[0],
+        video_preset=sw.eval_presets[0],
         notes=notes,
     )
     summary["wall_time_s"] = wall
@@ -243,6 +265,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-videos", action="store_true", help="skip the videos")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    g = p.add_argument_group("sweep overrides (default: the preset's)")
+    g.add_argument("--learners", type=_names, default=None, help="comma-separated learners")
+    g.add_argument("--budgets", type=_ints, default=None, help="demonstration budgets, e.g. 1,5,50")
+    g.add_argument("--seeds", type=_ints, default=None, help="training seeds, e.g. 0,1,2")
+    g.add_argument(
+        "--styles",
+        type=_names,
+        default=None,
+        help="reference expert styles (the default expert always runs: it normalizes scores)",
+    )
+    g.add_argument("--eval-episodes", type=int, default=None, help="evaluation episodes per run")
     p.set_defaults(func=cmd_bench)
     return parser
 

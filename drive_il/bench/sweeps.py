@@ -14,6 +14,8 @@ from drive_il.bench.runner import RunSpec, make_spec
 from drive_il.envs import DriveILError
 
 PLANNER_LEARNERS = ("apprenticeship", "maxent", "maxent-linear")
+REFERENCE_ALGOS = ("expert", "random", "demos", "ope")
+"""Registered run kinds that are not learners (references, data, the OPE phase)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -118,13 +120,53 @@ SWEEPS: dict[str, SweepPreset] = {
 }
 
 
-def build_sweep(name: str) -> list[RunSpec]:
-    """The runs of a sweep preset, phase by phase."""
+OVERRIDABLE = ("learners", "budgets", "seeds", "styles", "eval_episodes")
+"""Sweep fields ``drive-il bench`` can override from the command line."""
+
+
+def sweep_preset(name: str, overrides: dict[str, Any] | None = None) -> SweepPreset:
+    """The sweep preset ``name`` with ``overrides`` (fields of :data:`OVERRIDABLE`) applied and
+    checked: known learners and styles, positive budgets and episode counts, seeds >= 0. The
+    default expert stays among the styles: the normalized score needs it."""
     from drive_il.bench.algos import ALGOS
+    from drive_il.experts import DEFAULT_EXPERT, available_experts
 
     if name not in SWEEPS:
         raise DriveILError(f"unknown bench preset {name!r}; choose from {', '.join(SWEEPS)}")
-    sw = SWEEPS[name]
+    ov = {k: v for k, v in (overrides or {}).items() if v is not None}
+    bad = sorted(set(ov) - set(OVERRIDABLE))
+    if bad:
+        raise DriveILError(f"cannot override sweep field(s) {bad}; choose from {OVERRIDABLE}")
+    for key in ("learners", "budgets", "seeds", "styles"):
+        if key in ov:
+            ov[key] = tuple(ov[key])
+            if not ov[key] and key != "styles":
+                raise DriveILError(f"--{key} needs at least one value")
+    unknown = [a for a in ov.get("learners", ()) if a not in ALGOS or a in REFERENCE_ALGOS]
+    if unknown:
+        learners = sorted(a for a in ALGOS if a not in REFERENCE_ALGOS)
+        raise DriveILError(f"unknown learner(s) {unknown}; choose from {', '.join(learners)}")
+    styles = [s for s in ov.get("styles", ()) if s not in available_experts()]
+    if styles:
+        raise DriveILError(f"unknown expert style(s) {styles}; choose from {available_experts()}")
+    if "styles" in ov and DEFAULT_EXPERT not in ov["styles"]:
+        # The normalized score is measured against the default expert on the same seeds.
+        ov["styles"] = (DEFAULT_EXPERT, *ov["styles"])
+    if any(int(b) < 1 for b in ov.get("budgets", ())):
+        raise DriveILError(f"budgets must be >= 1 demonstration episodes, got {ov['budgets']}")
+    if any(int(x) < 0 for x in ov.get("seeds", ())):
+        raise DriveILError(f"seeds must be >= 0, got {ov['seeds']}")
+    if "eval_episodes" in ov and int(ov["eval_episodes"]) < 1:
+        raise DriveILError(f"eval episodes must be >= 1, got {ov['eval_episodes']}")
+    return dataclasses.replace(SWEEPS[name], **ov)
+
+
+def build_sweep(name: str, overrides: dict[str, Any] | None = None) -> list[RunSpec]:
+    """The runs of a sweep preset (with ``overrides``, see :func:`sweep_preset`), phase by
+    phase."""
+    from drive_il.bench.algos import ALGOS
+
+    sw = sweep_preset(name, overrides)
     specs: list[RunSpec] = []
     main_eval = sw.eval_presets[0]
     for ev in sw.eval_presets:
@@ -206,8 +248,8 @@ def build_sweep(name: str) -> list[RunSpec]:
     return specs
 
 
-def skipped_learners(name: str) -> Sequence[str]:
+def skipped_learners(name: str, overrides: dict[str, Any] | None = None) -> Sequence[str]:
     """Learners a preset asks for that this version does not provide."""
     from drive_il.bench.algos import ALGOS
 
-    return [a for a in SWEEPS[name].learners if a not in ALGOS]
+    return [a for a in sweep_preset(name, overrides).learners if a not in ALGOS]

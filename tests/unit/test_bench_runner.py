@@ -116,3 +116,46 @@ def test_ray_address_checked_before_connecting():
         check_ray_address(f"127.0.0.1:{port}", timeout=1.0)
     check_ray_address(None)
     check_ray_address("auto")
+
+
+def test_sweep_overrides():
+    """Command-line overrides replace the preset's fields; the rest of the sweep stays."""
+    base = build_sweep("quick")
+    specs = build_sweep(
+        "quick",
+        {
+            "learners": ["bc", "dagger"],
+            "budgets": [1, 2],
+            "seeds": [4],
+            "styles": [],
+            "eval_episodes": 7,
+        },
+    )
+    learners = [s for s in specs if s.algo not in ("demos", "expert", "random", "ope")]
+    assert sorted({s.algo for s in learners}) == ["bc", "dagger"]
+    assert sorted({(s.budget, s.seed) for s in learners}) == [(1, 4), (2, 4)]
+    assert {s.eval_episodes for s in learners} == {7}
+    # no extra styles, but the default expert stays: the normalized score needs it
+    assert [s.opts["expert"] for s in specs if s.algo == "expert"] == ["fast"]
+    assert [(s.seed, s.budget) for s in specs if s.algo == "demos"] == [(4, 2)]
+    assert [s.algo for s in specs if s.algo == "random"] == ["random"]
+    assert any(s.algo == "ope" for s in specs) and any(s.algo == "ope" for s in base)
+    assert build_sweep("quick", {"budgets": None}) == base  # None: keep the preset's
+
+
+@pytest.mark.parametrize(
+    "overrides, match",
+    [
+        ({"learners": ["bc", "nope"]}, "unknown learner"),
+        ({"learners": ["random"]}, "unknown learner"),
+        ({"styles": ["nope"]}, "unknown expert style"),
+        ({"budgets": [0]}, "budgets must be >= 1"),
+        ({"seeds": [-1]}, "seeds must be >= 0"),
+        ({"eval_episodes": 0}, "eval episodes must be >= 1"),
+        ({"learners": []}, "at least one"),
+        ({"preset": "full"}, "cannot override"),
+    ],
+)
+def test_bad_sweep_overrides(overrides, match):
+    with pytest.raises(DriveILError, match=match):
+        build_sweep("quick", overrides)
