@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -164,6 +164,7 @@ def compounding_curves(policy: Policy, spec: RunSpec, label: str, episodes: int)
     dis, alive, crash = np.zeros(horizon), np.zeros(horizon), np.zeros(horizon)
     for e in eps:
         t = e.trajectory
+        assert e.labels is not None  # collected with a labeler
         learner = t.behavior_probs.argmax(1)
         dis[: len(t)] += learner != e.labels.argmax(1)
         alive[: len(t)] += 1
@@ -354,7 +355,7 @@ def run_apprenticeship(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
     return _evaluated(res.policy("mixture"), spec, Path(path), extra)
 
 
-def _run_maxent(spec: RunSpec, ctx: RunContext, model: str) -> dict[str, Any]:
+def _run_maxent(spec: RunSpec, ctx: RunContext, model: Literal["deep", "linear"]) -> dict[str, Any]:
     import dataclasses
 
     from drive_il.algos import maxent_irl as me
