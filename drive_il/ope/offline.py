@@ -73,8 +73,11 @@ REW_ATOL = 1e-6
 
 ESS_WARNING = 0.1
 """ESS / n below which an estimate is flagged as unreliable."""
-MEAN_WEIGHT_WARNING = 0.1
-"""Mean final importance weight below which an estimate is flagged (its expectation is 1)."""
+MEAN_WEIGHT_WARNING = 0.5
+"""Mean final importance weight below which an estimate is flagged (its expectation is 1). On
+the 200-episode softmax-expert log of reports/ope an eps-greedy target (eps 0.1) had ESS/n 0.58
+but mean weight 0.19, and every estimator was 12-16 % off: the episodes that carry its weight
+(the random actions' crashes) are almost never logged, which ESS cannot see."""
 
 COLUMNS = (
     "estimator",

@@ -232,6 +232,7 @@ def test_ess_warning():
     assert ess_warning("p", row(50.0, 0.8)) is None
     assert "ESS/n = 0.05 < 0.1" in ess_warning("p", row(5.0, 1.0))
     assert "mean importance weight 0.001" in ess_warning("p", row(50.0, 0.001))
+    assert "mean importance weight 0.19" in ess_warning("p", row(58.0, 0.19))  # ESS looks fine
 
 
 # ---------------------------------------------------------------------------------- CLI
