@@ -21,6 +21,7 @@ MODEL_LOADERS: dict[str, str] = {
     "dagger": "drive_il.algos.bc:policy_from_checkpoint",
     "imitation-bc": "drive_il.algos.bc:policy_from_checkpoint",
     "imitation-dagger": "drive_il.algos.bc:policy_from_checkpoint",
+    "imitation-gail": "drive_il.algos.bc:policy_from_checkpoint",
     "apprenticeship": "drive_il.algos.apprenticeship:policy_from_checkpoint",
     "maxent": "drive_il.algos.maxent_irl:policy_from_checkpoint",
 }

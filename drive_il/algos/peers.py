@@ -8,6 +8,9 @@
   times the squared parameter norm). The policy is an SB3 ``ActorCriticPolicy`` with the same
   hidden sizes and activation as our BC by default, so the comparison is about the training
   procedure, not capacity.
+* :func:`train_gail` -- imitation's ``GAIL`` (Ho & Ermon 2016) with an SB3 ``PPO`` generator on
+  the same demonstrations; it needs on the order of 10^5 environment steps, so the benchmark
+  runs it in the ``full`` sweep only.
 * :func:`train_dagger` -- imitation's own DAgger machinery: a ``DAggerTrainer`` (dataset
   aggregation on disk in a temporary scratch directory, BC warm-started each round, beta from
   imitation's ``LinearBetaSchedule`` / ``ExponentialBetaSchedule``, the same formulas as ours)
@@ -34,6 +37,8 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import io
+import sys
 import time
 import warnings
 from collections.abc import Iterator, Sequence
@@ -155,6 +160,68 @@ class ImitationDAggerConfig:
 
 
 # -- the SB3 policy as a drive-il policy ---------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class ImitationGAILConfig:
+    """imitation's GAIL (Ho & Ermon 2016) with an SB3 PPO generator."""
+
+    total_timesteps: int = 200_000
+    """Generator environment steps in all (GAIL needs many: sized for the ``full`` sweep)."""
+    n_envs: int = 4
+    """Environments of the generator's ``DummyVecEnv`` (stepped in turn, one process)."""
+    ppo_n_steps: int = 256
+    """PPO rollout length per environment and update."""
+    ppo_batch_size: int = 64
+    """PPO minibatch size."""
+    ppo_lr: float = 3e-4
+    """PPO learning rate."""
+    ppo_ent_coef: float = 0.01
+    """PPO entropy bonus."""
+    demo_batch_size: int = 256
+    """Expert transitions per discriminator update."""
+    n_disc_updates_per_round: int = 4
+    """Discriminator updates per generator rollout."""
+    hidden_sizes: tuple[int, ...] = (256, 256)
+    """Policy and value network widths (the same as our BC's)."""
+    activation: str = "relu"
+    """Hidden activation: relu or tanh."""
+    preset: str = "fast"
+    """Environment preset."""
+    obs_type: str = "features"
+    """Observation type."""
+
+    @classmethod
+    def fast(cls) -> ImitationGAILConfig:
+        """Tiny preset for tests."""
+        return cls(
+            total_timesteps=128,
+            n_envs=2,
+            ppo_n_steps=32,
+            ppo_batch_size=32,
+            demo_batch_size=16,
+            n_disc_updates_per_round=1,
+            hidden_sizes=(16,),
+            preset="tiny",
+        )
+
+    def validate(self) -> None:
+        if min(self.total_timesteps, self.n_envs, self.ppo_n_steps, self.ppo_batch_size) < 1:
+            raise DriveILError("GAIL step, environment and batch counts must be >= 1")
+        if self.demo_batch_size < 1 or self.n_disc_updates_per_round < 1:
+            raise DriveILError("demo_batch_size and n_disc_updates_per_round must be >= 1")
+        if self.ppo_lr <= 0:
+            raise DriveILError(f"ppo_lr must be > 0, got {self.ppo_lr}")
+        if self.activation not in ACTIVATIONS:
+            raise DriveILError(f"activation must be one of {sorted(ACTIVATIONS)}")
+        if self.obs_type not in OBS_TYPES:
+            raise DriveILError(f"unknown observation type {self.obs_type!r}")
+        get_preset(self.preset)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["hidden_sizes"] = [int(h) for h in self.hidden_sizes]
+        return d
+
+
 def _box(input_dim: int) -> Any:
     import gymnasium as gym
 
@@ -305,13 +372,14 @@ def policy_from_checkpoint(ckpt: dict[str, Any], name: str | None = None) -> Imi
 
 
 # -- helpers -------------------------------------------------------------------------------------
-def quiet_logger() -> Any:
+def quiet_logger(folder: str | None = None) -> Any:
     """An imitation logger that writes nothing (imitation's default prints to stdout and
-    writes log files to a temporary folder)."""
+    writes log files to a temporary folder). GAIL's per-phase loggers need a ``folder`` (they
+    create empty subfolders in it)."""
     from imitation.util.logger import HierarchicalLogger
     from stable_baselines3.common.logger import Logger
 
-    return HierarchicalLogger(Logger(folder=None, output_formats=[]), format_strs=[])
+    return HierarchicalLogger(Logger(folder=folder, output_formats=[]), format_strs=[])
 
 
 @contextlib.contextmanager
@@ -377,6 +445,8 @@ class PeerResult:
 
     def summary(self) -> dict[str, Any]:
         h = self.history
+        if "total_timesteps" in h:  # GAIL
+            return {"total_timesteps": h["total_timesteps"], "wall_time_s": self.wall_time_s}
         if self.records:
             last = self.records[-1]
             return {
@@ -655,7 +725,104 @@ def train_dagger(
     )
 
 
+# -- imitation GAIL ------------------------------------------------------------------------------
+def train_gail(
+    cfg: ImitationGAILConfig,
+    demos: Sequence[Trajectory],
+    *,
+    seed: int,
+    name: str = "imitation-gail",
+    progress: bool = False,
+) -> PeerResult:
+    """imitation's ``GAIL`` on ``demos``: a ``BasicRewardNet`` discriminator over (s, a) with a
+    running input normalization, an SB3 ``PPO`` generator whose actor has our BC's
+    architecture, variable-horizon episodes allowed (crashes end them early). The generator's
+    environments are seeded ``seed, seed + 1, ...`` at their first reset and continue their own
+    random streams afterwards; ``seed`` must keep those below ``EVAL_SEED_BASE``."""
+    import tempfile
+
+    from imitation.algorithms.adversarial.gail import GAIL
+    from imitation.rewards.reward_nets import BasicRewardNet
+    from imitation.util.networks import RunningNorm
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from drive_il.algos.bc import OBS_SHAPES
+    from drive_il.data import to_imitation
+    from drive_il.envs import make_env
+    from drive_il.eval import EVAL_SEED_BASE
+
+    cfg.validate()
+    obs, _, _, kind = demos_to_arrays(demos, obs_type=cfg.obs_type)
+    if len(obs) < cfg.demo_batch_size:
+        raise DriveILError(
+            f"GAIL needs at least demo_batch_size={cfg.demo_batch_size} demonstrated transitions, "
+            f"got {len(obs)}"
+        )
+    if cfg.obs_type != "features":
+        raise DriveILError("imitation-gail is wired for the 'features' observation only")
+    if not 0 <= seed or seed + cfg.n_envs > EVAL_SEED_BASE:
+        raise DriveILError(f"GAIL seeds must lie in [0, {EVAL_SEED_BASE}), got {seed}")
+    t0 = time.perf_counter()
+    with (
+        tempfile.TemporaryDirectory(prefix="drive-il-gail-") as scratch,
+        torch.random.fork_rng(devices=[]),
+        _quiet(),
+    ):
+        torch.manual_seed(seed)
+        venv = DummyVecEnv([lambda: make_env(cfg.preset, obs_type=cfg.obs_type)] * cfg.n_envs)
+        venv.seed(seed)
+        learner = PPO(
+            "MlpPolicy",
+            venv,
+            n_steps=cfg.ppo_n_steps,
+            batch_size=cfg.ppo_batch_size,
+            learning_rate=cfg.ppo_lr,
+            ent_coef=cfg.ppo_ent_coef,
+            policy_kwargs={
+                "net_arch": [int(h) for h in cfg.hidden_sizes],
+                "activation_fn": ACTIVATIONS[cfg.activation],
+            },
+            seed=seed,
+            device="cpu",
+            verbose=0,
+        )
+        reward_net = BasicRewardNet(
+            venv.observation_space, venv.action_space, normalize_input_layer=RunningNorm
+        )
+        trainer = GAIL(
+            demonstrations=to_imitation(_flat_trajectories(demos)),
+            demo_batch_size=cfg.demo_batch_size,
+            gen_replay_buffer_capacity=cfg.ppo_n_steps * cfg.n_envs,
+            n_disc_updates_per_round=cfg.n_disc_updates_per_round,
+            venv=venv,
+            gen_algo=learner,
+            reward_net=reward_net,
+            allow_variable_horizon=True,
+            log_dir=scratch,
+            custom_logger=quiet_logger(scratch),
+        )
+        with contextlib.redirect_stderr(sys.stderr if progress else io.StringIO()):
+            trainer.train(cfg.total_timesteps)  # its round bar writes to stderr
+        venv.close()
+    wall = time.perf_counter() - t0
+    hist: dict[str, Any] = {"total_timesteps": int(learner.num_timesteps), "wall_time_s": wall}
+    policy = ImitationPolicy.snapshot(
+        learner.policy,
+        obs_type=kind,
+        obs_shape=OBS_SHAPES[kind],
+        hidden_sizes=cfg.hidden_sizes,
+        activation=cfg.activation,
+        name=name,
+        config=cfg.to_dict(),
+        history=hist,
+    )
+    return PeerResult(policy, hist, config=cfg, wall_time_s=wall)
+
+
 __all__ = [
+    "ImitationGAILConfig",
+    "train_gail",
     "ImitationBCConfig",
     "ImitationDAggerConfig",
     "ImitationPolicy",

@@ -309,6 +309,27 @@ def run_imitation_dagger(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
     return _evaluated(res.policy, spec, path, {"train_time_s": res.wall_time_s})
 
 
+def run_gail(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
+    """imitation's GAIL on the demonstrations (``full`` sweep: ~10^5 generator steps)."""
+    import dataclasses
+
+    from drive_il.algos import peers
+
+    demos, obs_type = _learner_setup(spec, ctx)
+    base = peers.ImitationGAILConfig()
+    cfg = dataclasses.replace(
+        base,
+        preset=spec.preset,
+        obs_type=obs_type,
+        total_timesteps=int(spec.opts.get("timesteps", base.total_timesteps)),
+    )
+    res = peers.train_gail(cfg, demos, seed=spec.seed * DEMO_SEED_STRIDE)
+    path = ctx.model_path(spec.run_id)
+    res.save(path, kind="imitation-gail")
+    extra = {"train_time_s": res.wall_time_s, "total_timesteps": res.history["total_timesteps"]}
+    return _evaluated(res.policy, spec, path, extra)
+
+
 def run_apprenticeship(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
     """Projection apprenticeship learning on the demonstrations; the mixture policy is evaluated."""
     import dataclasses
@@ -535,5 +556,6 @@ ALGOS.update(
         "imitation-bc": run_imitation_bc,
         "dagger": run_dagger,
         "imitation-dagger": run_imitation_dagger,
+        "gail": run_gail,
     }
 )

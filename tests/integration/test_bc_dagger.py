@@ -250,6 +250,28 @@ def _train_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def test_imitation_gail_peer(demos, tmp_path) -> None:
+    """imitation's GAIL trains on our demonstrations, is deterministic, and its checkpoint loads
+    as a drive-il policy with the same probabilities."""
+    cfg = peers.ImitationGAILConfig.fast()
+    res = peers.train_gail(cfg, demos["features"], seed=0)
+    assert res.history["total_timesteps"] >= cfg.total_timesteps
+    obs = demos["features"][0].obs[:4]
+    p = res.policy.batch_probs(obs)
+    assert p.shape == (4, 5) and np.allclose(p.sum(1), 1.0)
+    path = res.save(tmp_path / "gail.pt", kind="imitation-gail")
+    assert load_checkpoint(path)["kind"] == "imitation-gail"
+    np.testing.assert_allclose(load_policy(str(path)).batch_probs(obs), p)
+    again = peers.train_gail(cfg, demos["features"], seed=0)
+    np.testing.assert_allclose(again.policy.batch_probs(obs), p)
+    with pytest.raises(DriveILError, match="demo_batch_size"):
+        peers.train_gail(
+            dataclasses.replace(cfg, demo_batch_size=10_000), demos["features"], seed=0
+        )
+    with pytest.raises(DriveILError, match="features"):
+        peers.train_gail(dataclasses.replace(cfg, obs_type="ttc"), demos["ttc"], seed=0)
+
+
 def test_cli_train_bc(demos, tmp_path) -> None:
     from drive_il.data import save_dataset
 
