@@ -15,6 +15,7 @@ Chromium is not a project dependency: on Debian, ``apt-get install chromium``.
 from __future__ import annotations
 
 import argparse
+import html
 import json
 import re
 import shutil
@@ -79,9 +80,9 @@ def check_report(report: Path, chromium: str, timeout_s: float = 20.0) -> dict[s
     """Load ``report`` in headless Chromium; the per-image and per-video results."""
     if not report.is_file():
         raise CheckError(f"no such report: {report}")
-    html = report.read_text(encoding="utf-8")
+    text = report.read_text(encoding="utf-8")
     probe = PROBE % {"timeout_ms": int(timeout_s * 1000 * 0.8)}
-    page = html.replace("</body>", probe + "</body>") if "</body>" in html else html + probe
+    page = text.replace("</body>", probe + "</body>") if "</body>" in text else text + probe
     copy = report.with_name(f".check-{uuid.uuid4().hex[:8]}-{report.name}")
     copy.write_text(page, encoding="utf-8")
     try:
@@ -109,8 +110,7 @@ def check_report(report: Path, chromium: str, timeout_s: float = 20.0) -> dict[s
     if not m:
         tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
         raise CheckError(f"the probe did not report (Chromium exit {proc.returncode}: {tail})")
-    text = m.group(1).replace("&quot;", '"').replace("&amp;", "&")
-    res = json.loads(text.replace("&lt;", "<").replace("&gt;", ">"))
+    res = json.loads(html.unescape(m.group(1)))
     version = subprocess.run([chromium, "--version"], capture_output=True, text=True).stdout
     res["chromium"] = version.strip()
     res["report"] = str(report)

@@ -159,7 +159,6 @@ class ImitationDAggerConfig:
         return d
 
 
-# -- the SB3 policy as a drive-il policy ---------------------------------------------------------
 @dataclasses.dataclass(frozen=True)
 class ImitationGAILConfig:
     """imitation's GAIL (Ho & Ermon 2016) with an SB3 PPO generator."""
@@ -222,6 +221,7 @@ class ImitationGAILConfig:
         return d
 
 
+# -- the SB3 policy as a drive-il policy ---------------------------------------------------------
 def _box(input_dim: int) -> Any:
     import gymnasium as gym
 

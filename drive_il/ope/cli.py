@@ -12,9 +12,10 @@ not reproduce the log) raises :class:`~drive_il.envs.DriveILError` (exit code 2)
 
 ``ope`` prints its table (value, 95% bootstrap CI, ESS) on stdout unless ``--json`` is given, in
 which case stdout holds exactly one JSON object (the returned dict, with the table rows under
-``results`` and the rendered table under ``table``). Warnings (ESS/n < 0.1, or a mean
-importance weight below 0.1 where its expectation is 1) follow the table, or with ``--json`` go
-to stderr and into ``warnings``.
+``results`` and the rendered table under ``table``). Warnings (ESS/n below
+:data:`~drive_il.ope.offline.ESS_WARNING`, or a mean importance weight below
+:data:`~drive_il.ope.offline.MEAN_WEIGHT_WARNING` where its expectation is 1) follow the table,
+or with ``--json`` go to stderr and into ``warnings``.
 """
 
 from __future__ import annotations
@@ -156,6 +157,7 @@ def cmd_ope(args: argparse.Namespace) -> dict[str, Any]:
         parse_estimators,
         target_probs_many,
     )
+    from drive_il.policies import plain
 
     estimators = parse_estimators(args.estimators)
     if not 0.0 <= args.gamma <= 1.0:
@@ -190,8 +192,7 @@ def cmd_ope(args: argparse.Namespace) -> dict[str, Any]:
             )
             label = spec
             for rec in df.to_dict("records"):
-                plain = {k: v.item() if hasattr(v, "item") else v for k, v in rec.items()}
-                rows.append({"policy": label, **plain})
+                rows.append({"policy": label, **plain(rec)})
             w = ess_warning(label, df)
             if w:
                 warnings.append(w)
