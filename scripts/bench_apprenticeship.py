@@ -39,7 +39,7 @@ from drive_il.algos.apprenticeship import (
     feature_expectations,
     train,
 )
-from drive_il.data.io import package_versions
+from drive_il.data.io import git_commit, package_versions
 from drive_il.data.rollout import Episode, collect
 from drive_il.envs import get_preset
 from drive_il.eval import EVAL_SEED_BASE, eval_seeds
@@ -87,18 +87,6 @@ def compare(app: dict[str, Any], exp: dict[str, Any]) -> dict[str, float]:
 def cosine(a: np.ndarray, b: np.ndarray) -> float:
     na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
     return float(a @ b / (na * nb)) if na > 0 and nb > 0 else float("nan")
-
-
-def commit() -> str | None:
-    """The repository's HEAD commit, read from .git without running git (None if unknown)."""
-    root = Path(__file__).resolve().parent.parent / ".git"
-    try:
-        head = (root / "HEAD").read_text().strip()
-        if head.startswith("ref: "):
-            return (root / head[5:]).read_text().strip()
-        return head
-    except OSError:
-        return None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -281,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
     manifest = {
         "script": "scripts/bench_apprenticeship.py",
         "argv": sys.argv[1:] if argv is None else argv,
-        "git_commit": commit(),
+        "git_commit": git_commit(),
         "packages": package_versions(),
         "configs": configs,
         "demo_seeds": demo_seeds,

@@ -34,7 +34,7 @@ import pandas as pd
 
 from drive_il.algos import bc
 from drive_il.algos import maxent_irl as M
-from drive_il.data import package_versions
+from drive_il.data.io import git_commit, package_versions
 from drive_il.data.rollout import collect
 from drive_il.eval import EVAL_SEED_BASE, evaluate, summarize
 from drive_il.experts import load_expert, load_spec
@@ -60,24 +60,6 @@ class EpsilonExpert:
 
     def act(self, obs: np.ndarray, env: Any, rng: np.random.Generator) -> int:
         return int(rng.choice(N_ACTIONS, p=self.action_probs(obs, env)))
-
-
-def git_commit(root: Path) -> str | None:
-    """The checked-out commit, read from ``.git`` (no git process)."""
-    try:
-        head = (root / ".git" / "HEAD").read_text().strip()
-        if head.startswith("ref: "):
-            ref = root / ".git" / head[5:]
-            if ref.is_file():
-                return ref.read_text().strip()
-            packed = root / ".git" / "packed-refs"
-            for line in packed.read_text().splitlines() if packed.is_file() else []:
-                if line.endswith(head[5:]):
-                    return line.split()[0]
-            return None
-        return head
-    except OSError:
-        return None
 
 
 def log(msg: str) -> None:
@@ -297,8 +279,8 @@ def main(argv: list[str] | None = None) -> int:
                 "true_return": tr.ret,
                 "expert_reward_return": float(true_reward(tr.features).sum()),
             }
-            for model, res in results.items():
-                row[f"learned_return_{model}"] = float(res.reward(tr.features).sum())
+            for name, res in results.items():
+                row[f"learned_return_{name}"] = float(res.reward(tr.features).sum())
             rows.append(row)
     walls["graded_s"] = time.perf_counter() - t0
     quality = pd.DataFrame(rows)
@@ -314,7 +296,7 @@ def main(argv: list[str] | None = None) -> int:
     plots(out, curves_df, summary, quality)
     manifest = {
         "command": " ".join(["python", "scripts/bench_maxent.py", *(argv or sys.argv[1:])]),
-        "git_commit": git_commit(Path(__file__).resolve().parent.parent),
+        "git_commit": git_commit(),
         "packages": package_versions(),
         "expert": args.expert,
         "demo_seeds": demo_seeds,

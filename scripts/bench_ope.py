@@ -116,7 +116,9 @@ def tabular_replication(
         if base in ("dr", "wdr"):
             qv = dict(zip(("q_values", "v_values"), qs[variant]))
         r = estimate(
-            **batch.estimate_inputs(),
+            batch.rewards,
+            batch.behavior_probs,
+            batch.target_probs,
             estimator=base,
             n_bootstrap=n_bootstrap,
             seed=seed,
@@ -440,22 +442,6 @@ def md_table(df: pd.DataFrame, floatfmt: str = ".3f") -> str:
     return df.to_markdown(index=False, floatfmt=floatfmt)
 
 
-def git_commit(repo: Path) -> str:
-    """HEAD's commit read from .git (no git subprocess); 'unknown' when unavailable."""
-    try:
-        head = (repo / ".git" / "HEAD").read_text().strip()
-        if head.startswith("ref: "):
-            ref = head[5:]
-            p = repo / ".git" / ref
-            if p.is_file():
-                return p.read_text().strip()
-            packed = (repo / ".git" / "packed-refs").read_text().splitlines()
-            return next(ln.split()[0] for ln in packed if ln.endswith(" " + ref))
-        return head
-    except (OSError, StopIteration):
-        return "unknown"
-
-
 def write_summary(out: Path, args: argparse.Namespace, drv: dict | None, tab: dict | None) -> str:
     lines = ["# Off-policy evaluation benchmark", ""]
     lines.append(f"Command: `{' '.join(sys.argv)}`")
@@ -638,14 +624,14 @@ def main(argv: list[str] | None = None) -> int:
         drv["truth"].to_csv(out / "driving_truth.csv", index=False)
         plot_driving(drv["estimates"], plots / "driving_estimates.png")
     text = write_summary(out, args, drv, tab)
-    from drive_il.data.io import package_versions
+    from drive_il.data.io import git_commit, package_versions
 
     manifest = {
         "script": "scripts/bench_ope.py",
         "argv": sys.argv,
         "args": vars(args),
         "created": datetime.datetime.now(datetime.timezone.utc).isoformat(),
-        "git_commit": git_commit(Path(__file__).resolve().parent.parent),
+        "git_commit": git_commit(),
         "package_versions": package_versions(),
         "wall_time_s": wall,
         "driving_timings_s": drv["timings"] if drv else None,

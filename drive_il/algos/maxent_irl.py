@@ -86,7 +86,7 @@ from drive_il.types import Trajectory
 
 KIND = "maxent"
 ARCH_FAMILY = "drive_il-maxent-reward"
-MODELS = ("deep", "linear")
+MODELS: tuple[Literal["deep", "linear"], ...] = ("deep", "linear")
 
 
 # -- configuration -------------------------------------------------------------------------------

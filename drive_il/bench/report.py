@@ -16,7 +16,6 @@ import base64
 import datetime
 import html
 import json
-import subprocess
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -24,6 +23,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from drive_il.data.io import git_commit
 from drive_il.eval import bootstrap_ci
 
 REFERENCE_EXPERT = "fast"
@@ -201,22 +201,6 @@ def plot_curves(curves: list[dict[str, Any]], path: Path) -> Path:
 
 
 # -- manifest, videos ----------------------------------------------------------------------------
-def git_commit() -> str:
-    try:
-        return (
-            subprocess.run(
-                ["git", "rev-parse", "HEAD"],
-                capture_output=True,
-                text=True,
-                timeout=10,
-                cwd=Path(__file__).resolve().parent,
-            ).stdout.strip()
-            or "unknown"
-        )
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
 def manifest(rows: list[dict[str, Any]], sweep: str, wall: float) -> dict[str, Any]:
     from drive_il.data.io import package_versions
 
