@@ -3,7 +3,7 @@
     python scripts/bench_ope.py --out reports/ope [--episodes 200] [--truth-episodes 200]
         [--preset fast] [--temperature 0.05 | --epsilon E]
         [--targets expert:fast,expert:fast@0.1,random] [--models model.pt ...]
-        [--skip-driving | --skip-tabular] [--reps 200] [--quiet]
+        [--logs 1] [--skip-driving | --skip-tabular] [--reps 200] [--quiet]
 
 (a) Driving. The behavior is the expert softmax at ``--temperature`` (or epsilon-greedy around
     it with ``--epsilon``), logged for ``--episodes``
@@ -13,7 +13,9 @@
     every estimator's value, 95% bootstrap interval and ESS/n, against an on-policy Monte Carlo
     truth on the evaluation seeds (``EVAL_SEED_BASE`` upwards, ``--truth-episodes`` episodes, with
     its standard error). Across targets: Spearman rank correlation of the estimates with the truth
-    and regret@1 (the DOPE metrics; regret also normalized by the truth's range).
+    and regret@1 (the DOPE metrics; regret also normalized by the truth's range). ``--logs R``
+    repeats the log R times on disjoint seed blocks (``LOG_SEED_BASE + r * episodes``) for the
+    CI coverage over repeated logs and the spread of the ranking metrics.
 (b) Tabular. On the small MDP of :mod:`drive_il.ope.tabular` (exact values), ``--reps``
     independent logs per setting: bias, spread (std over replications), RMSE and CI coverage of
     every estimator for n = 10 .. 1000 episodes and for several horizons; the n = 1 WIS fact
@@ -46,6 +48,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from scipy import stats  # noqa: E402
 
+from drive_il.envs import DriveILError  # noqa: E402
 from drive_il.ope import ESTIMATORS, estimate  # noqa: E402
 from drive_il.ope import tabular as tb  # noqa: E402
 from drive_il.ope.offline import fqe_values  # noqa: E402
@@ -250,52 +253,49 @@ def plot_tabular(res: dict[str, pd.DataFrame], plots: Path) -> list[Path]:
 
 
 # =============================================================================== (a) driving
-def run_driving(args: argparse.Namespace, out: Path) -> dict[str, Any]:
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.@=-]+", "_", name)
+
+
+def logged_episodes(
+    args: argparse.Namespace, out: Path, behavior: str, log: int
+) -> tuple[list[Any], Path]:
+    """Log ``log`` of the behavior: ``--episodes`` episodes on its own block of logging seeds
+    (``LOG_SEED_BASE + log * episodes`` upwards, disjoint from every other log), cached."""
     from drive_il.data import load_dataset, read_metadata, save_dataset
-    from drive_il.eval import EVAL_SEED_BASE, evaluate
-    from drive_il.ope.offline import (
-        LOG_SEED_BASE,
-        behavior_spec,
-        evaluate_offline,
-        load_target,
-        log_behavior,
-        target_probs_many,
-    )
+    from drive_il.ope.offline import LOG_SEED_BASE, log_behavior
 
-    timings: dict[str, float] = {}
-    specs = [s.strip() for s in args.targets.format(e=args.expert).split(",") if s.strip()]
-    specs += list(args.models or [])
-    policies = [load_target(s) for s in specs]
-
-    behavior = behavior_spec(args.expert, temperature=args.temperature, epsilon=args.epsilon)
-    tag = re.sub(r"[^A-Za-z0-9_.@=-]+", "_", behavior)
-    data_dir = out / "data" / f"logged-{args.preset}-{tag}-n{args.episodes}"
-    t0 = time.perf_counter()
+    suffix = "" if log == 0 else f"-log{log}"
+    data_dir = out / "data" / f"logged-{args.preset}-{_safe(behavior)}-n{args.episodes}{suffix}"
     if data_dir.exists() and read_metadata(data_dir).get("behavior") == behavior:
-        trajs, _ = load_dataset(data_dir)
-    else:
-        trajs = log_behavior(
-            args.expert,
-            temperature=args.temperature,
-            epsilon=args.epsilon,
-            preset=args.preset,
-            episodes=args.episodes,
-            seed=LOG_SEED_BASE,
-            workers=args.workers,
-            progress=not args.quiet,
-        )
-        save_dataset(
-            data_dir,
-            trajs,
-            {"behavior": behavior, "preset": args.preset},
-            overwrite=True,
-        )
-    timings["log_s"] = time.perf_counter() - t0
+        return load_dataset(data_dir)[0], data_dir
+    trajs = log_behavior(
+        args.expert,
+        temperature=args.temperature,
+        epsilon=args.epsilon,
+        preset=args.preset,
+        episodes=args.episodes,
+        seed=LOG_SEED_BASE + log * args.episodes,
+        workers=args.workers,
+        progress=not args.quiet,
+    )
+    save_dataset(data_dir, trajs, {"behavior": behavior, "preset": args.preset}, overwrite=True)
+    return trajs, data_dir
 
-    t0 = time.perf_counter()
+
+def target_dists(
+    args: argparse.Namespace,
+    data_dir: Path,
+    specs: list[str],
+    policies: list[Any],
+    trajs: list[Any],
+) -> list[list[np.ndarray]]:
+    """Every target's action distributions on one log (cached beside the log)."""
+    from drive_il.ope.offline import target_probs_many
+
     cache = data_dir / "target_probs"
     cache.mkdir(exist_ok=True)
-    files = [cache / (re.sub(r"[^A-Za-z0-9_.@=-]+", "_", s) + ".npz") for s in specs]
+    files = [cache / (_safe(s) + ".npz") for s in specs]
     todo = [k for k, f in enumerate(files) if not f.is_file()]
     if todo:
         fresh = target_probs_many(
@@ -311,12 +311,19 @@ def run_driving(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     for f in files:
         with np.load(f) as z:
             dists.append([z[f"arr_{i}"] for i in range(len(trajs))])
-    timings["target_probs_s"] = time.perf_counter() - t0
+    return dists
+
+
+def on_policy_truth(
+    args: argparse.Namespace, out: Path, specs: list[str], policies: list[Any]
+) -> pd.DataFrame:
+    """On-policy Monte Carlo value of every target on the evaluation seeds (cached, resumable)."""
+    from drive_il.eval import EVAL_SEED_BASE, evaluate
 
     truth_rows = []
+    (out / "data").mkdir(parents=True, exist_ok=True)
     truth_file = out / "data" / f"truth-{args.preset}-n{args.truth_episodes}.csv"
     cached = pd.read_csv(truth_file).set_index("policy") if truth_file.is_file() else None
-    t0 = time.perf_counter()
     for spec, pol in zip(specs, policies):
         if cached is not None and spec in cached.index:
             truth_rows.append({"policy": spec, **cached.loc[spec].to_dict()})
@@ -344,11 +351,21 @@ def run_driving(args: argparse.Namespace, out: Path) -> dict[str, Any]:
         if cached is not None:
             known = pd.concat([cached[~cached.index.isin(known.index)], known])
         known.reset_index().to_csv(truth_file, index=False)  # after each target: resumable
-    timings["truth_s"] = time.perf_counter() - t0
-    truth = pd.DataFrame(truth_rows).set_index("policy")
+    return pd.DataFrame(truth_rows).set_index("policy")
+
+
+def estimate_rows(
+    args: argparse.Namespace,
+    trajs: list[Any],
+    dists: list[list[np.ndarray]],
+    specs: list[str],
+    truth: pd.DataFrame,
+    log: int,
+) -> list[dict[str, Any]]:
+    """Every estimator on one log for every target, against the truth."""
+    from drive_il.ope.offline import evaluate_offline
 
     rows = []
-    t0 = time.perf_counter()
     for spec, d in zip(specs, dists):
         df = evaluate_offline(
             trajs,
@@ -358,10 +375,11 @@ def run_driving(args: argparse.Namespace, out: Path) -> dict[str, Any]:
             fqe_ridge=args.fqe_ridge,
             fqe_folds=args.fqe_folds,
         )
+        tr = truth.loc[spec]
         for rec in df.to_dict("records"):
-            tr = truth.loc[spec]
             rows.append(
                 {
+                    "log": log,
                     "policy": spec,
                     **rec,
                     "truth": tr["truth"],
@@ -371,22 +389,81 @@ def run_driving(args: argparse.Namespace, out: Path) -> dict[str, Any]:
                     "ci_covers_truth": bool(rec["ci_lo"] <= tr["truth"] <= rec["ci_hi"]),
                 }
             )
-    timings["estimate_s"] = time.perf_counter() - t0
-    est = pd.DataFrame(rows)
-    ranking = ranking_metrics(est)
-    behavior_mean = float(np.mean([t.ret for t in trajs]))
+    return rows
+
+
+def run_driving(args: argparse.Namespace, out: Path) -> dict[str, Any]:
+    from drive_il.eval import EVAL_SEED_BASE
+    from drive_il.ope.offline import behavior_spec, load_target
+
+    timings = {"log_s": 0.0, "target_probs_s": 0.0, "truth_s": 0.0, "estimate_s": 0.0}
+    specs = [s.strip() for s in args.targets.format(e=args.expert).split(",") if s.strip()]
+    specs += list(args.models or [])
+    policies = [load_target(s) for s in specs]
+    behavior = behavior_spec(args.expert, temperature=args.temperature, epsilon=args.epsilon)
+
+    t0 = time.perf_counter()
+    truth = on_policy_truth(args, out, specs, policies)
+    timings["truth_s"] = time.perf_counter() - t0
+    rows: list[dict[str, Any]] = []
+    seeds: list[int] = []
+    behavior_means = []
+    for log in range(args.logs):
+        t0 = time.perf_counter()
+        trajs, data_dir = logged_episodes(args, out, behavior, log)
+        timings["log_s"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        dists = target_dists(args, data_dir, specs, policies, trajs)
+        timings["target_probs_s"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        rows += estimate_rows(args, trajs, dists, specs, truth, log)
+        timings["estimate_s"] += time.perf_counter() - t0
+        seeds += [int(tr.seed) for tr in trajs]
+        behavior_means.append(float(np.mean([t.ret for t in trajs])))
+    est_all = pd.DataFrame(rows)
+    est = est_all[est_all["log"] == 0].drop(columns="log").reset_index(drop=True)
+    rankings = pd.concat(
+        [ranking_metrics(g).assign(log=k) for k, g in est_all.groupby("log")], ignore_index=True
+    )
     return {
         "estimates": est,
-        "ranking": ranking,
+        "estimates_all_logs": est_all,
+        "ranking": rankings[rankings["log"] == 0].drop(columns="log").reset_index(drop=True),
+        "repeated": repeated_log_metrics(est_all, rankings) if args.logs > 1 else None,
         "truth": truth.reset_index(),
         "timings": timings,
-        "behavior_mean_return": behavior_mean,
+        "behavior_mean_return": behavior_means[0],
+        "behavior_mean_returns": behavior_means,
         "behavior": behavior,
         "specs": specs,
-        "n_logged": len(trajs),
-        "log_seeds": [int(trajs[0].seed), int(trajs[-1].seed)],
+        "n_logged": args.episodes,
+        "log_seeds": [min(seeds), max(seeds)],
         "truth_seeds": [EVAL_SEED_BASE, EVAL_SEED_BASE + args.truth_episodes - 1],
     }
+
+
+def repeated_log_metrics(est_all: pd.DataFrame, rankings: pd.DataFrame) -> pd.DataFrame:
+    """Per estimator, over the independent logs: 95% CI coverage of the truth (all targets, and
+    the (log, target) pairs with ESS/n >= 0.1), Spearman (mean and worst log) and the largest
+    relative error among the reliable pairs."""
+    rows = []
+    for name, g in est_all.groupby("estimator", sort=False):
+        rel = g[g["ess_over_n"] >= 0.1]
+        rk = rankings[rankings["estimator"] == name]
+        rows.append(
+            {
+                "estimator": name,
+                "logs": g["log"].nunique(),
+                "coverage": float(g["ci_covers_truth"].mean()),
+                "reliable_pairs": len(rel),
+                "coverage_reliable": float(rel["ci_covers_truth"].mean()) if len(rel) else np.nan,
+                "max_rel_error_reliable": float(rel["rel_error"].max()) if len(rel) else np.nan,
+                "spearman_mean": float(rk["spearman"].mean()),
+                "spearman_min": float(rk["spearman"].min()),
+                "mean_rel_error": float(g["rel_error"].mean()),
+            }
+        )
+    return pd.DataFrame(rows)
 
 
 def ranking_metrics(est: pd.DataFrame) -> pd.DataFrame:
@@ -504,6 +581,22 @@ def write_summary(out: Path, args: argparse.Namespace, drv: dict | None, tab: di
             "Target: WPDIS or WDR within 10% relative error for every policy with ESS/n >= 0.1: "
             + ", ".join(f"`{p}` {e:.1%} {'ok' if e <= 0.1 else 'MISSED'}" for p, e in ok)
         )
+        rep = drv["repeated"]
+        if rep is not None:
+            lines += [
+                "",
+                f"### Over {args.logs} independent logs",
+                "",
+                f"{args.logs} logs of {args.episodes} episodes each on disjoint logging seeds "
+                f"{drv['log_seeds'][0]}..{drv['log_seeds'][1]} (the tables above are log 0); "
+                "mean logged returns "
+                + ", ".join(f"{m:.2f}" for m in drv["behavior_mean_returns"])
+                + ". Coverage: share of (log, target) pairs whose 95% CI contains the truth, over "
+                "all targets and over the pairs with ESS/n >= 0.1; Spearman across targets, "
+                "mean and worst log.",
+                "",
+                md_table(rep),
+            ]
         lines += ["", "![estimates](plots/driving_estimates.png)", ""]
         t = drv["timings"]
         lines.append(
@@ -570,6 +663,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="reports/ope", help="output folder")
     ap.add_argument("--episodes", type=int, default=200, help="logged behavior episodes")
+    ap.add_argument(
+        "--logs", type=int, default=1, help="independent logs (disjoint seeds) for CI coverage"
+    )
     ap.add_argument("--truth-episodes", type=int, default=200, help="on-policy episodes per target")
     ap.add_argument("--preset", default="fast", help="environment preset")
     ap.add_argument("--expert", default="fast", help="expert name")
@@ -595,6 +691,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.temperature is None and args.epsilon is None:
         args.temperature = 0.05
+    if args.logs < 1 or args.episodes < 1:
+        raise DriveILError("--logs and --episodes must be >= 1")
 
     try:
         import torch
@@ -621,6 +719,9 @@ def main(argv: list[str] | None = None) -> int:
         wall["driving_s"] = time.perf_counter() - t0
         drv["estimates"].to_csv(out / "driving_estimates.csv", index=False)
         drv["ranking"].to_csv(out / "driving_ranking.csv", index=False)
+        if drv["repeated"] is not None:
+            drv["estimates_all_logs"].to_csv(out / "driving_estimates_all_logs.csv", index=False)
+            drv["repeated"].to_csv(out / "driving_repeated_logs.csv", index=False)
         drv["truth"].to_csv(out / "driving_truth.csv", index=False)
         plot_driving(drv["estimates"], plots / "driving_estimates.png")
     text = write_summary(out, args, drv, tab)
@@ -644,4 +745,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except DriveILError as e:
+        print(f"bench_ope: error: {e}", file=sys.stderr)
+        sys.exit(2)

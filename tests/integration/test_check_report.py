@@ -3,26 +3,20 @@
 from __future__ import annotations
 
 import base64
-import importlib.util
 import io
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
 CHROMIUM = next(
     (p for p in map(shutil.which, ("chromium", "chromium-browser", "google-chrome")) if p), None
 )
 
 
-def _module():
-    spec = importlib.util.spec_from_file_location("check_report", ROOT / "scripts/check_report.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+@pytest.fixture(scope="module")
+def check_report(load_script):
+    return load_script("check_report")
 
 
 def _png() -> str:
@@ -36,21 +30,20 @@ def _png() -> str:
     return base64.b64encode(buf.getvalue()).decode()
 
 
-def test_missing_report_is_a_check_error(tmp_path) -> None:
-    mod = _module()
-    with pytest.raises(mod.CheckError, match="no such report"):
-        mod.check_report(tmp_path / "nope.html", "chromium")
-    assert mod.main([str(tmp_path / "nope.html"), "--chromium", "/bin/true"]) == 2
+def test_missing_report_is_a_check_error(tmp_path, check_report) -> None:
+    with pytest.raises(check_report.CheckError, match="no such report"):
+        check_report.check_report(tmp_path / "nope.html", "chromium")
+    assert check_report.main([str(tmp_path / "nope.html"), "--chromium", "/bin/true"]) == 2
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed")
-def test_image_loads_and_missing_video_fails(tmp_path) -> None:
+def test_image_loads_and_missing_video_fails(tmp_path, check_report) -> None:
     page = tmp_path / "report.html"
     page.write_text(
         f"<html><body><img src='data:image/png;base64,{_png()}'>"
         "<video preload='metadata' src='videos/missing.mp4'></video></body></html>"
     )
-    res = _module().check_report(page, CHROMIUM, timeout_s=5)
+    res = check_report.check_report(page, CHROMIUM, timeout_s=5)
     assert [i["ok"] for i in res["images"]] == [True]
     assert [v["ok"] for v in res["videos"]] == [False]
     assert res["videos"][0]["error"] == 4  # MEDIA_ERR_SRC_NOT_SUPPORTED: no such file

@@ -1,0 +1,59 @@
+"""Pure helpers of the benchmark scripts (the scripts themselves run in their own reports)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+
+@pytest.fixture(scope="module")
+def realizability(load_script):
+    return load_script("bench_realizability")
+
+
+@pytest.fixture(scope="module")
+def bench_ope(load_script):
+    return load_script("bench_ope")
+
+
+def test_regret_is_zero_on_equivalent_actions_that_accuracy_counts_as_errors(realizability):
+    q = np.array([[1.0, 2.0, 2.0, 0.0, -3.0], [0.5, 0.5, 0.5, 2.0, 0.5]])
+    expert = np.array([1, 3])
+    s = realizability.scores(q, expert, np.array([2, 1]))
+    assert s["accuracy"] == 0.0
+    assert s["regret"] == pytest.approx((0.0 + 1.5) / 2)
+    assert s["costly"] == pytest.approx(0.5)
+    assert realizability.scores(q, expert, expert) == {
+        "accuracy": 1.0,
+        "regret": 0.0,
+        "costly": 0.0,
+    }
+
+
+def test_folds_partition_the_episodes_reproducibly(realizability):
+    f = realizability.folds(23, 5, seed=3)
+    assert sorted(np.concatenate(f).tolist()) == list(range(23))
+    assert [len(x) for x in f] == [5, 5, 5, 4, 4]
+    assert all((a == b).all() for a, b in zip(f, realizability.folds(23, 5, seed=3)))
+
+
+def test_repeated_log_metrics_count_coverage_over_logs(bench_ope):
+    est = pd.DataFrame(
+        {
+            "log": [0, 0, 1, 1],
+            "policy": ["a", "b", "a", "b"],
+            "estimator": ["wpdis"] * 4,
+            "ci_covers_truth": [True, False, True, True],
+            "ess_over_n": [0.5, 0.01, 0.4, 0.02],
+            "rel_error": [0.02, 0.5, 0.04, 0.3],
+        }
+    )
+    ranks = pd.DataFrame({"estimator": ["wpdis", "wpdis"], "spearman": [1.0, 0.5], "log": [0, 1]})
+    r = bench_ope.repeated_log_metrics(est, ranks).iloc[0]
+    assert r["logs"] == 2
+    assert r["coverage"] == pytest.approx(0.75)
+    assert r["reliable_pairs"] == 2
+    assert r["coverage_reliable"] == 1.0
+    assert r["max_rel_error_reliable"] == pytest.approx(0.04)
+    assert (r["spearman_mean"], r["spearman_min"]) == (0.75, 0.5)
