@@ -292,19 +292,28 @@ def _print(result: dict[str, Any], as_json: bool) -> None:
         print(f"{k:>18}: {v}")
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+def exit_code(run: Callable[[], int | None], prog: str = "drive-il") -> int:
+    """``run()``'s exit code; bad input (:class:`DriveILError`) is one line on stderr and code 2,
+    Ctrl-C one line and code 130. The scripts under ``scripts/`` end with
+    ``sys.exit(exit_code(main, "NAME"))``."""
     try:
-        result = args.func(args)
+        return run() or 0
     except DriveILError as e:
-        print(f"drive-il: error: {e}", file=sys.stderr)
+        print(f"{prog}: error: {e}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
-        print("drive-il: interrupted", file=sys.stderr)
+        print(f"{prog}: interrupted", file=sys.stderr)
         return 130
-    _print(result, getattr(args, "json", False))
-    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+
+    def run() -> int:
+        _print(args.func(args), getattr(args, "json", False))
+        return 0
+
+    return exit_code(run)
 
 
 if __name__ == "__main__":

@@ -39,6 +39,7 @@ from drive_il.algos.apprenticeship import (
     feature_expectations,
     train,
 )
+from drive_il.cli import exit_code
 from drive_il.data.io import git_commit, package_versions
 from drive_il.data.rollout import Episode, collect
 from drive_il.envs import get_preset
@@ -504,4 +505,4 @@ def write_summary(
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(exit_code(main, "bench_apprenticeship"))

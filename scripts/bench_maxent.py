@@ -34,6 +34,7 @@ import pandas as pd
 
 from drive_il.algos import bc
 from drive_il.algos import maxent_irl as M
+from drive_il.cli import exit_code
 from drive_il.data.io import git_commit, package_versions
 from drive_il.data.rollout import collect
 from drive_il.eval import EVAL_SEED_BASE, evaluate, summarize
@@ -398,4 +399,4 @@ def write_markdown(
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(exit_code(main, "bench_maxent"))

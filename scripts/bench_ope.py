@@ -48,6 +48,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from scipy import stats  # noqa: E402
 
+from drive_il.cli import exit_code  # noqa: E402
 from drive_il.envs import DriveILError  # noqa: E402
 from drive_il.ope import ESTIMATORS, estimate  # noqa: E402
 from drive_il.ope import tabular as tb  # noqa: E402
@@ -745,8 +746,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except DriveILError as e:
-        print(f"bench_ope: error: {e}", file=sys.stderr)
-        sys.exit(2)
+    sys.exit(exit_code(main, "bench_ope"))

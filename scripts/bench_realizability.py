@@ -51,6 +51,7 @@ import numpy as np
 import pandas as pd
 
 from drive_il.algos import bc
+from drive_il.cli import exit_code
 from drive_il.data.io import git_commit, package_versions
 from drive_il.data.rollout import collect
 from drive_il.envs import DriveILError, make_env
@@ -332,8 +333,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except DriveILError as e:
-        print(f"bench_realizability: error: {e}", file=sys.stderr)
-        sys.exit(2)
+    sys.exit(exit_code(main, "bench_realizability"))
