@@ -494,6 +494,11 @@ def ranking_metrics(est: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _short(policy: str) -> str:
+    """Plot label: ``fast@0.3`` for ``expert:fast@0.3``, the file stem for a model path."""
+    return Path(policy).stem if policy.endswith(".pt") else policy.replace("expert:", "")
+
+
 def plot_driving(est: pd.DataFrame, path: Path) -> Path:
     names = list(dict.fromkeys(est["estimator"]))
     fig, axes = plt.subplots(2, 3, figsize=(14, 8))
@@ -504,9 +509,7 @@ def plot_driving(est: pd.DataFrame, path: Path) -> Path:
         yerr = np.vstack([g["value"] - g["ci_lo"], g["ci_hi"] - g["value"]]).clip(min=0)
         ax.errorbar(g["truth"], g["value"], yerr=yerr, xerr=1.96 * g["truth_se"], fmt="o")
         for _, r in g.iterrows():
-            ax.annotate(
-                str(r["policy"]).replace("expert:", ""), (r["truth"], r["value"]), fontsize=7
-            )
+            ax.annotate(_short(str(r["policy"])), (r["truth"], r["value"]), fontsize=7)
         ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)
         ax.set(title=name, xlabel="on-policy truth", ylabel="estimate")
     fig.tight_layout()
