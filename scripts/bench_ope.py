@@ -604,7 +604,9 @@ def write_summary(out: Path, args: argparse.Namespace, drv: dict | None, tab: di
         lines += ["", "![estimates](plots/driving_estimates.png)", ""]
         t = drv["timings"]
         lines.append(
-            "Wall times: " + ", ".join(f"{k.removesuffix('_s')} {v:.0f} s" for k, v in t.items())
+            "Wall times of this run: "
+            + ", ".join(f"{k.removesuffix('_s')} {v:.0f} s" for k, v in t.items())
+            + " (steps reused from the cache under `data/` take about 0 s)."
         )
         lines.append("")
     if tab is not None:
