@@ -57,3 +57,24 @@ def test_repeated_log_metrics_count_coverage_over_logs(bench_ope):
     assert r["coverage_reliable"] == 1.0
     assert r["max_rel_error_reliable"] == pytest.approx(0.04)
     assert (r["spearman_mean"], r["spearman_min"]) == (0.75, 0.5)
+
+
+def test_exit_code_turns_bad_input_into_one_line_and_code_2(capsys):
+    from drive_il.cli import exit_code
+    from drive_il.envs import DriveILError
+
+    def bad() -> int:
+        raise DriveILError("unknown expert 'nope'")
+
+    assert exit_code(bad, "bench_x") == 2
+    assert capsys.readouterr().err == "bench_x: error: unknown expert 'nope'\n"
+    assert exit_code(lambda: None) == 0
+    assert exit_code(lambda: 3) == 3
+
+
+def test_script_bad_input_exits_2_without_traceback(realizability, capsys):
+    from drive_il.cli import exit_code
+
+    assert exit_code(lambda: realizability.main(["--episodes", "1", "--folds", "2"])) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.count("\n") == 1
