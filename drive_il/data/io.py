@@ -113,7 +113,7 @@ def package_versions() -> dict[str, str | None]:
 
 def git_commit() -> str:
     """HEAD of the repository this package is checked out from ('unknown' outside a checkout or
-    without git): the provenance line of every dataset, report and manifest."""
+    without git): the provenance line of every benchmark report and manifest."""
     try:
         out = subprocess.run(
             ["git", "rev-parse", "HEAD"],
