@@ -1,18 +1,18 @@
 """Off-policy evaluation benchmark: accuracy on driving, estimator statistics on a tabular MDP.
 
     python scripts/bench_ope.py --out reports/ope [--episodes 200] [--truth-episodes 200]
-        [--preset fast] [--temperature 0.05 | --epsilon E]
+        [--preset fast] [--temperature 0.05] [--epsilon E]
         [--targets expert:fast,expert:fast@0.1,random] [--models model.pt ...]
         [--logs 1] [--skip-driving | --skip-tabular] [--reps 200] [--quiet]
 
-(a) Driving. The behavior is the expert softmax at ``--temperature`` (or epsilon-greedy around
-    it with ``--epsilon``), logged for ``--episodes``
-    episodes on the logging seed range (``drive_il.ope.offline.LOG_SEED_BASE`` upwards). Each
-    target (by default the expert greedy, at several temperatures and epsilon-greedy at several
-    epsilons, and random; plus ``--models``) gets
-    every estimator's value, 95% bootstrap interval and ESS/n, against an on-policy Monte Carlo
-    truth on the evaluation seeds (``EVAL_SEED_BASE`` upwards, ``--truth-episodes`` episodes, with
-    its standard error). Across targets: Spearman rank correlation of the estimates with the truth
+(a) Driving. The behavior is the expert softmax at ``--temperature`` (epsilon-greedy with
+    ``--epsilon`` alone; with both, the softmax mixed with a uniform share), logged for
+    ``--episodes`` episodes on the logging seed range (``drive_il.ope.offline.LOG_SEED_BASE``
+    upwards). Each target (by default the expert greedy, at several temperatures and
+    epsilon-greedy at several epsilons, and random; plus ``--models``) gets every estimator's
+    value, 95% bootstrap interval and ESS/n, against an on-policy Monte Carlo truth on the
+    evaluation seeds (``EVAL_SEED_BASE`` upwards, ``--truth-episodes`` episodes, with its
+    standard error). Across targets: Spearman rank correlation of the estimates with the truth
     and regret@1 (the DOPE metrics; regret also normalized by the truth's range). ``--logs R``
     repeats the log R times on disjoint seed blocks (``LOG_SEED_BASE + r * episodes``) for the
     CI coverage over repeated logs and the spread of the ranking metrics.
@@ -52,13 +52,18 @@ from drive_il.cli import exit_code  # noqa: E402
 from drive_il.envs import DriveILError  # noqa: E402
 from drive_il.ope import ESTIMATORS, estimate  # noqa: E402
 from drive_il.ope import tabular as tb  # noqa: E402
-from drive_il.ope.offline import fqe_values  # noqa: E402
+from drive_il.ope.offline import behavior_kind, fqe_values  # noqa: E402
 
 DEFAULT_TARGETS = (
     "expert:{e},expert:{e}@0.05,expert:{e}@0.3,expert:{e}@1,"
     "expert:{e}+eps=0.1,expert:{e}+eps=0.3,expert:{e}+eps=0.6,random"
 )
 TAB_NS = (10, 20, 50, 100, 200, 500, 1000)
+KIND_TEXT = {
+    "softmax": "(softmax over the planner's Q), ",
+    "epsilon-greedy": "(eps-greedy), ",
+    "softmax+uniform": "(softmax over the planner's Q mixed with a uniform share eps), ",
+}
 TAB_HORIZONS = (2, 5, 10, 20, 40)
 TAB_ESTIMATORS = (*ESTIMATORS, "dr_insample", "dr_oracle", "wdr_oracle")
 
@@ -533,7 +538,7 @@ def write_summary(out: Path, args: argparse.Namespace, drv: dict | None, tab: di
             "## (a) Driving",
             "",
             f"Behavior: `{drv['behavior']}` "
-            + ("(softmax over the planner's Q), " if args.epsilon is None else "(eps-greedy), ")
+            + KIND_TEXT[behavior_kind(args.temperature, args.epsilon)]
             + f"{drv['n_logged']} logged episodes on preset `{args.preset}`, seeds "
             f"{drv['log_seeds'][0]}..{drv['log_seeds'][1]} (logging range); mean logged return "
             f"{drv['behavior_mean_return']:.3f}. Truth: on-policy Monte Carlo, "
@@ -675,11 +680,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--truth-episodes", type=int, default=200, help="on-policy episodes per target")
     ap.add_argument("--preset", default="fast", help="environment preset")
     ap.add_argument("--expert", default="fast", help="expert name")
-    noise = ap.add_mutually_exclusive_group()
-    noise.add_argument(
+    ap.add_argument(
         "--temperature", type=float, default=None, help="behavior softmax temperature (0.05)"
     )
-    noise.add_argument("--epsilon", type=float, default=None, help="eps-greedy behavior instead")
+    ap.add_argument(
+        "--epsilon",
+        type=float,
+        default=None,
+        help="uniform share: eps-greedy behavior, or with --temperature the softmax mixed with it",
+    )
     ap.add_argument(
         "--targets",
         default=DEFAULT_TARGETS,

@@ -40,7 +40,7 @@ def _positive(name: str, value: int) -> None:
 def cmd_log(args: argparse.Namespace) -> dict[str, Any]:
     from drive_il.data import save_dataset
     from drive_il.envs import get_preset
-    from drive_il.ope.offline import behavior_spec, log_behavior, log_seeds
+    from drive_il.ope.offline import behavior_kind, behavior_spec, log_behavior, log_seeds
 
     _positive("--episodes", args.episodes)
     _positive("--workers", args.workers)
@@ -67,7 +67,7 @@ def cmd_log(args: argparse.Namespace) -> dict[str, Any]:
         "kind": "ope-behavior",
         "expert": args.expert,
         "behavior": spec,
-        "behavior_kind": "softmax" if args.temperature is not None else "epsilon-greedy",
+        "behavior_kind": behavior_kind(args.temperature, args.epsilon),
         "temperature": args.temperature,
         "epsilon": args.epsilon,
         "preset": args.preset,
@@ -98,18 +98,22 @@ def add_log_parser(subparsers: Any) -> argparse.ArgumentParser:
         "log",
         help="log noisy-expert behavior data for off-policy evaluation",
         description=(
-            "Roll out the expert with softmax (--temperature) or epsilon-greedy (--epsilon) "
-            "noise and save every step's full behavior distribution. Seeds lie in the logging "
+            "Roll out the expert with softmax (--temperature), epsilon-greedy (--epsilon) or "
+            "both (softmax mixed with a uniform share) noise and save every step's full "
+            "behavior distribution. Seeds lie in the logging "
             f"range [{LOG_SEED_BASE}, {LOG_SEED_END}), apart from training and evaluation seeds."
         ),
     )
     p.add_argument("--expert", default="fast", help="expert name (experts/NAME.toml)")
-    noise = p.add_mutually_exclusive_group(required=True)
-    noise.add_argument(
+    p.add_argument(
         "--temperature", type=float, default=None, help="softmax temperature over Q (expert@T)"
     )
-    noise.add_argument(
-        "--epsilon", type=float, default=None, help="epsilon-greedy around the greedy expert"
+    p.add_argument(
+        "--epsilon",
+        type=float,
+        default=None,
+        help="uniform share: epsilon-greedy around the greedy expert, or with --temperature the "
+        "softmax mixed with it (expert@T+eps=E)",
     )
     p.add_argument("--episodes", type=int, default=100, help="number of episodes")
     p.add_argument(

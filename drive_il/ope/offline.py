@@ -3,7 +3,8 @@
 Three steps, one function each:
 
 1. :func:`log_behavior` rolls out a noisy expert (softmax over the planner's Q-values at
-   temperature T, or epsilon-greedy around the greedy expert) and records, at every step, the
+   temperature T, epsilon-greedy around the greedy expert, or the softmax mixed with a uniform
+   share epsilon, which covers every action) and records, at every step, the
    full distribution it sampled from (``Trajectory.behavior_probs``), checked by
    :func:`check_behavior`.
 2. :func:`target_probs` / :func:`target_probs_many` give pi_e(. | s_t) of target policies at
@@ -13,7 +14,7 @@ Three steps, one function each:
    re-simulating each episode from ``reset(seed)`` and the logged actions on a fresh env of the
    preset, with the observations and rewards compared to the logged ones at every step
    (:class:`ResimulationError` otherwise). Planners that differ only in temperature (and
-   epsilon-greedy wrappers of them) share one Q computation per step.
+   epsilon wrappers of them) share one Q computation per step.
 3. :func:`evaluate_offline` runs the estimators of :mod:`drive_il.ope.estimators` (coverage
    checked) and, for "dr" / "wdr", a linear FQE fit (:func:`drive_il.ope.fqe.fit_fqe`),
    cross-fitted over folds of episodes (:func:`fqe_values`).
@@ -100,65 +101,93 @@ class ResimulationError(DriveILError):
 
 # -------------------------------------------------------------------------------- behaviors
 class EpsilonGreedyPolicy(ProbsPolicy):
-    """``(1 - epsilon) onehot(argmax_a Q(s, a)) + epsilon / N_ACTIONS`` around a planner's Q."""
+    """``(1 - epsilon) pi_T(a|s) + epsilon / N_ACTIONS`` around a planner's Q, where ``pi_T`` is
+    the greedy one-hot (``temperature`` 0: epsilon-greedy) or ``softmax(Q / T)`` (a softmax
+    expert with a uniform floor: every action keeps probability >= epsilon / N_ACTIONS)."""
 
-    def __init__(self, base: TTCPlanner, epsilon: float, name: str | None = None) -> None:
+    def __init__(
+        self,
+        base: TTCPlanner,
+        epsilon: float,
+        name: str | None = None,
+        *,
+        temperature: float = 0.0,
+    ) -> None:
         if not 0.0 <= float(epsilon) <= 1.0:
             raise DriveILError(f"epsilon must be in [0, 1], got {epsilon!r}")
+        if not (np.isfinite(temperature) and temperature >= 0):
+            raise DriveILError(f"temperature must be >= 0, got {temperature!r}")
         self.base = base
         self.epsilon = float(epsilon)
-        self.name = name or f"{base.name}+eps={self.epsilon:g}"
+        self.temperature = float(temperature)
+        at = f"@{self.temperature:g}" if self.temperature > 0 else ""
+        self.name = name or f"{base.name}{at}+eps={self.epsilon:g}"
 
     def probs_from_q(self, q: np.ndarray) -> np.ndarray:
-        return (1.0 - self.epsilon) * q_to_probs(q, 0.0) + self.epsilon / N_ACTIONS
+        return (1.0 - self.epsilon) * q_to_probs(q, self.temperature) + self.epsilon / N_ACTIONS
 
     def action_probs(self, obs: np.ndarray, env: Any) -> np.ndarray:
         return self.probs_from_q(self.base.q_values(env))
 
 
 def behavior_spec(expert_name: str, *, temperature: float | None, epsilon: float | None) -> str:
-    """The behavior's policy spec: ``expert:NAME@T`` or ``expert:NAME+eps=E``."""
-    if (temperature is None) == (epsilon is None):
-        raise DriveILError("give exactly one of temperature (softmax) or epsilon (eps-greedy)")
+    """The behavior's policy spec: ``expert:NAME@T`` (softmax), ``expert:NAME+eps=E``
+    (epsilon-greedy) or ``expert:NAME@T+eps=E`` (softmax mixed with a uniform share E)."""
+    if temperature is None and epsilon is None:
+        raise DriveILError(
+            "give a temperature (softmax), an epsilon (epsilon-greedy) or both (softmax mixed "
+            "with a uniform share epsilon)"
+        )
+    spec = f"expert:{expert_name}"
     if temperature is not None:
         if not (np.isfinite(temperature) and temperature >= 0):
             raise DriveILError(f"temperature must be >= 0, got {temperature!r}")
-        return f"expert:{expert_name}@{temperature:g}"
-    assert epsilon is not None
-    if not (np.isfinite(epsilon) and 0.0 <= epsilon <= 1.0):
-        raise DriveILError(f"epsilon must be in [0, 1], got {epsilon!r}")
-    return f"expert:{expert_name}+eps={epsilon:g}"
+        spec += f"@{temperature:g}"
+    if epsilon is not None:
+        if not (np.isfinite(epsilon) and 0.0 <= epsilon <= 1.0):
+            raise DriveILError(f"epsilon must be in [0, 1], got {epsilon!r}")
+        spec += f"+eps={epsilon:g}"
+    return spec
+
+
+def behavior_kind(temperature: float | None, epsilon: float | None) -> str:
+    """``softmax``, ``epsilon-greedy`` or ``softmax+uniform`` (for dataset metadata)."""
+    if epsilon is None:
+        return "softmax"
+    return "softmax+uniform" if temperature else "epsilon-greedy"
 
 
 def behavior_policy(
     expert_name: str, *, temperature: float | None = None, epsilon: float | None = None
 ) -> Policy:
-    """The logging policy: the expert softmax at ``temperature``, or epsilon-greedy around it."""
+    """The logging policy named by :func:`behavior_spec`."""
     from drive_il.experts import load_expert
 
     spec = behavior_spec(expert_name, temperature=temperature, epsilon=epsilon)
-    if temperature is not None:
-        return load_expert(expert_name, temperature=temperature)
-    assert epsilon is not None
-    return EpsilonGreedyPolicy(load_expert(expert_name), epsilon, name=spec)
+    if epsilon is None:
+        return load_expert(expert_name, temperature=float(temperature or 0.0))
+    return EpsilonGreedyPolicy(
+        load_expert(expert_name), epsilon, name=spec, temperature=float(temperature or 0.0)
+    )
 
 
 def load_target(spec: str) -> Policy:
     """A target policy from its spec: what :func:`drive_il.policies.load_policy` accepts, plus
-    ``expert:NAME+eps=E`` (epsilon-greedy around the greedy expert, as :func:`behavior_spec`
-    names it)."""
+    ``expert:NAME+eps=E`` and ``expert:NAME@T+eps=E`` (as :func:`behavior_spec` names them)."""
     from drive_il.policies import load_policy
 
     base, sep, eps = spec.partition("+eps=")
     if not sep:
         return load_policy(spec)
-    if not base.startswith("expert:") or "@" in base:
-        raise DriveILError(f"{spec!r}: epsilon-greedy targets are 'expert:NAME+eps=E'")
+    if not base.startswith("expert:"):
+        raise DriveILError(f"{spec!r}: epsilon targets are 'expert:NAME[@T]+eps=E'")
+    name, at, temp = base[len("expert:") :].partition("@")
     try:
         epsilon = float(eps)
+        temperature = float(temp) if at else None
     except ValueError:
-        raise DriveILError(f"bad epsilon in policy {spec!r}") from None
-    return behavior_policy(base[len("expert:") :], epsilon=epsilon)
+        raise DriveILError(f"bad epsilon or temperature in policy {spec!r}") from None
+    return behavior_policy(name, temperature=temperature, epsilon=epsilon)
 
 
 def log_seeds(episodes: int, seed: int = LOG_SEED_BASE) -> list[int]:
@@ -211,8 +240,9 @@ def log_behavior(
 ) -> list[Trajectory]:
     """Log ``episodes`` episodes of the noisy expert on seeds ``seed ..`` (logging range).
 
-    Exactly one of ``temperature`` (softmax over Q, ``expert:NAME@T``) and ``epsilon``
-    (epsilon-greedy around the greedy expert) is given. Every trajectory carries the full
+    ``temperature`` gives the softmax over Q (``expert:NAME@T``), ``epsilon`` epsilon-greedy
+    around the greedy expert, both the softmax mixed with a uniform share (see
+    :func:`behavior_spec`). Every trajectory carries the full
     behavior distribution of every step; :func:`check_behavior` has validated it.
     """
     from drive_il.data.rollout import collect

@@ -79,11 +79,26 @@ def test_epsilon_greedy_logging():
     np.testing.assert_allclose(p.max(axis=1), 1 - eps + eps / N_ACTIONS)
 
 
+def test_softmax_with_uniform_floor_covers_every_action():
+    trs = log_behavior(
+        "fast", temperature=0.3, epsilon=0.2, preset="tiny", episodes=1, seed=LOG_SEED_BASE + 51
+    )
+    p = trs[0].behavior_probs
+    assert (p >= 0.2 / N_ACTIONS - 1e-12).all()
+    np.testing.assert_allclose(p.sum(axis=1), 1.0)
+    mix = load_target("expert:fast@0.3+eps=0.2")
+    assert isinstance(mix, EpsilonGreedyPolicy) and (mix.temperature, mix.epsilon) == (0.3, 0.2)
+    assert mix.name == "expert:fast@0.3+eps=0.2"
+    q = np.array([1.0, 2.0, 2.0, -3.0, 0.5])
+    soft = np.exp((q - q.max()) / 0.3)
+    np.testing.assert_allclose(mix.probs_from_q(q), 0.8 * soft / soft.sum() + 0.2 / N_ACTIONS)
+
+
 @pytest.mark.parametrize(
     "kw,needle",
     [
-        ({"temperature": 0.05, "epsilon": 0.1}, "exactly one"),
-        ({}, "exactly one"),
+        ({}, "give a temperature"),
+        ({"temperature": -1.0, "epsilon": 0.1}, "temperature"),
         ({"epsilon": 1.5}, "epsilon"),
         ({"temperature": 0.05, "seed": 0}, "logged behavior seeds"),
         ({"temperature": 0.05, "seed": LOG_SEED_END - 1, "episodes": 2}, "logged behavior seeds"),
@@ -202,7 +217,9 @@ def test_observation_policies_are_evaluated_without_simulation(logged):
 
 
 # ---------------------------------------------------------------------------------- estimates
-@pytest.mark.parametrize("spec", ["expert:fast@0.1+eps=0.2", "random+eps=0.1", "expert:fast+eps=x"])
+@pytest.mark.parametrize(
+    "spec", ["expert:fast@x+eps=0.2", "random+eps=0.1", "expert:fast+eps=x", "expert:fast+eps=2"]
+)
 def test_load_target_rejects_bad_epsilon_specs(spec):
     with pytest.raises(DriveILError, match="eps"):
         load_target(spec)
