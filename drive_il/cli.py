@@ -176,11 +176,11 @@ def _show(v: Any) -> str:
 def cmd_bench(args: argparse.Namespace) -> dict[str, Any]:
     from drive_il.bench.report import write_report
     from drive_il.bench.runner import run_sweep
-    from drive_il.bench.sweeps import OVERRIDABLE, build_sweep, skipped_learners, sweep_preset
+    from drive_il.bench.sweeps import OVERRIDABLE, skipped_learners, sweep_preset, sweep_runs
 
     overrides = {k: getattr(args, k) for k in OVERRIDABLE if getattr(args, k) is not None}
     sw = sweep_preset(args.preset, overrides)
-    specs = build_sweep(args.preset, overrides)
+    specs = sweep_runs(sw)
     _positive("--workers", args.workers)
     out = args.out or f"reports/{args.preset}"
     label = args.preset
@@ -191,7 +191,7 @@ def cmd_bench(args: argparse.Namespace) -> dict[str, Any]:
     wall = time.perf_counter() - t0
     notes = [
         f"learners not in this version (left out): {', '.join(s)}"
-        for s in [skipped_learners(args.preset, overrides)]
+        for s in [skipped_learners(sw)]
         if s
     ]
     summary = write_report(

@@ -52,7 +52,7 @@ from drive_il.cli import exit_code  # noqa: E402
 from drive_il.envs import DriveILError  # noqa: E402
 from drive_il.ope import ESTIMATORS, estimate  # noqa: E402
 from drive_il.ope import tabular as tb  # noqa: E402
-from drive_il.ope.offline import behavior_kind, fqe_values  # noqa: E402
+from drive_il.ope.offline import ESS_WARNING, behavior_kind, fqe_values  # noqa: E402
 
 DEFAULT_TARGETS = (
     "expert:{e},expert:{e}@0.05,expert:{e}@0.3,expert:{e}@1,"
@@ -450,11 +450,11 @@ def run_driving(args: argparse.Namespace, out: Path) -> dict[str, Any]:
 
 def repeated_log_metrics(est_all: pd.DataFrame, rankings: pd.DataFrame) -> pd.DataFrame:
     """Per estimator, over the independent logs: 95% CI coverage of the truth (all targets, and
-    the (log, target) pairs with ESS/n >= 0.1), Spearman (mean and worst log) and the largest
-    relative error among the reliable pairs."""
+    the (log, target) pairs with ESS/n >= ``ESS_WARNING``), Spearman (mean and worst log) and
+    the largest relative error among the reliable pairs."""
     rows = []
     for name, g in est_all.groupby("estimator", sort=False):
-        rel = g[g["ess_over_n"] >= 0.1]
+        rel = g[g["ess_over_n"] >= ESS_WARNING]
         rk = rankings[rankings["estimator"] == name]
         rows.append(
             {
@@ -480,7 +480,7 @@ def ranking_metrics(est: pd.DataFrame) -> pd.DataFrame:
         best_true = truth.max()
         regret = best_true - truth[int(np.argmax(value))]
         span = truth.max() - truth.min()
-        reliable = g["ess_over_n"] >= 0.1
+        reliable = g["ess_over_n"] >= ESS_WARNING
         rows.append(
             {
                 "estimator": name,
@@ -576,18 +576,19 @@ def write_summary(out: Path, args: argparse.Namespace, drv: dict | None, tab: di
             "Spearman rank correlation of estimates with the truth, regret@1 (truth of the best "
             "policy minus truth of the policy the estimator ranks first; normalized by the "
             "truth's range), coverage of the 95% CI, and the largest relative error among "
-            "policies with ESS/n >= 0.1.",
+            f"policies with ESS/n >= {ESS_WARNING:g}.",
             "",
             md_table(rk),
             "",
         ]
         ok = []
-        reliable = est[est["ess_over_n"] >= 0.1]
+        reliable = est[est["ess_over_n"] >= ESS_WARNING]
         for pol, g in reliable.groupby("policy", sort=False):
             best = g[g["estimator"].isin(["wpdis", "wdr"])]["rel_error"].min()
             ok.append((pol, best))
         lines.append(
-            "Target: WPDIS or WDR within 10% relative error for every policy with ESS/n >= 0.1: "
+            "Target: WPDIS or WDR within 10% relative error for every policy with ESS/n >= "
+            f"{ESS_WARNING:g}: "
             + ", ".join(f"`{p}` {e:.1%} {'ok' if e <= 0.1 else 'MISSED'}" for p, e in ok)
         )
         rep = drv["repeated"]
@@ -601,7 +602,8 @@ def write_summary(out: Path, args: argparse.Namespace, drv: dict | None, tab: di
                 "mean logged returns "
                 + ", ".join(f"{m:.2f}" for m in drv["behavior_mean_returns"])
                 + ". Coverage: share of (log, target) pairs whose 95% CI contains the truth, over "
-                "all targets and over the pairs with ESS/n >= 0.1; Spearman across targets, "
+                f"all targets and over the pairs with ESS/n >= {ESS_WARNING:g}; Spearman across "
+                "targets, "
                 "mean and worst log.",
                 "",
                 md_table(rep),

@@ -128,11 +128,6 @@ def state_table(expert: str, episodes: int, workers: int, progress: bool) -> dic
     }
 
 
-def _softmax(z: np.ndarray) -> np.ndarray:
-    e = np.exp(z - z.max(axis=1, keepdims=True))
-    return e / e.sum(axis=1, keepdims=True)
-
-
 def fit_bc(x: np.ndarray, acts: np.ndarray, q: np.ndarray, g: np.ndarray, seed: int) -> Predictor:
     pol = bc.train_on_arrays(bc.BCConfig(), x, acts, seed=seed, obs_type="table", groups=g).policy
     return lambda z: pol.batch_probs(z).argmax(axis=1)
@@ -141,7 +136,7 @@ def fit_bc(x: np.ndarray, acts: np.ndarray, q: np.ndarray, g: np.ndarray, seed: 
 def fit_bc_soft(
     x: np.ndarray, acts: np.ndarray, q: np.ndarray, g: np.ndarray, seed: int
 ) -> Predictor:
-    labels = _softmax(q / SOFT_TEMPERATURE).astype(np.float32)
+    labels = bc.softmax(q / SOFT_TEMPERATURE).astype(np.float32)
     pol = bc.train_on_arrays(bc.BCConfig(), x, labels, seed=seed, obs_type="table", groups=g).policy
     return lambda z: pol.batch_probs(z).argmax(axis=1)
 

@@ -125,7 +125,8 @@ class MLP(nn.Module):
         return self.net((x - self.obs_mean) / self.obs_std)
 
 
-def _softmax64(logits: np.ndarray) -> np.ndarray:
+def softmax(logits: np.ndarray) -> np.ndarray:
+    """Row-wise softmax in float64 (max-shifted): action distributions from logits or Q / T."""
     z = logits.astype(np.float64)
     z = z - z.max(axis=-1, keepdims=True)
     e = np.exp(z)
@@ -174,13 +175,13 @@ class BCPolicy(ProbsPolicy):
 
     def batch_probs(self, obs: np.ndarray) -> np.ndarray:
         """Action distributions of a batch of observations: (N, N_ACTIONS) float64."""
-        return _softmax64(self.logits(obs))
+        return softmax(self.logits(obs))
 
     def action_probs(self, obs: np.ndarray, env: Any = None) -> np.ndarray:
         x = self._check(obs, batched=False)
         with torch.inference_mode():
             z = self.model(torch.from_numpy(x)).numpy()[0]
-        return _softmax64(z)
+        return softmax(z)
 
     # -- persistence -------------------------------------------------------------------------
     def arch(self) -> dict[str, Any]:
@@ -528,6 +529,7 @@ __all__ = [
     "check_obs_shape",
     "demos_to_arrays",
     "policy_from_checkpoint",
+    "softmax",
     "split_groups",
     "train",
     "train_on_arrays",

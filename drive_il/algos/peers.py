@@ -213,6 +213,8 @@ class ImitationGAILConfig:
             raise DriveILError(f"activation must be one of {sorted(ACTIVATIONS)}")
         if self.obs_type not in OBS_TYPES:
             raise DriveILError(f"unknown observation type {self.obs_type!r}")
+        if self.obs_type != "features":
+            raise DriveILError("imitation-gail is wired for the 'features' observation only")
         get_preset(self.preset)
 
     def to_dict(self) -> dict[str, Any]:
@@ -759,8 +761,6 @@ def train_gail(
             f"GAIL needs at least demo_batch_size={cfg.demo_batch_size} demonstrated transitions, "
             f"got {len(obs)}"
         )
-    if cfg.obs_type != "features":
-        raise DriveILError("imitation-gail is wired for the 'features' observation only")
     if not 0 <= seed or seed + cfg.n_envs > EVAL_SEED_BASE:
         raise DriveILError(f"GAIL seeds must lie in [0, {EVAL_SEED_BASE}), got {seed}")
     t0 = time.perf_counter()

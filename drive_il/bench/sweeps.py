@@ -164,9 +164,13 @@ def sweep_preset(name: str, overrides: dict[str, Any] | None = None) -> SweepPre
 def build_sweep(name: str, overrides: dict[str, Any] | None = None) -> list[RunSpec]:
     """The runs of a sweep preset (with ``overrides``, see :func:`sweep_preset`), phase by
     phase."""
+    return sweep_runs(sweep_preset(name, overrides))
+
+
+def sweep_runs(sw: SweepPreset) -> list[RunSpec]:
+    """The runs of a checked sweep (from :func:`sweep_preset`), phase by phase."""
     from drive_il.bench.algos import ALGOS
 
-    sw = sweep_preset(name, overrides)
     specs: list[RunSpec] = []
     main_eval = sw.eval_presets[0]
     for ev in sw.eval_presets:
@@ -248,8 +252,8 @@ def build_sweep(name: str, overrides: dict[str, Any] | None = None) -> list[RunS
     return specs
 
 
-def skipped_learners(name: str, overrides: dict[str, Any] | None = None) -> Sequence[str]:
-    """Learners a preset asks for that this version does not provide."""
+def skipped_learners(sw: SweepPreset) -> Sequence[str]:
+    """Learners a sweep asks for that this version does not provide."""
     from drive_il.bench.algos import ALGOS
 
-    return [a for a in sweep_preset(name, overrides).learners if a not in ALGOS]
+    return [a for a in sw.learners if a not in ALGOS]

@@ -100,6 +100,18 @@ class ResimulationError(DriveILError):
 
 
 # -------------------------------------------------------------------------------- behaviors
+def _check_temperature(temperature: float) -> float:
+    if not (np.isfinite(temperature) and temperature >= 0):
+        raise DriveILError(f"temperature must be >= 0, got {temperature!r}")
+    return float(temperature)
+
+
+def _check_epsilon(epsilon: float) -> float:
+    if not (np.isfinite(epsilon) and 0.0 <= epsilon <= 1.0):
+        raise DriveILError(f"epsilon must be in [0, 1], got {epsilon!r}")
+    return float(epsilon)
+
+
 class EpsilonGreedyPolicy(ProbsPolicy):
     """``(1 - epsilon) pi_T(a|s) + epsilon / N_ACTIONS`` around a planner's Q, where ``pi_T`` is
     the greedy one-hot (``temperature`` 0: epsilon-greedy) or ``softmax(Q / T)`` (a softmax
@@ -113,10 +125,8 @@ class EpsilonGreedyPolicy(ProbsPolicy):
         *,
         temperature: float = 0.0,
     ) -> None:
-        if not 0.0 <= float(epsilon) <= 1.0:
-            raise DriveILError(f"epsilon must be in [0, 1], got {epsilon!r}")
-        if not (np.isfinite(temperature) and temperature >= 0):
-            raise DriveILError(f"temperature must be >= 0, got {temperature!r}")
+        _check_epsilon(epsilon)
+        _check_temperature(temperature)
         self.base = base
         self.epsilon = float(epsilon)
         self.temperature = float(temperature)
@@ -140,13 +150,9 @@ def behavior_spec(expert_name: str, *, temperature: float | None, epsilon: float
         )
     spec = f"expert:{expert_name}"
     if temperature is not None:
-        if not (np.isfinite(temperature) and temperature >= 0):
-            raise DriveILError(f"temperature must be >= 0, got {temperature!r}")
-        spec += f"@{temperature:g}"
+        spec += f"@{_check_temperature(temperature):g}"
     if epsilon is not None:
-        if not (np.isfinite(epsilon) and 0.0 <= epsilon <= 1.0):
-            raise DriveILError(f"epsilon must be in [0, 1], got {epsilon!r}")
-        spec += f"+eps={epsilon:g}"
+        spec += f"+eps={_check_epsilon(epsilon):g}"
     return spec
 
 

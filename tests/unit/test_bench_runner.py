@@ -165,5 +165,5 @@ def test_every_preset_learner_is_registered():
     """No preset asks for a learner this version lacks (GAIL included, in ``full``)."""
     from drive_il.bench.sweeps import SWEEPS, skipped_learners
 
-    assert {name: list(skipped_learners(name)) for name in SWEEPS} == {n: [] for n in SWEEPS}
+    assert {n: list(skipped_learners(sw)) for n, sw in SWEEPS.items()} == {n: [] for n in SWEEPS}
     assert any(s.algo == "gail" for s in build_sweep("full"))
