@@ -72,8 +72,17 @@ SPEED_SCALE = 10.0
 
 N_GRID_TIMES = int(GRID_HORIZON / GRID_DT)
 N_SPEEDS = 3
-OBS_DIM = 11 + 3 * 7 + N_SPEEDS * 3 * N_GRID_TIMES + 3
+OBS_STATE_DIM = 11
+"""The state part of phi at the head of :func:`observation_features`."""
+OBS_LANE_FIELDS = 7
+"""Fields per lane (current, left, right) after the state part."""
+OBS_GRID_START = OBS_STATE_DIM + 3 * OBS_LANE_FIELDS
+OBS_DIM = OBS_GRID_START + N_SPEEDS * 3 * N_GRID_TIMES + 3
 """Length of :func:`observation_features`."""
+LANE_OFFSET = (-1, 0, 1, 0, 0)
+"""Per action, the target lane relative to the current one (left is -1)."""
+SPEED_OFFSET = (0, 0, 0, 1, -1)
+"""Per action, the change of the target speed index."""
 
 
 def ttc_risk(ttc: np.ndarray | float) -> np.ndarray:
@@ -227,8 +236,8 @@ def observation_features(env: Any) -> np.ndarray:
     lane = int(v.target_lane_index[2])
     phi = reward_features(env, action=1, prev_target_lane=lane)
     out = np.zeros(OBS_DIM, dtype=np.float32)
-    out[0:11] = np.concatenate([phi[2:10], phi[11:14]])
-    i = 11
+    out[0:OBS_STATE_DIM] = np.concatenate([phi[2:10], phi[11:14]])
+    i = OBS_STATE_DIM
     for d in (0, -1, 1):
         j = lane + d
         if 0 <= j < n_lanes:
@@ -242,7 +251,7 @@ def observation_features(env: Any) -> np.ndarray:
                 min(max(rg, 0.0) / GAP_SCALE, 1.0) if np.isfinite(rg) else 1.0,
                 np.clip((rv - v.speed) / SPEED_SCALE, -1, 1),
             ]
-        i += 7
+        i += OBS_LANE_FIELDS
     grid = ttc_grid(env)
     rel = _relative(grid.transpose(0, 2, 1), lane, missing=1.0)  # (speeds, time, 3)
     rel = rel.transpose(0, 2, 1)  # (speeds, 3, time)
@@ -253,4 +262,45 @@ def observation_features(env: Any) -> np.ndarray:
     out[i] = np.clip(lat / target_lane.width_at(0), -1, 1)
     out[i + 1] = np.clip(v.heading * 5.0, -1, 1)
     out[i + 2] = float(v.lane_index[2] != v.target_lane_index[2])
+    return out
+
+
+def action_features(obs: np.ndarray) -> np.ndarray:
+    """Per-action features read off :func:`observation_features` rows: (m, OBS_DIM) ->
+    (m, N_ACTIONS, 26). For action a, leading into lane l' = lane + LANE_OFFSET[a] at speed index
+    h' = clip(h + SPEED_OFFSET[a]):
+
+    * [0:2]   l' exists, and its TTC risk (0 where it does not exist);
+    * [2:8]   l''s leader present, gap, relative speed, follower present, gap, relative speed;
+    * [8:20]  the TTC grid of (h', l') over time, its maximum, and its maximum over 3 s;
+    * [20]    h' / (N_SPEEDS - 1);
+    * [21:26] the action, one-hot.
+
+    A model over these shares what it learns between actions: risk in the lane an action leads
+    into means the same for LANE_LEFT as for IDLE. No simulator is needed.
+    """
+    x = np.asarray(obs, dtype=np.float64)
+    if x.ndim != 2 or x.shape[1] != OBS_DIM:
+        raise ValueError(f"action_features: expected (m, {OBS_DIM}) observations, got {x.shape}")
+    m = len(x)
+    speed = np.argmax(x[:, 1:4], axis=1)
+    grid = x[:, OBS_GRID_START : OBS_GRID_START + N_SPEEDS * 3 * N_GRID_TIMES].reshape(
+        m, N_SPEEDS, 3, N_GRID_TIMES
+    )
+    out = np.zeros((m, N_ACTIONS, 26))
+    for a in range(N_ACTIONS):
+        col = (0, -1, 1).index(LANE_OFFSET[a])  # lane order of the observation
+        lane = x[
+            :, OBS_STATE_DIM + OBS_LANE_FIELDS * col : OBS_STATE_DIM + OBS_LANE_FIELDS * (col + 1)
+        ]
+        h = np.clip(speed + SPEED_OFFSET[a], 0, N_SPEEDS - 1)
+        g = grid[np.arange(m), h, col]
+        out[:, a, 0] = lane[:, 0]
+        out[:, a, 1] = x[:, 8 + col] * lane[:, 0]
+        out[:, a, 2:8] = lane[:, 1:]
+        out[:, a, 8:18] = g
+        out[:, a, 18] = g.max(axis=1)
+        out[:, a, 19] = g[:, :3].max(axis=1)
+        out[:, a, 20] = h / (N_SPEEDS - 1)
+        out[:, a, 21 + a] = 1.0
     return out

@@ -378,6 +378,7 @@ def estimate_rows(
             d,
             gamma=1.0,
             on_uncovered="report",
+            fqe_features=args.fqe_features,
             fqe_ridge=args.fqe_ridge,
             fqe_folds=args.fqe_folds,
         )
@@ -528,6 +529,15 @@ def md_table(df: pd.DataFrame, floatfmt: str = ".3f") -> str:
     return df.to_markdown(index=False, floatfmt=floatfmt)
 
 
+FQE_TEXT = {
+    "state": "the logged observation and time to go (one weight vector per action, "
+    "`default_fqe_features`)",
+    "action": "per-action features of the logged observation -- the lane and speed each action "
+    "leads into, their TTC risk, gaps and TTC grid row -- and time to go (one shared weight "
+    "vector, `action_fqe_features`)",
+}
+
+
 def write_summary(out: Path, args: argparse.Namespace, drv: dict | None, tab: dict | None) -> str:
     lines = ["# Off-policy evaluation benchmark", ""]
     lines.append(f"Command: `{' '.join(sys.argv)}`")
@@ -546,7 +556,9 @@ def write_summary(out: Path, args: argparse.Namespace, drv: dict | None, tab: di
             f"{drv['truth_seeds'][0]}..{drv['truth_seeds'][1]} (SE = std / sqrt(n)). Planner "
             "targets are scored by re-simulating the logged episodes, with equivalent actions "
             "merged (same value, see `drive_il.ope.offline.merge_equivalent`). Undiscounted "
-            "returns (gamma = 1).",
+            "returns (gamma = 1). dr / wdr: linear FQE on "
+            + FQE_TEXT[args.fqe_features]
+            + f", ridge {args.fqe_ridge:g}, cross-fitted on {args.fqe_folds} folds of episodes.",
             "",
             "### Truth",
             "",
@@ -698,6 +710,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--models", nargs="*", default=[], help="model paths to add as targets")
     ap.add_argument("--workers", type=int, default=1, help="rollout / re-simulation processes")
+    ap.add_argument(
+        "--fqe-features",
+        default="state",
+        choices=sorted(FQE_TEXT),
+        help="FQE model (driving): per-action weights on the state, or shared weights on "
+        "per-action features",
+    )
     ap.add_argument("--fqe-ridge", type=float, default=1.0, help="FQE L2 penalty (driving)")
     ap.add_argument("--fqe-folds", type=int, default=2, help="FQE cross-fitting folds (driving)")
     ap.add_argument("--reps", type=int, default=200, help="tabular replications per setting")

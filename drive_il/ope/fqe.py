@@ -1,14 +1,22 @@
-"""Fitted Q evaluation (FQE) of a stochastic target policy with a linear model per action.
+"""Fitted Q evaluation (FQE) of a stochastic target policy with a linear model.
 
-Model: Q(s, a) = phi(s) . W_a (phi with an appended constant when ``fit_intercept``). Starting
-from W = 0, each of K iterations regresses, separately for every action a, the targets
+Two linear models, chosen by the shape of the features:
+
+* state features phi(s), rows (d,): one weight vector per action, Q(s, a) = phi(s) . W_a;
+* state-action features psi(s, a), rows (n_actions, d): one shared weight vector,
+  Q(s, a) = psi(s, a) . w, so what is learned about one action's features (e.g. the TTC of the
+  lane it leads into) carries over to actions the behavior seldom takes.
+
+(A constant is appended when ``fit_intercept``.) Starting from zero weights, each of K iterations
+regresses the targets
 
     y_t = r_t + gamma (1 - done_t) sum_{a'} pi_e(a' | s_{t+1}) Q(s_{t+1}, a')
 
-on phi(s_t) over the logged steps with a_t = a, by ridge regression in closed form:
-W_a = (X_a^T X_a + ridge I)^{-1} X_a^T y_a. The backup is the expectation under the target's
-full distribution, never the greedy max (that would evaluate a different policy). Le, Voloshin
-& Yue (2019) analyse FQE; it supplies the Q of doubly robust estimators (Jiang & Li, 2016).
+by ridge regression in closed form, W = (X^T X + ridge I)^{-1} X^T y: on phi(s_t) over the
+logged steps with a_t = a for each W_a, or on psi(s_t, a_t) over all steps for the shared w.
+The backup is the expectation under the target's full distribution, never the greedy max (that
+would evaluate a different policy). Le, Voloshin & Yue (2019) analyse FQE; it supplies the Q of
+doubly robust estimators (Jiang & Li, 2016).
 
 A step with no next state (the last row of an episode whose states are given as (T, d)) backs up
 0, as does a step with done_t. For the finite-horizon return that :func:`estimate` targets, give
@@ -19,7 +27,7 @@ stationary Q fitted on (T+1, d) states bootstraps past the logged horizon.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -45,17 +53,19 @@ class FQEResult:
     v_values: list[FloatArray]
     """Per episode (T,): V(s_t) = sum_a pi_e(a | s_t) Q(s_t, a)."""
     weights: FloatArray
-    """(n_actions, d [+ 1]) linear weights W_a, the intercept last when fitted."""
+    """Linear weights, the intercept last when fitted: (n_actions, d [+ 1]) W_a for state
+    features, (d [+ 1],) the shared w for state-action features."""
     fit_intercept: bool
 
     def q(self, features: npt.ArrayLike) -> FloatArray:
-        """Q(s, .) for states features (m, d): array (m, n_actions)."""
-        x = np.asarray(features, dtype=np.float64)
-        return _design(x, self.fit_intercept) @ self.weights.T
+        """Q(s, .) for m states, features (m, d) or (m, n_actions, d): array (m, n_actions)."""
+        x = _design(np.asarray(features, dtype=np.float64), self.fit_intercept)
+        return x @ self.weights.T if self.weights.ndim == 2 else x @ self.weights
 
 
 def _design(x: FloatArray, fit_intercept: bool) -> FloatArray:
-    return np.hstack([x, np.ones((len(x), 1))]) if fit_intercept else x
+    """Append a constant feature on the last axis (rows of state or state-action features)."""
+    return np.concatenate([x, np.ones(x.shape[:-1] + (1,))], axis=-1) if fit_intercept else x
 
 
 def _ridge_hat(x: FloatArray, ridge: float) -> np.ndarray:
@@ -81,7 +91,8 @@ def fit_fqe(
 
     Args:
         states: per episode, state features phi(s_t) as (T+1, d) (final state included) or
-            (T, d) (no final state: the last step backs up 0).
+            (T, d) (no final state: the last step backs up 0); or state-action features
+            psi(s_t, .) as (T+1, n_actions, d) or (T, n_actions, d), fitting one shared w.
         actions: per episode, (T,) integer logged actions.
         rewards: per episode, (T,) rewards.
         dones: per episode, (T,) termination flags (true terminal, not time-limit truncation).
@@ -89,8 +100,8 @@ def fit_fqe(
             or (T, n_actions).
         gamma: discount in [0, 1].
         n_iterations: K backups; with time in the features, K >= horizon reaches the fixed point.
-        ridge: L2 penalty (absolute, added to X^T X; 0 uses the pseudo-inverse); actions
-            never logged get W_a = 0.
+        ridge: L2 penalty (absolute, added to X^T X; 0 uses the pseudo-inverse); with state
+            features, actions never logged get W_a = 0.
         fit_intercept: append a constant feature.
     """
     if not 0.0 <= gamma <= 1.0:
@@ -98,19 +109,25 @@ def fit_fqe(
     if n_iterations < 1 or ridge < 0:
         raise OPEInputError(f"need n_iterations >= 1 and ridge >= 0, got {n_iterations}, {ridge}")
     acts = _ragged("actions", actions)
-    xs = _ragged("states", states, ndim=2)
     pis = _ragged("target_dists", target_dists, ndim=2)
+    n_actions = pis[0].shape[1]
+    first = states[0] if states is not None and len(states) else None
+    shared = first is not None and np.ndim(first) == 3
+    xs = _ragged("states", states, ndim=3 if shared else 2)
     rs, ds = _ragged("rewards", rewards), _ragged("dones", dones)
     for name, eps in (("rewards", rs), ("dones", ds), ("states", xs), ("target_dists", pis)):
         if len(eps) != len(acts):
             raise OPEInputError(f"{name} has {len(eps)} episodes but actions has {len(acts)}")
     _check_same_shape("actions", acts, "rewards", rs)
     _check_same_shape("actions", acts, "dones", ds)
-    n_actions = pis[0].shape[1]
+    rows = f"(T, {n_actions}, d) or (T+1, {n_actions}, d)" if shared else "(T, d) or (T+1, d)"
     for i, (a, x, pi) in enumerate(zip(acts, xs, pis)):
+        bad_rows = shared and x.shape[1] != n_actions
         if x.shape[0] not in (len(a), len(a) + 1) or pi.shape != (x.shape[0], n_actions):
+            bad_rows = True
+        if bad_rows:
             raise OPEInputError(
-                f"episode {i}: states {x.shape} must be (T, d) or (T+1, d) with T={len(a)}, "
+                f"episode {i}: states {x.shape} must be {rows} with T={len(a)}, "
                 f"and target_dists {pi.shape} must be ({x.shape[0]}, {n_actions})"
             )
     _check_finite("states", xs)
@@ -135,21 +152,48 @@ def fit_fqe(
     pi_all, pi_n = pi_rows[cur], pi_rows[nxt]
     r_all = np.concatenate(rs).astype(np.float64)
     cont = gamma * (has_next & ~np.concatenate(ds).astype(bool))
-    # per action, the ridge "hat" map y_a -> W_a; the design never changes across iterations
-    masks = [a_all == a for a in range(n_actions)]
-    hats = [_ridge_hat(x_all[m], ridge) if m.any() else None for m in masks]
-    dim = x_all.shape[1]
-    weights = np.zeros((n_actions, dim))
+    solve = (
+        _shared_solver(x_all, a_all, ridge)
+        if shared
+        else _per_action_solver(x_all, a_all, n_actions, ridge)
+    )
+    result = FQEResult([], [], np.zeros(0), fit_intercept)
     for _ in range(n_iterations):
-        y = r_all + cont * np.sum(pi_n * (x_next @ weights.T), axis=1)
-        weights = np.stack([np.zeros(dim) if h is None else h @ y[m] for h, m in zip(hats, masks)])
-    q_all = x_all @ weights.T
+        q_next = _q_rows(x_next, result.weights, shared)
+        y = r_all + cont * np.sum(pi_n * q_next, axis=1)
+        result = dataclasses.replace(result, weights=solve(y))
+    q_all = _q_rows(x_all, result.weights, shared)
     q_logged = q_all[np.arange(len(a_all)), a_all]
     v_all = np.sum(pi_all * q_all, axis=1)
     splits = np.cumsum(lengths)[:-1]
-    return FQEResult(
-        q_values=np.split(q_logged, splits),
-        v_values=np.split(v_all, splits),
-        weights=weights,
-        fit_intercept=fit_intercept,
+    return dataclasses.replace(
+        result, q_values=np.split(q_logged, splits), v_values=np.split(v_all, splits)
     )
+
+
+def _q_rows(x: FloatArray, weights: FloatArray, shared: bool) -> FloatArray:
+    """Q(s, .) (m, n_actions) of design rows x; zero before the first fit (empty weights)."""
+    if weights.size == 0:
+        return np.zeros((x.shape[0], x.shape[1] if shared else 1))
+    return x @ weights if shared else x @ weights.T
+
+
+def _per_action_solver(
+    x: FloatArray, actions: np.ndarray, n_actions: int, ridge: float
+) -> Callable[[FloatArray], FloatArray]:
+    """y -> (n_actions, d) W: ridge of y on phi(s_t) over the steps with a_t = a, per a. The
+    "hat" maps are computed once: the design never changes across iterations."""
+    masks = [actions == a for a in range(n_actions)]
+    hats = [_ridge_hat(x[m], ridge) if m.any() else None for m in masks]
+    dim = x.shape[1]
+    return lambda y: np.stack(
+        [np.zeros(dim) if h is None else h @ y[m] for h, m in zip(hats, masks)]
+    )
+
+
+def _shared_solver(
+    x: FloatArray, actions: np.ndarray, ridge: float
+) -> Callable[[FloatArray], FloatArray]:
+    """y -> (d,) w: ridge of y on psi(s_t, a_t) over all logged steps."""
+    hat = _ridge_hat(x[np.arange(len(actions)), actions], ridge)
+    return lambda y: hat @ y

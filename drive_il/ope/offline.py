@@ -35,6 +35,15 @@ grid), plus the time-to-go ``u = (H - t) / H`` and its products with the observa
 estimated return is finite-horizon, so Q must depend on time; a Q of the form ``a(s) + u b(s)``
 lets "how much is left" scale what the state says. States are given as (T, d) rows, so the last
 logged step of every episode backs up 0 (time limit or crash).
+
+:func:`action_fqe_features` (``fqe_features="action"``) gives FQE state-action rows instead: for
+each action, the lane and speed it leads into and what the observation says about them (TTC
+risk, gaps, TTC grid row), with one weight vector shared by all actions. A per-action model can
+only value an action from the states where the behavior took it; the shared one values a rarely
+logged action by what its features have meant for the others. On the softmax-expert logs
+(``reports/ope-softmax0.3-fqe-action``) it raises DR's rank correlation with the truth, not to
+the point of valuing BC or DAgger right: their costly choices are the ones the observation does
+not reveal.
 """
 
 from __future__ import annotations
@@ -50,7 +59,7 @@ import numpy as np
 import pandas as pd
 
 from drive_il.envs import DriveILError, get_preset, make_env
-from drive_il.features import ACTIONS, N_ACTIONS
+from drive_il.features import ACTIONS, N_ACTIONS, OBS_DIM, OBS_STATE_DIM, action_features
 from drive_il.ope.estimators import (
     ESTIMATORS,
     SUM_TOL,
@@ -593,16 +602,61 @@ FQEFeatures = Callable[[Sequence[Trajectory]], list[np.ndarray]]
 """Maps episodes to per-episode (T, d) state features for FQE."""
 
 
+def _with_time(x: np.ndarray, horizon: int) -> np.ndarray:
+    """[x, u, u x] on the last axis, u = (H - t) / H along the first (the time step)."""
+    u = (horizon - np.arange(len(x))) / horizon
+    u = u.reshape((-1,) + (1,) * (x.ndim - 1)) * np.ones(x.shape[:-1] + (1,))
+    return np.concatenate([x, u, u * x], axis=-1)
+
+
+def _logged_obs(tr: Trajectory) -> np.ndarray:
+    return np.asarray(tr.obs[:-1], dtype=np.float64).reshape(len(tr), -1)
+
+
 def default_fqe_features(trajectories: Sequence[Trajectory]) -> list[np.ndarray]:
-    """[s_t, u_t, u_t s_t] per logged step, with u_t = (H - t) / H the time-to-go fraction and
-    H the longest episode; s_t is the stored observation, flattened (see the module doc)."""
+    """State features [s_t, u_t, u_t s_t] per logged step, with u_t = (H - t) / H the
+    time-to-go fraction and H the longest episode; s_t is the stored observation, flattened (see
+    the module doc). FQE fits one weight vector per action on them."""
+    horizon = max(len(tr) for tr in trajectories)
+    return [_with_time(_logged_obs(tr), horizon) for tr in trajectories]
+
+
+def action_fqe_features(trajectories: Sequence[Trajectory]) -> list[np.ndarray]:
+    """State-action features (T, N_ACTIONS, d) per episode: [psi, u psi, u] with psi(s_t, a) =
+    :func:`drive_il.features.action_features` of the stored observation beside its state part
+    (speed, lane, TTC risks), u as in :func:`default_fqe_features`. FQE fits one shared weight
+    vector on them, so the risk of the lane and speed an action leads into is valued the same
+    whichever action leads there, including actions the behavior seldom takes."""
     horizon = max(len(tr) for tr in trajectories)
     out = []
-    for tr in trajectories:
-        s = np.asarray(tr.obs[:-1], dtype=np.float64).reshape(len(tr), -1)
-        u = ((horizon - np.arange(len(tr))) / horizon)[:, None]
-        out.append(np.hstack([s, u, u * s]))
+    for i, tr in enumerate(trajectories):
+        obs = _logged_obs(tr)
+        if obs.shape[1] != OBS_DIM:
+            raise OPEInputError(
+                f"episode {i}: action FQE features need the 'features' observation "
+                f"({OBS_DIM} values), got {obs.shape[1]}"
+            )
+        state = np.repeat(obs[:, None, :OBS_STATE_DIM], N_ACTIONS, axis=1)
+        out.append(_with_time(np.concatenate([action_features(obs), state], axis=2), horizon))
     return out
+
+
+FQE_FEATURES: dict[str, FQEFeatures] = {
+    "state": default_fqe_features,
+    "action": action_fqe_features,
+}
+"""FQE feature maps by name: per-action weights on state features, or shared weights on
+state-action features."""
+
+
+def fqe_feature_map(spec: FQEFeatures | str | None) -> FQEFeatures:
+    """A feature map from :data:`FQE_FEATURES` by name (None: "state"), or ``spec`` itself."""
+    if spec is None or isinstance(spec, str):
+        name = spec or "state"
+        if name not in FQE_FEATURES:
+            raise DriveILError(f"unknown FQE features {name!r}; valid: {', '.join(FQE_FEATURES)}")
+        return FQE_FEATURES[name]
+    return spec
 
 
 def parse_estimators(spec: str | Sequence[str]) -> tuple[str, ...]:
@@ -683,7 +737,7 @@ def evaluate_offline(
     *,
     estimators: Sequence[str] = ESTIMATORS,
     gamma: float = 1.0,
-    fqe_features: FQEFeatures | None = None,
+    fqe_features: FQEFeatures | str | None = None,
     fqe_ridge: float = 1.0,
     fqe_iterations: int | None = None,
     fqe_folds: int = 2,
@@ -696,7 +750,8 @@ def evaluate_offline(
 
     ``target_dists`` are the target's (T_i, N_ACTIONS) distributions at the logged states
     (:func:`target_probs`). "dr" and "wdr" use a linear FQE fit of the target's Q on
-    ``fqe_features(trajectories)`` (default :func:`default_fqe_features`), ``fqe_ridge`` its L2
+    ``fqe_features(trajectories)`` (a callable or a name in :data:`FQE_FEATURES`; default
+    :func:`default_fqe_features`), ``fqe_ridge`` its L2
     penalty, ``fqe_iterations`` its backups (default: the longest episode, which reaches the
     fixed point of a time-indexed Q), cross-fitted over ``fqe_folds`` folds of episodes
     (:func:`fqe_values`; 1 fits in-sample).
@@ -722,7 +777,7 @@ def evaluate_offline(
     actions = [tr.acts for tr in trajs]
     q_values = v_values = None
     if any(e in ("dr", "wdr") for e in names):
-        feats = (fqe_features or default_fqe_features)(trajs)
+        feats = fqe_feature_map(fqe_features)(trajs)
         dones = []
         for tr in trajs:
             d = np.zeros(len(tr), dtype=bool)
@@ -826,7 +881,10 @@ __all__ = [
     "behavior_policy",
     "behavior_spec",
     "check_behavior",
+    "FQE_FEATURES",
+    "action_fqe_features",
     "default_fqe_features",
+    "fqe_feature_map",
     "ess_warning",
     "evaluate_offline",
     "fqe_values",

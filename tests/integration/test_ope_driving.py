@@ -138,6 +138,13 @@ def test_behavior_as_target_reproduces_logged_probs_and_on_policy_average(logged
     np.testing.assert_allclose(df["ess_over_n"], 1.0)
     assert (df["ci_lo"] <= df["value"]).all() and (df["value"] <= df["ci_hi"]).all()
     assert (df["uncovered_mass"] == 0).all()
+    # the shared state-action FQE is another Q for DR and WDR (the weights are unchanged:
+    # all 1 here, so again WDR = DR)
+    sa = evaluate_offline(
+        logged, dists, estimators=("dr", "wdr"), fqe_features="action", n_bootstrap=0
+    ).set_index("estimator")
+    assert sa.loc["wdr", "value"] == pytest.approx(sa.loc["dr", "value"], rel=1e-9)
+    assert np.isfinite(sa["value"]).all() and sa.loc["dr", "value"] != by.loc["dr", "value"]
 
 
 def test_planners_differing_in_temperature_share_q(logged):

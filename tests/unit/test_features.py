@@ -4,9 +4,15 @@ import pytest
 from drive_il.envs import DriveILError, get_preset, make_env, obs_shape
 from drive_il.features import (
     FEATURE_INDEX,
+    N_ACTIONS,
     N_FEATURES,
+    N_GRID_TIMES,
     OBS_DIM,
+    OBS_GRID_START,
+    OBS_LANE_FIELDS,
+    OBS_STATE_DIM,
     REWARD_FEATURES,
+    action_features,
     grid_features,
     observation_features,
     reward_features,
@@ -104,3 +110,35 @@ def test_bad_preset_and_obs_type():
         get_preset("huge")
     with pytest.raises(DriveILError, match="unknown observation type"):
         make_env("tiny", obs_type="pixels")
+
+
+def test_action_features_read_the_lane_and_speed_each_action_leads_into():
+    obs = np.zeros((1, OBS_DIM))
+    obs[0, 2] = 1.0  # speed index 1 of 3
+    obs[0, 8:11] = [0.3, 0.6, 0.9]  # TTC risk of the current, left and right lane
+    for col in range(3):  # lane blocks: current, left, right
+        start = OBS_STATE_DIM + OBS_LANE_FIELDS * col
+        obs[0, start : start + OBS_LANE_FIELDS] = [1.0] + [10 * col + k for k in range(1, 7)]
+    grid = np.arange(3 * 3 * N_GRID_TIMES, dtype=float).reshape(3, 3, N_GRID_TIMES) / 100
+    obs[0, OBS_GRID_START : OBS_GRID_START + grid.size] = grid.reshape(-1)
+    psi = action_features(obs)[0]
+    assert psi.shape == (N_ACTIONS, 26)
+    # action -> (lane column, speed index): LEFT, IDLE, RIGHT, FASTER, SLOWER
+    for a, (col, speed) in enumerate([(1, 1), (0, 1), (2, 1), (0, 2), (0, 0)]):
+        np.testing.assert_allclose(psi[a, 0:2], [1.0, [0.3, 0.6, 0.9][col]])
+        np.testing.assert_allclose(psi[a, 2:8], [10 * col + k for k in range(1, 7)])
+        np.testing.assert_allclose(psi[a, 8:18], grid[speed, col])
+        assert psi[a, 18] == grid[speed, col].max() and psi[a, 19] == grid[speed, col, :3].max()
+        assert psi[a, 20] == speed / 2
+        np.testing.assert_array_equal(psi[a, 21:], np.eye(N_ACTIONS)[a])
+    obs[0, OBS_STATE_DIM + OBS_LANE_FIELDS] = 0.0  # no left lane: no risk is read from it
+    assert action_features(obs)[0, 0, :2].tolist() == [0.0, 0.0]
+
+
+def test_action_features_on_a_live_observation_and_a_wrong_shape(env):
+    obs = observation_features(env.unwrapped)[None]
+    psi = action_features(obs)
+    assert psi.shape == (1, N_ACTIONS, 26) and np.isfinite(psi).all()
+    assert psi[0, 1, 0] == 1.0  # the current lane exists
+    with pytest.raises(ValueError, match="expected"):
+        action_features(np.zeros((2, OBS_DIM - 1)))

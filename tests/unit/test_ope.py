@@ -484,3 +484,98 @@ def test_bootstrap_interval_is_deterministic_two_sided_and_contains_the_estimate
     low, high = res.ci
     np.testing.assert_allclose((high - low) / 2, half, rtol=0.08)  # a one-sided 90% is 16% off
     assert abs((high + low) / 2 - returns.mean()) < 0.1 * half
+
+
+def test_shared_fqe_on_one_hot_state_action_features_equals_per_action_fqe(mdp_data: dict) -> None:
+    # psi(s, a) = one-hot of (t, s, a) spans exactly what one-hot (t, s) with a weight vector per
+    # action spans, and its ridge problem is block-diagonal: the two models are the same.
+    batch, n_states, n_actions, horizon = mdp_data["batch"], 3, 2, 6
+    sub = slice(0, 2000)
+    idx = [
+        np.arange(len(a)) * n_states + s[:-1] for s, a in zip(batch.states[sub], batch.actions[sub])
+    ]
+    state = [np.eye(horizon * n_states)[i] for i in idx]
+    state_action = [
+        np.eye(horizon * n_states * n_actions)[i[:, None] * n_actions + np.arange(n_actions)]
+        for i in idx
+    ]
+    common = dict(
+        actions=batch.actions[sub],
+        rewards=batch.rewards[sub],
+        dones=batch.dones[sub],
+        target_dists=batch.target_dists[sub],
+        gamma=GAMMA,
+        n_iterations=horizon,
+        ridge=1e-3,
+        fit_intercept=False,
+    )
+    per_action = fit_fqe(state, **common)
+    shared = fit_fqe(state_action, **common)
+    assert shared.weights.shape == (horizon * n_states * n_actions,)
+    np.testing.assert_allclose(
+        np.concatenate(shared.q_values), np.concatenate(per_action.q_values), atol=1e-9
+    )
+    np.testing.assert_allclose(
+        np.concatenate(shared.v_values), np.concatenate(per_action.v_values), atol=1e-9
+    )
+    np.testing.assert_allclose(shared.q(state_action[0]), per_action.q(state[0]), atol=1e-9)
+
+
+def test_shared_fqe_values_an_action_never_logged_through_its_features() -> None:
+    # One-step episodes, psi(s, a) = [risk of a at s], reward -2 * risk of the logged action;
+    # only action 0 is ever logged, yet the shared w = -2 values action 1 too.
+    risk = np.array([[0.1, 0.9], [0.5, 0.2], [0.8, 0.4]])  # (episodes, actions)
+    fq = fit_fqe(
+        states=[r.reshape(1, 2, 1) for r in risk],
+        actions=[np.array([0])] * 3,
+        rewards=[np.array([-2.0 * r[0]]) for r in risk],
+        dones=[np.array([True])] * 3,
+        target_dists=[np.array([[0.25, 0.75]])] * 3,
+        ridge=0.0,
+        fit_intercept=False,
+    )
+    np.testing.assert_allclose(fq.weights, [-2.0], atol=1e-10)
+    np.testing.assert_allclose(fq.q(risk[:, :, None]), -2.0 * risk, atol=1e-10)
+    np.testing.assert_allclose(np.concatenate(fq.v_values), -2.0 * risk @ [0.25, 0.75], atol=1e-10)
+
+
+def test_shared_fqe_rejects_state_action_rows_of_the_wrong_action_count() -> None:
+    with pytest.raises(OPEInputError, match=r"episode 0: states \(2, 3, 1\) must be \(T, 2, d\)"):
+        fit_fqe(
+            states=[np.zeros((2, 3, 1))],
+            actions=[np.array([0, 1])],
+            rewards=[np.zeros(2)],
+            dones=[np.zeros(2, dtype=bool)],
+            target_dists=[np.full((2, 2), 0.5)],
+        )
+
+
+def test_fqe_feature_maps_by_name_and_their_input_checks() -> None:
+    from drive_il.envs import DriveILError
+    from drive_il.features import N_ACTIONS, N_FEATURES, OBS_DIM
+    from drive_il.ope.offline import FQE_FEATURES, action_fqe_features, fqe_feature_map
+    from drive_il.types import Trajectory
+
+    def traj(obs_dim: int, t: int = 4) -> Trajectory:
+        return Trajectory(
+            obs=np.random.default_rng(0).uniform(-1, 1, (t + 1, obs_dim)).astype(np.float32),
+            acts=np.zeros(t, dtype=np.int64),
+            rews=np.ones(t),
+            features=np.zeros((t, N_FEATURES)),
+            behavior_probs=np.full((t, N_ACTIONS), 1.0 / N_ACTIONS),
+            terminated=False,
+            truncated=True,
+            seed=0,
+        )
+
+    assert fqe_feature_map(None) is FQE_FEATURES["state"]
+    assert fqe_feature_map("action") is action_fqe_features
+    with pytest.raises(DriveILError, match="unknown FQE features 'greedy'; valid: state, action"):
+        fqe_feature_map("greedy")
+    (x,) = action_fqe_features([traj(OBS_DIM)])
+    # [psi (26), state part (11)], then u and u * those: time to go 1 at t = 0, 1/4 at t = 3
+    assert x.shape == (4, N_ACTIONS, 2 * 37 + 1)
+    np.testing.assert_allclose(x[:, 0, 37], [1.0, 0.75, 0.5, 0.25])
+    np.testing.assert_allclose(x[3, :, 38:], 0.25 * x[3, :, :37])
+    with pytest.raises(OPEInputError, match="episode 0: action FQE features need"):
+        action_fqe_features([traj(OBS_DIM - 3)])
