@@ -6,8 +6,9 @@
 
 For each style: greedy expert demonstrations on training seeds ``--seed ...`` (``--episodes`` of
 them; every mu estimate rolls out on the same seeds), then :func:`drive_il.algos.apprenticeship.
-train` with each variant. The expert, the per-step mixture apprentice and the best single
-apprentice (closest mu) are then rolled out on held-out seeds from ``EVAL_SEED_BASE``:
+train` with each variant. The expert, the per-step mixture apprentice, every component of
+Abbeel & Ng's per-episode mixture (whose figures are their lambda-weighted means) and the best
+single apprentice (closest mu) are then rolled out on held-out seeds from ``EVAL_SEED_BASE``:
 lane-occupancy distribution, mean speed, lane-change rate, crash rate, held-out feature
 expectations. All policies are the same TTC planner (the expert's settings) with different
 rewards; none has a crash veto.
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import sys
 import time
@@ -48,27 +50,66 @@ from drive_il.experts import available_experts, load_expert, load_spec
 from drive_il.features import FEATURE_INDEX
 
 LANES = ("lane_leftmost", "lane_middle", "lane_rightmost")
+KINDS = ("mixture", "episode-mixture", "best")
+"""Apprentice policies per run: the per-step mixture, Abbeel & Ng's per-episode mixture (its
+held-out figures are the lambda-weighted means of its components' on the same seeds) and the
+single closest policy."""
 TARGETS = {"rel_distance": 0.05, "lane_tv": 0.1, "speed_rel": 0.05, "crash_ratio": 2.0}
 
 
-def behaviour(eps: list[Episode], cfg: ApprenticeshipConfig) -> dict[str, Any]:
-    """Held-out metrics of a batch of episodes (steps pooled over episodes)."""
-    feats = np.concatenate([e.trajectory.features for e in eps])
-    steps = len(feats)
-    lanes = feats[:, [FEATURE_INDEX[n] for n in LANES]].mean(axis=0)
-    mu = feature_expectations(
-        [e.trajectory.features for e in eps], cfg.gamma, feature_columns(cfg.features), cfg.scales()
+def behaviour(
+    eps: list[Episode], cfg: ApprenticeshipConfig, weights: np.ndarray | None = None
+) -> dict[str, Any]:
+    """Held-out metrics of a batch of episodes: per-episode figures (return, crash, mean speed,
+    mu) averaged over episodes, per-step ones (lane shares, lane-change rate) pooled over their
+    steps. ``weights`` (one per episode; default equal) make it the expectation under a
+    mixture over episodes: lambda_k / n for each of component k's n episodes."""
+    w = np.ones(len(eps)) if weights is None else np.asarray(weights, dtype=float)
+    cols, scales = feature_columns(cfg.features), cfg.scales()
+    per_step = np.array(
+        [
+            e.trajectory.features[:, [FEATURE_INDEX[n] for n in (*LANES, "lane_change")]].sum(0)
+            for e in eps
+        ]
     )
+    steps = np.array([len(e.trajectory.features) for e in eps], dtype=float)
+    pooled = (w @ per_step) / (w @ steps)
+    mus = [feature_expectations([e.trajectory.features], cfg.gamma, cols, scales) for e in eps]
+
+    def mean(key: str) -> float:
+        return float(np.average([float(e.stats[key]) for e in eps], weights=w))
+
     return {
         "episodes": len(eps),
-        "steps": steps,
-        "return": float(np.mean([e.stats["return"] for e in eps])),
-        "crash_rate": float(np.mean([e.stats["crashed"] for e in eps])),
-        "mean_speed": float(np.mean([e.stats["mean_speed"] for e in eps])),
-        "lane_change_rate": float(feats[:, FEATURE_INDEX["lane_change"]].sum() / steps),
-        **{f"share_{n.removeprefix('lane_')}": float(x) for n, x in zip(LANES, lanes)},
-        "mu": mu,
+        "steps": int(steps.sum()),
+        "return": mean("return"),
+        "crash_rate": mean("crashed"),
+        "mean_speed": mean("mean_speed"),
+        "lane_change_rate": float(pooled[-1]),
+        **{f"share_{n.removeprefix('lane_')}": float(x) for n, x in zip(LANES, pooled)},
+        "mu": np.average(mus, axis=0, weights=w),
     }
+
+
+def held_out_episodes(
+    pol: Any,
+    *,
+    cache: dict[tuple[float, ...], list[Episode]],
+    preset: str,
+    seeds: list[int],
+    workers: int,
+    progress: bool,
+) -> list[Episode]:
+    """``pol`` rolled out on the held-out seeds. Planners with the same linear reward (and
+    config) are the same policy, so their episodes are computed once through ``cache`` (the best
+    single policy is also a component of the per-episode mixture)."""
+    key = tuple(getattr(getattr(pol, "reward", None), "weights", ()))
+    if key and key in cache:
+        return cache[key]
+    eps = collect(pol, preset, seeds, workers=workers, progress=progress)
+    if key:
+        cache[key] = eps
+    return eps
 
 
 def compare(app: dict[str, Any], exp: dict[str, Any]) -> dict[str, float]:
@@ -200,15 +241,29 @@ def main(argv: list[str] | None = None) -> int:
                         **{n: float(x) for n, x in zip(cfg.features, w)},
                     }
                 )
-            for kind, pol in (
-                ("mixture", res.mixture_policy(f"app-{variant}-mixture:{style}")),
-                ("best", res.best_policy(f"app-{variant}-best:{style}")),
-            ):
+            held_out: dict[tuple[float, ...], list[Episode]] = {}
+            roll = functools.partial(
+                held_out_episodes,
+                cache=held_out,
+                preset=args.preset,
+                seeds=test_seeds,
+                workers=args.workers,
+                progress=progress,
+            )
+            for kind in KINDS:
                 t1 = time.perf_counter()
-                ev = behaviour(
-                    collect(pol, args.preset, test_seeds, workers=args.workers, progress=progress),
-                    cfg,
-                )
+                if kind == "episode-mixture":
+                    comps = res.episode_mixture(f"app-{variant}:{style}")
+                    eps = [e for _, pol in comps for e in roll(pol)]
+                    lam = [lam / len(test_seeds) for lam, _ in comps for _ in test_seeds]
+                    ev = behaviour(eps, cfg, weights=np.array(lam))
+                else:
+                    pol = (
+                        res.mixture_policy(f"app-{variant}-mixture:{style}")
+                        if kind == "mixture"
+                        else res.best_policy(f"app-{variant}-best:{style}")
+                    )
+                    ev = behaviour(roll(pol), cfg)
                 walls[f"{style}/{variant}/eval_{kind}"] = time.perf_counter() - t1
                 mus[(style, f"{variant}-{kind}")] = ev["mu"]
                 rows.append(
@@ -218,15 +273,17 @@ def main(argv: list[str] | None = None) -> int:
                         "variant": variant,
                         **ev,
                         **compare(ev, exp_eval),
-                        "train_rel_distance": s["mixture_rel_distance"]
-                        if kind == "mixture"
-                        else s["best_rel_distance"],
-                        "train_measured_rel_distance": s["mixture_measured_rel_distance"]
-                        if kind == "mixture"
-                        else s["best_rel_distance"],
+                        "train_rel_distance": s["best_rel_distance"]
+                        if kind == "best"
+                        else s["mixture_rel_distance"],
+                        # the per-episode mixture's mu is exactly sum_k lambda_k mu_k
+                        "train_measured_rel_distance": {
+                            "mixture": s["mixture_measured_rel_distance"],
+                            "episode-mixture": s["mixture_rel_distance"],
+                        }.get(kind, s["best_rel_distance"]),
                         "iterations": s["iterations"],
                         "stop_reason": s["stop_reason"],
-                        "components": s["mixture_components"] if kind == "mixture" else 1,
+                        "components": 1 if kind == "best" else s["mixture_components"],
                         "cosine_w": cosine(wb if kind == "best" else lam_w, ew),
                         "cosine_w_wo_collision": cosine(
                             (wb if kind == "best" else lam_w)[nc], ew[nc]
@@ -238,7 +295,7 @@ def main(argv: list[str] | None = None) -> int:
     # -- confusion: each apprentice's held-out mu vs each expert's ----------------------------
     confusion: dict[str, pd.DataFrame] = {}
     for variant in variants:
-        for kind in ("mixture", "best"):
+        for kind in KINDS:
             m = pd.DataFrame(index=styles, columns=styles, dtype=float)
             for a in styles:
                 for e in styles:
@@ -294,7 +351,8 @@ def replot(out: Path, args: argparse.Namespace) -> int:
     confusion = {
         f"{v}-{k}": pd.read_csv(out / f"confusion_{v}-{k}.csv", index_col=0)
         for v in variants
-        for k in ("mixture", "best")
+        for k in KINDS
+        if (out / f"confusion_{v}-{k}.csv").is_file()
     }
     # The run's own settings, not this invocation's defaults.
     run_args = argparse.ArgumentParser()
@@ -364,7 +422,9 @@ def plots(
     plt.close(fig)
 
     # Lane occupancy and behaviour.
-    pols = ["expert"] + [f"{v}-{k}" for v in variants for k in ("mixture", "best")]
+    pols = ["expert"] + [
+        f"{v}-{k}" for v in variants for k in KINDS if (df["policy"] == f"{v}-{k}").any()
+    ]
     x = np.arange(len(styles))
     width = 0.8 / len(pols)
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.2))
@@ -442,10 +502,13 @@ def write_summary(
         "",
         "All policies are the same TTC planner (value iteration + 3-step lookahead, the expert's "
         "settings) with different linear rewards; no crash veto. `mixture` is the per-step "
-        "mixture sum_i lambda_i pi_i(a|s) (what OPE sees); `train_rel_distance` of the mixture "
-        "is Abbeel & Ng's per-episode-mixture value ||sum lambda_i mu_i - mu_E|| / ||mu_E||, "
-        "`train_measured_rel_distance` the per-step mixture's measured value on the training "
-        "seeds. `best` is the single pi_i closest to mu_E.",
+        "mixture sum_i lambda_i pi_i(a|s) (what OPE sees); `episode-mixture` is Abbeel & Ng's "
+        "mixture, one pi_i drawn per episode with probability lambda_i: its held-out figures are "
+        "the lambda-weighted means of its components' on the same held-out seeds (the exact "
+        "expectation over the draw). `train_rel_distance` of both mixtures is Abbeel & Ng's "
+        "value ||sum lambda_i mu_i - mu_E|| / ||mu_E||, `train_measured_rel_distance` the "
+        "per-step mixture's measured value on the training seeds. `best` is the single pi_i "
+        "closest to mu_E.",
         "",
         "## Targets (count of apprentice policies meeting each)",
         "",

@@ -589,6 +589,17 @@ class ApprenticeshipResult:
         w = np.array([r.planner_w for r in self.records])
         return MixturePolicy(w, self.lambdas, self.config.planner, name=name)
 
+    def episode_mixture(self, name: str = "apprenticeship") -> list[tuple[float, TTCPlanner]]:
+        """Abbeel & Ng's mixture as ``(lambda_k, pi_k)`` pairs: one ``pi_k`` is drawn per
+        episode with probability ``lambda_k`` and followed throughout, so every per-episode
+        expectation (mu, return, crash rate) is the lambda-weighted mean of the components'.
+        The components and weights are those of :meth:`mixture_policy`."""
+        mix = self.mixture_policy()
+        return [
+            (float(lam), planner_policy(w, self.config.planner, f"{name}-component{k}"))
+            for k, (lam, w) in enumerate(zip(mix.lambdas, mix.weights))
+        ]
+
     def policy(self, which: str | None = None, name: str | None = None) -> ProbsPolicy | TTCPlanner:
         which = which or self.default_policy
         if which == "mixture":

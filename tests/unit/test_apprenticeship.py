@@ -278,6 +278,16 @@ def test_checkpoint_round_trip_weights_only(tmp_path):
         res.save(tmp_path / "c.pt", policy="worst")
 
 
+def test_episode_mixture_is_the_mixture_policys_components_as_planners():
+    res = _result()
+    comps = res.episode_mixture("app")
+    mix = res.mixture_policy()
+    assert [lam for lam, _ in comps] == pytest.approx(list(mix.lambdas))  # zero weight dropped
+    assert all(isinstance(p, TTCPlanner) for _, p in comps)
+    np.testing.assert_allclose([p.reward.w for _, p in comps], mix.weights)
+    assert [p.name for _, p in comps] == ["app-component0", "app-component1"]
+
+
 def test_corrupt_checkpoint_raises():
     ckpt = _result().payload()
     del ckpt["records"]

@@ -17,6 +17,50 @@ def bench_ope(load_script):
     return load_script("bench_ope")
 
 
+@pytest.fixture(scope="module")
+def bench_apprenticeship(load_script):
+    return load_script("bench_apprenticeship")
+
+
+def _episode(lane: int, steps: int, crashed: bool, speed: float):
+    from drive_il.data.rollout import Episode
+    from drive_il.features import FEATURE_INDEX, N_ACTIONS, N_FEATURES
+    from drive_il.types import Trajectory
+
+    f = np.zeros((steps, N_FEATURES))
+    f[:, FEATURE_INDEX[("lane_leftmost", "lane_middle", "lane_rightmost")[lane]]] = 1.0
+    f[0, FEATURE_INDEX["lane_change"]] = 1.0
+    f[:, FEATURE_INDEX["speed"]] = speed / 30
+    tr = Trajectory(
+        obs=np.zeros((steps + 1, 3), np.float32),
+        acts=np.ones(steps, np.int64),
+        rews=np.ones(steps),
+        features=f,
+        behavior_probs=np.full((steps, N_ACTIONS), 1 / N_ACTIONS),
+        terminated=crashed,
+        truncated=not crashed,
+        seed=0,
+    )
+    stats = {"return": float(steps), "crashed": crashed, "mean_speed": speed}
+    return Episode(tr, stats)
+
+
+def test_episode_mixture_figures_are_the_lambda_weighted_expectation(bench_apprenticeship):
+    from drive_il.algos.apprenticeship import ApprenticeshipConfig
+
+    cfg = ApprenticeshipConfig()
+    a, b = _episode(0, 10, False, 20.0), _episode(2, 4, True, 30.0)
+    # weights (2, 1) are the expectation over a draw that picks a twice as often as b
+    weighted = bench_apprenticeship.behaviour([a, b], cfg, weights=np.array([2.0, 1.0]))
+    repeated = bench_apprenticeship.behaviour([a, a, b], cfg)
+    for key in ("return", "crash_rate", "mean_speed", "lane_change_rate", "share_leftmost",
+                "share_rightmost"):  # fmt: skip
+        assert weighted[key] == pytest.approx(repeated[key], rel=1e-12), key
+    np.testing.assert_allclose(weighted["mu"], repeated["mu"], rtol=1e-12)
+    assert weighted["crash_rate"] == pytest.approx(1 / 3)
+    assert weighted["share_leftmost"] == pytest.approx(20 / 24)  # steps pooled: 2*10 of 2*10+4
+
+
 def test_regret_is_zero_on_equivalent_actions_that_accuracy_counts_as_errors(realizability):
     q = np.array([[1.0, 2.0, 2.0, 0.0, -3.0], [0.5, 0.5, 0.5, 2.0, 0.5]])
     expert = np.array([1, 3])
