@@ -68,12 +68,12 @@ def log(msg: str) -> None:
 
 
 def eval_all(
-    policies: dict[str, Policy], preset: str, episodes: int, progress: bool
+    policies: dict[str, Policy], preset: str, episodes: int, progress: bool, workers: int = 1
 ) -> tuple[pd.DataFrame, pd.DataFrame, dict[str, float]]:
     frames, times = [], {}
     for label, pol in policies.items():
         t0 = time.perf_counter()
-        df = evaluate(pol, preset, episodes, EVAL_SEED_BASE, progress=progress)
+        df = evaluate(pol, preset, episodes, EVAL_SEED_BASE, workers=workers, progress=progress)
         times[label] = time.perf_counter() - t0
         df["policy"] = label
         df["preset"] = preset
@@ -172,6 +172,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--expert", default="fast")
     ap.add_argument("--seed", type=int, default=0, help="training seed")
     ap.add_argument("--no-bc", action="store_true", help="skip the BC reference")
+    ap.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="rollout worker processes (results do not depend on it)",
+    )
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--out", default="reports/maxent")
     args = ap.parse_args(argv)
@@ -189,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
     expert = load_expert(args.expert)
     demo_seeds = list(range(args.episodes))
     t0 = time.perf_counter()
-    eps = collect(expert, "fast", demo_seeds, progress=progress, desc="demos")
+    eps = collect(expert, "fast", demo_seeds, workers=args.workers, progress=progress, desc="demos")
     demos = [e.trajectory for e in eps]
     walls["collect_s"] = time.perf_counter() - t0
     log(
@@ -254,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     for preset, n in (("fast", args.eval_episodes), ("full", args.full_episodes)):
         if n < 1:
             continue
-        df, summ, times = eval_all(policies, preset, n, progress)
+        df, summ, times = eval_all(policies, preset, n, progress, args.workers)
         frames.append(df)
         summaries.append(summ)
         walls.update({f"eval_{preset}_{k}_s": v for k, v in times.items()})
@@ -270,7 +276,8 @@ def main(argv: list[str] | None = None) -> int:
     true_reward = load_spec(args.expert).reward
     for j, eps_level in enumerate(levels):
         seeds = [GRADED_SEED_BASE + 1000 * j + i for i in range(args.graded_episodes)]
-        for ep in collect(EpsilonExpert(expert, eps_level), "fast", seeds, progress=False):
+        graded = collect(EpsilonExpert(expert, eps_level), "fast", seeds, workers=args.workers)
+        for ep in graded:
             tr = ep.trajectory
             row = {
                 "eps": eps_level,
