@@ -44,6 +44,30 @@ def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
 
 
+def _trajectory(obs: np.ndarray, **fields: object):
+    from drive_il.features import N_ACTIONS, N_FEATURES
+    from drive_il.types import Trajectory
+
+    t = len(obs) - 1
+    defaults: dict[str, object] = {
+        "acts": np.ones(t, dtype=np.int64),
+        "rews": np.ones(t),
+        "features": np.zeros((t, N_FEATURES)),
+        "behavior_probs": np.full((t, N_ACTIONS), 1.0 / N_ACTIONS),
+        "terminated": False,
+        "truncated": True,
+        "seed": 0,
+    }
+    return Trajectory(obs=np.asarray(obs, dtype=np.float32), **(defaults | fields))  # type: ignore[arg-type]
+
+
+@pytest.fixture(scope="session")
+def make_trajectory() -> Callable[..., object]:
+    """``make_trajectory(obs, **fields)``: a Trajectory of ``len(obs) - 1`` steps, IDLE actions,
+    reward 1, zero features and uniform behavior probabilities unless ``fields`` say otherwise."""
+    return _trajectory
+
+
 @pytest.fixture(scope="session")
 def expert():
     from drive_il.experts import load_expert

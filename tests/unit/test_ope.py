@@ -550,23 +550,13 @@ def test_shared_fqe_rejects_state_action_rows_of_the_wrong_action_count() -> Non
         )
 
 
-def test_fqe_feature_maps_by_name_and_their_input_checks() -> None:
+def test_fqe_feature_maps_by_name_and_their_input_checks(make_trajectory) -> None:
     from drive_il.envs import DriveILError
-    from drive_il.features import N_ACTIONS, N_FEATURES, OBS_DIM
+    from drive_il.features import N_ACTIONS, OBS_DIM
     from drive_il.ope.offline import FQE_FEATURES, action_fqe_features, fqe_feature_map
-    from drive_il.types import Trajectory
 
-    def traj(obs_dim: int, t: int = 4) -> Trajectory:
-        return Trajectory(
-            obs=np.random.default_rng(0).uniform(-1, 1, (t + 1, obs_dim)).astype(np.float32),
-            acts=np.zeros(t, dtype=np.int64),
-            rews=np.ones(t),
-            features=np.zeros((t, N_FEATURES)),
-            behavior_probs=np.full((t, N_ACTIONS), 1.0 / N_ACTIONS),
-            terminated=False,
-            truncated=True,
-            seed=0,
-        )
+    def traj(obs_dim: int, t: int = 4):
+        return make_trajectory(np.random.default_rng(0).uniform(-1, 1, (t + 1, obs_dim)))
 
     assert fqe_feature_map(None) is FQE_FEATURES["state"]
     assert fqe_feature_map("action") is action_fqe_features

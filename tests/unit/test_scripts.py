@@ -22,34 +22,29 @@ def bench_apprenticeship(load_script):
     return load_script("bench_apprenticeship")
 
 
-def _episode(lane: int, steps: int, crashed: bool, speed: float):
+def _episode(make_trajectory, lane: int, steps: int, crashed: bool, speed: float):
     from drive_il.data.rollout import Episode
-    from drive_il.features import FEATURE_INDEX, N_ACTIONS, N_FEATURES
-    from drive_il.types import Trajectory
+    from drive_il.features import FEATURE_INDEX, N_FEATURES
 
     f = np.zeros((steps, N_FEATURES))
     f[:, FEATURE_INDEX[("lane_leftmost", "lane_middle", "lane_rightmost")[lane]]] = 1.0
     f[0, FEATURE_INDEX["lane_change"]] = 1.0
     f[:, FEATURE_INDEX["speed"]] = speed / 30
-    tr = Trajectory(
-        obs=np.zeros((steps + 1, 3), np.float32),
-        acts=np.ones(steps, np.int64),
-        rews=np.ones(steps),
-        features=f,
-        behavior_probs=np.full((steps, N_ACTIONS), 1 / N_ACTIONS),
-        terminated=crashed,
-        truncated=not crashed,
-        seed=0,
+    tr = make_trajectory(
+        np.zeros((steps + 1, 3)), features=f, terminated=crashed, truncated=not crashed
     )
     stats = {"return": float(steps), "crashed": crashed, "mean_speed": speed}
     return Episode(tr, stats)
 
 
-def test_episode_mixture_figures_are_the_lambda_weighted_expectation(bench_apprenticeship):
+def test_episode_mixture_figures_are_the_lambda_weighted_expectation(
+    bench_apprenticeship, make_trajectory
+):
     from drive_il.algos.apprenticeship import ApprenticeshipConfig
 
     cfg = ApprenticeshipConfig()
-    a, b = _episode(0, 10, False, 20.0), _episode(2, 4, True, 30.0)
+    a = _episode(make_trajectory, 0, 10, False, 20.0)
+    b = _episode(make_trajectory, 2, 4, True, 30.0)
     # weights (2, 1) are the expectation over a draw that picks a twice as often as b
     weighted = bench_apprenticeship.behaviour([a, b], cfg, weights=np.array([2.0, 1.0]))
     repeated = bench_apprenticeship.behaviour([a, a, b], cfg)
