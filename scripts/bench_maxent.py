@@ -172,6 +172,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--expert", default="fast")
     ap.add_argument("--seed", type=int, default=0, help="training seed")
     ap.add_argument("--no-bc", action="store_true", help="skip the BC reference")
+    M.add_model_arguments(ap)
     ap.add_argument(
         "--workers",
         type=int,
@@ -181,6 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--out", default="reports/maxent")
     args = ap.parse_args(argv)
+    M.MaxEntConfig(**M.model_overrides(args)).validate()  # bad flags fail before any rollout
 
     import torch
 
@@ -211,7 +213,9 @@ def main(argv: list[str] | None = None) -> int:
     results: dict[str, M.MaxEntResult] = {}
     curves = []
     for model in M.MODELS:
-        cfg = M.MaxEntConfig(model=model, epochs=args.epochs, preset="fast")
+        deep = M.model_overrides(args) if model == "deep" else {}
+        cfg = M.MaxEntConfig(model=model, epochs=args.epochs, preset="fast", **deep)
+        cfg.validate()
         res = M.train(cfg, grid, seed=args.seed, progress=progress)
         results[model] = res
         walls[f"train_{model}_s"] = res.history["train_time_s"]
@@ -322,6 +326,19 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def deep_text(cfg: M.MaxEntConfig) -> str:
+    skip = (
+        f", plus a linear map (MLP part penalized by {cfg.residual_l2:g})"
+        if cfg.linear_skip
+        else ""
+    )
+    return (
+        f"Deep reward: MLP with hidden widths {list(cfg.hidden_sizes)} (ReLU){skip}, Adam weight "
+        f"decay {cfg.weight_decay:g}, reward penalty {cfg.reward_l2:g}; the linear reward shares "
+        "the rest of the configuration."
+    )
+
+
 def write_markdown(
     out: Path,
     args: argparse.Namespace,
@@ -345,6 +362,8 @@ def write_markdown(
         f"{EVAL_SEED_BASE}: {args.eval_episodes} episodes on `fast`, {args.full_episodes} on "
         "`full` (trained on `fast` only). Mean [95% bootstrap interval]; normalized score "
         "against random and the expert on the same seeds.",
+        "",
+        deep_text(M.MaxEntConfig(**M.model_overrides(args))),
         "",
         "The MaxEnt policies are the expert's planner (TTC-grid value iteration + 3-step "
         "lookahead on simulator copies) scoring with the learned reward, its grid backup soft "

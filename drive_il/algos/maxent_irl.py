@@ -118,6 +118,13 @@ class MaxEntConfig:
     """Output bound B: ``r = B tanh(raw / B)`` (0: unbounded)."""
     reward_l2: float = 1e-3
     """Penalty on the mean squared reward over the batch's grid entries (reward scale)."""
+    linear_skip: bool = False
+    """Deep reward only: ``f(z) = w . z + b + g(z)`` -- a linear map beside the MLP ``g`` -- so the
+    deep model contains the linear one, and ``residual_l2`` can hold the nonlinear part to what
+    the demonstrations support."""
+    residual_l2: float = 0.0
+    """Penalty on the mean squared MLP part ``g`` over the batch's grid entries (with
+    ``linear_skip``): 0 leaves ``g`` free, a large value fits the linear reward."""
     max_grad_norm: float = 10.0
     """Gradients are clipped to this global norm (0: no clipping); the norm before clipping is
     the one logged."""
@@ -156,6 +163,8 @@ class MaxEntConfig:
             raise DriveILError(f"hidden_sizes must be positive widths, got {self.hidden_sizes}")
         if not (self.lr > 0 and self.weight_decay >= 0 and self.reward_l2 >= 0):
             raise DriveILError("lr must be > 0, weight_decay and reward_l2 >= 0")
+        if self.residual_l2 < 0 or (self.residual_l2 > 0 and not self.linear_skip):
+            raise DriveILError("residual_l2 must be >= 0 and needs linear_skip")
         if self.epochs < 1 or self.batch_size < 1:
             raise DriveILError("epochs and batch_size must be >= 1")
         if not 0.0 <= self.gamma <= 1.0:
@@ -359,12 +368,19 @@ def build_grid_demos(
 
 # -- reward models -------------------------------------------------------------------------------
 class RewardNet(nn.Module):
-    """``r(phi) = B tanh(f((phi - mean) / std) / B)`` with ``f`` an MLP or a linear map."""
+    """``r(phi) = B tanh(f((phi - mean) / std) / B)`` with ``f`` an MLP or a linear map, or (with
+    ``linear_skip``) an MLP plus a linear map: ``f(z) = g(z) + w . z + b``."""
 
     phi_mean: torch.Tensor
     phi_std: torch.Tensor
 
-    def __init__(self, n_features: int, hidden_sizes: Sequence[int], bound: float = 0.0) -> None:
+    def __init__(
+        self,
+        n_features: int,
+        hidden_sizes: Sequence[int],
+        bound: float = 0.0,
+        linear_skip: bool = False,
+    ) -> None:
         super().__init__()
         self.register_buffer("phi_mean", torch.zeros(n_features))
         self.register_buffer("phi_std", torch.ones(n_features))
@@ -376,9 +392,20 @@ class RewardNet(nn.Module):
             d = int(h)
         layers.append(nn.Linear(d, 1))
         self.net = nn.Sequential(*layers)
+        self.skip = nn.Linear(n_features, 1) if linear_skip else None
+
+    def _z(self, phi: torch.Tensor) -> torch.Tensor:
+        return (phi - self.phi_mean) / self.phi_std
+
+    def residual(self, phi: torch.Tensor) -> torch.Tensor:
+        """The MLP part ``g`` alone (all of ``f`` without ``linear_skip``)."""
+        return self.net(self._z(phi)).squeeze(-1)
 
     def raw(self, phi: torch.Tensor) -> torch.Tensor:
-        return self.net((phi - self.phi_mean) / self.phi_std).squeeze(-1)
+        if self.skip is None:
+            return self.residual(phi)
+        z = self._z(phi)
+        return (self.net(z) + self.skip(z)).squeeze(-1)
 
     def forward(self, phi: torch.Tensor) -> torch.Tensor:
         r = self.raw(phi)
@@ -390,8 +417,9 @@ class RewardNet(nn.Module):
 def reward_model(cfg: MaxEntConfig, n_features: int = N_FEATURES) -> RewardNet:
     """The reward factory: the deep and the linear reward are one module type (the linear one has
     no hidden layer), so training, checkpoints and inference share one code path."""
-    hidden = () if cfg.model == "linear" else tuple(cfg.hidden_sizes)
-    return RewardNet(n_features, hidden, cfg.reward_bound)
+    if cfg.model == "linear":
+        return RewardNet(n_features, (), cfg.reward_bound)
+    return RewardNet(n_features, tuple(cfg.hidden_sizes), cfg.reward_bound, cfg.linear_skip)
 
 
 class LearnedReward:
@@ -404,19 +432,19 @@ class LearnedReward:
         self.mean = sd["phi_mean"]
         self.std = sd["phi_std"]
         self.bound = float(net.bound)
-        self.layers: list[tuple[np.ndarray, np.ndarray]] = []
-        for m in net.net:
-            if isinstance(m, nn.Linear):
-                self.layers.append(
-                    (
-                        m.weight.detach().double().numpy().T.copy(),
-                        m.bias.detach().double().numpy().copy(),
-                    )
-                )
+
+        def arrays(m: nn.Linear) -> tuple[np.ndarray, np.ndarray]:
+            return (
+                m.weight.detach().double().numpy().T.copy(),
+                m.bias.detach().double().numpy().copy(),
+            )
+
+        self.layers = [arrays(m) for m in net.net if isinstance(m, nn.Linear)]
+        self.skip = None if net.skip is None else arrays(net.skip)
 
     @property
     def is_linear(self) -> bool:
-        return len(self.layers) == 1
+        return len(self.layers) == 1 and self.skip is None
 
     def linear_weights(self) -> dict[str, float]:
         """For a linear reward: the weight of each raw feature (standardization folded in),
@@ -430,11 +458,14 @@ class LearnedReward:
         return out
 
     def __call__(self, phi: np.ndarray) -> np.ndarray:
-        x = (np.asarray(phi, dtype=np.float64) - self.mean) / self.std
+        z = (np.asarray(phi, dtype=np.float64) - self.mean) / self.std
+        x = z
         for j, (w, b) in enumerate(self.layers):
             x = x @ w + b
             if j < len(self.layers) - 1:
                 x = np.maximum(x, 0.0)
+        if self.skip is not None:
+            x = x + z @ self.skip[0] + self.skip[1]
         r = x[..., 0]
         if self.bound > 0:
             r = self.bound * np.tanh(r / self.bound)
@@ -632,6 +663,7 @@ class MaxEntResult:
                 "model": self.config.model,
                 "hidden_sizes": [int(h) for h in self.net_hidden()],
                 "bound": float(self.net.bound),
+                "linear_skip": self.net.skip is not None,
             },
             "config": self.config.to_dict(),
             "state_dict": {k: v.detach().clone() for k, v in self.net.state_dict().items()},
@@ -766,6 +798,8 @@ def train(
             )
             _check_finite(r, "reward", where)
             loss = -ll.mean() + cfg.reward_l2 * (r**2).mean()
+            if cfg.residual_l2 > 0:
+                loss = loss + cfg.residual_l2 * (net.residual(data.flat_phi(idx)) ** 2).mean()
             _check_finite(loss, "loss", where)
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -824,7 +858,12 @@ def net_from_checkpoint(ckpt: dict[str, Any]) -> tuple[RewardNet, MaxEntConfig]:
         if list(arch["features"]) != list(REWARD_FEATURES):
             raise DriveILError("checkpoint was trained on a different feature set")
         cfg = MaxEntConfig.from_dict(ckpt["config"])
-        net = RewardNet(int(arch["n_features"]), arch["hidden_sizes"], float(arch["bound"]))
+        net = RewardNet(
+            int(arch["n_features"]),
+            arch["hidden_sizes"],
+            float(arch["bound"]),
+            bool(arch.get("linear_skip", False)),
+        )
         net.load_state_dict(ckpt["state_dict"])
     except DriveILError:
         raise
@@ -868,10 +907,61 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     _add(parser, "--seed", type=int, default=0, help="first demonstration seed; training seed")
     _add(parser, "--linear", action="store_true", help="linear reward (classic MaxEnt)")
     _add(parser, "--epochs", type=int, default=None, help="passes over the demonstrated states")
+    add_model_arguments(parser)
     _add(parser, "--workers", type=int, default=1, help="worker processes for collection")
     _add(parser, "--out", required=True, help="model checkpoint to write")
     _add(parser, "--quiet", action="store_true", help="no progress output")
     _add(parser, "--json", action="store_true", help="print one JSON object")
+
+
+def add_model_arguments(parser: argparse.ArgumentParser) -> None:
+    """The deep reward's architecture and regularization flags (defaults: :class:`MaxEntConfig`'s),
+    shared by ``drive-il train maxent`` and ``scripts/bench_maxent.py``."""
+    d = MaxEntConfig()
+    _add(
+        parser,
+        "--hidden-sizes",
+        default=None,
+        help="deep reward's hidden widths, comma-separated (default "
+        + ",".join(map(str, d.hidden_sizes))
+        + ")",
+    )
+    _add(
+        parser,
+        "--weight-decay",
+        type=float,
+        default=None,
+        help=f"Adam weight decay (default {d.weight_decay:g})",
+    )
+    _add(parser, "--linear-skip", action="store_true", help="deep reward: MLP plus a linear map")
+    _add(
+        parser,
+        "--residual-l2",
+        type=float,
+        default=None,
+        help="penalty on the MLP part (with --linear-skip)",
+    )
+
+
+def model_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """MaxEntConfig fields set by :func:`add_model_arguments`' flags (only those given)."""
+    out: dict[str, Any] = {}
+    if getattr(args, "hidden_sizes", None):
+        try:
+            out["hidden_sizes"] = tuple(
+                int(h) for h in str(args.hidden_sizes).split(",") if h.strip()
+            )
+        except ValueError:
+            raise DriveILError(
+                f"--hidden-sizes must be comma-separated integers, got {args.hidden_sizes!r}"
+            ) from None
+    if getattr(args, "weight_decay", None) is not None:
+        out["weight_decay"] = float(args.weight_decay)
+    if getattr(args, "linear_skip", False):
+        out["linear_skip"] = True
+    if getattr(args, "residual_l2", None) is not None:
+        out["residual_l2"] = float(args.residual_l2)
+    return out
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -915,7 +1005,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         )
         demos = [e.trajectory for e in eps]
         source = f"expert:{args.expert}"
-    cfg = MaxEntConfig(model="linear" if args.linear else "deep", preset=get_preset(preset).name)
+    cfg = MaxEntConfig(
+        model="linear" if args.linear else "deep",
+        preset=get_preset(preset).name,
+        **model_overrides(args),
+    )
     if args.epochs is not None:
         cfg = dataclasses.replace(cfg, epochs=int(args.epochs))
     res = train(cfg, demos, seed=int(args.seed), progress=not quiet)

@@ -220,10 +220,16 @@ def test_non_finite_reward_model_raises(monkeypatch):
 def test_linear_and_deep_share_the_code_path():
     data = synthetic_grid_demos(24)
     results = {}
-    for model in M.MODELS:
-        cfg = dataclasses.replace(M.MaxEntConfig.fast(), preset="fast", model=model, epochs=2)
+    for model in (*M.MODELS, "skip"):
+        cfg = dataclasses.replace(
+            M.MaxEntConfig.fast(),
+            preset="fast",
+            model="deep" if model == "skip" else model,
+            linear_skip=model == "skip",
+            epochs=2,
+        )
         net = M.reward_model(cfg)
-        assert type(net) is M.RewardNet
+        assert type(net) is M.RewardNet and (net.skip is not None) == (model == "skip")
         n_linear = sum(isinstance(m, torch.nn.Linear) for m in net.net)
         assert n_linear == (1 if model == "linear" else len(cfg.hidden_sizes) + 1)
         res = M.train(cfg, data, seed=0)
@@ -244,6 +250,21 @@ def test_linear_and_deep_share_the_code_path():
     np.testing.assert_allclose(lin(phi), bound * np.tanh((phi @ wv + w["bias"]) / bound))
     with pytest.raises(DriveILError):
         results["deep"].reward.linear_weights()
+    assert not results["skip"].reward.is_linear
+
+
+def test_residual_penalty_holds_the_skip_models_mlp_part_down():
+    data = synthetic_grid_demos(48, seed=2)
+    base = dataclasses.replace(
+        M.MaxEntConfig.fast(), preset="fast", model="deep", linear_skip=True, epochs=6, lr=1e-2
+    )
+    phi = data.flat_phi(slice(0, 8))
+    size = {}
+    for penalty in (0.0, 100.0):
+        res = M.train(dataclasses.replace(base, residual_l2=penalty), data, seed=0)
+        with torch.no_grad():
+            size[penalty] = float((res.net.residual(phi) ** 2).mean())
+    assert size[100.0] < 0.1 * size[0.0]
 
 
 def test_training_raises_likelihood_and_is_deterministic():
@@ -275,6 +296,8 @@ def test_config_roundtrip_and_validation():
         {"epochs": 0},
         {"preset": "nope"},
         {"gamma": 1.0},  # absorbing_entropy needs gamma < 1
+        {"residual_l2": 0.1},  # needs linear_skip
+        {"residual_l2": -1.0, "linear_skip": True},
     ):
         with pytest.raises(DriveILError):
             dataclasses.replace(cfg, **bad).validate()
@@ -285,7 +308,7 @@ def test_checkpoint_roundtrip(tmp_path):
     from drive_il.policies import load_checkpoint, load_policy
 
     data = synthetic_grid_demos(16)
-    cfg = dataclasses.replace(M.MaxEntConfig.fast(), preset="fast", epochs=1)
+    cfg = dataclasses.replace(M.MaxEntConfig.fast(), preset="fast", epochs=1, linear_skip=True)
     res = M.train(cfg, data, seed=0)
     path = res.save(tmp_path / "m.pt")
     ckpt = load_checkpoint(path)  # weights_only=True
