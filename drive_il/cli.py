@@ -295,7 +295,11 @@ def _print(result: dict[str, Any], as_json: bool) -> None:
 def exit_code(run: Callable[[], int | None], prog: str = "drive-il") -> int:
     """``run()``'s exit code; bad input (:class:`DriveILError`) is one line on stderr and code 2,
     Ctrl-C one line and code 130. The scripts under ``scripts/`` end with
-    ``sys.exit(exit_code(main, "NAME"))``."""
+    ``sys.exit(exit_code(main, "NAME"))``. The git commit is read first (:func:`git_commit`),
+    so what a run reports is the code it started with."""
+    from drive_il.data.io import git_commit
+
+    git_commit()
     try:
         return run() or 0
     except DriveILError as e:

@@ -60,6 +60,7 @@ only replaced with ``overwrite=True``, and is kept if the write fails.
 from __future__ import annotations
 
 import datetime
+import functools
 import importlib.metadata
 import json
 import os
@@ -111,20 +112,29 @@ def package_versions() -> dict[str, str | None]:
     return versions
 
 
+@functools.cache
 def git_commit() -> str:
-    """HEAD of the repository this package is checked out from ('unknown' outside a checkout or
-    without git): the provenance line of every benchmark report and manifest."""
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            timeout=10,
-            cwd=Path(__file__).resolve().parent,
-        )
-    except (OSError, subprocess.SubprocessError):
+    """HEAD of the repository this package is checked out from, with ``-dirty`` when tracked
+    files differ from it ('unknown' outside a checkout or without git): the provenance line of
+    every benchmark report and manifest. Cached: the first call of a process answers for all of
+    it, and :func:`drive_il.cli.exit_code` makes that call before a command or script runs, so a
+    report names the code it was started with even when HEAD moves during a long run."""
+    here = Path(__file__).resolve().parent
+
+    def git(*argv: str) -> subprocess.CompletedProcess[str] | None:
+        try:
+            return subprocess.run(
+                ["git", *argv], capture_output=True, text=True, timeout=10, cwd=here
+            )
+        except (OSError, subprocess.SubprocessError):
+            return None
+
+    head = git("rev-parse", "HEAD")
+    if head is None or head.returncode != 0 or not head.stdout.strip():
         return "unknown"
-    return out.stdout.strip() if out.returncode == 0 and out.stdout.strip() else "unknown"
+    status = git("status", "--porcelain", "--untracked-files=no")
+    dirty = status is not None and status.returncode == 0 and bool(status.stdout.strip())
+    return head.stdout.strip() + ("-dirty" if dirty else "")
 
 
 # ---------------------------------------------------------------------------------------------

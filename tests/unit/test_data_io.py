@@ -417,3 +417,27 @@ def test_flatten(trajs: list[Trajectory]) -> None:
     np.testing.assert_array_equal(obs[-12:], trajs[3].obs[:-1])
     with pytest.raises(DriveILError):
         flatten([])
+
+
+@pytest.mark.parametrize(
+    ("status", "expected"),
+    [(" M drive_il/eval.py\n", "abc123-dirty"), ("", "abc123"), (None, "unknown")],
+)
+def test_git_commit_names_head_and_a_dirty_tree_once_per_process(monkeypatch, status, expected):
+    calls = []
+
+    def fake_run(argv, **kw):
+        calls.append(argv[1])
+        if status is None:
+            raise OSError("no git")
+        out = "abc123\n" if argv[1] == "rev-parse" else status
+        return subprocess.CompletedProcess(argv, 0, stdout=out, stderr="")
+
+    data_io.git_commit.cache_clear()
+    monkeypatch.setattr(data_io.subprocess, "run", fake_run)
+    try:
+        assert data_io.git_commit() == expected
+        n = len(calls)
+        assert data_io.git_commit() == expected and len(calls) == n  # cached
+    finally:
+        data_io.git_commit.cache_clear()
