@@ -100,11 +100,16 @@ class MaxEntConfig:
 
     model: Literal["deep", "linear"] = "deep"
     """Reward model: ``deep`` (MLP over the features) or ``linear`` (``w . phi + b``)."""
-    hidden_sizes: tuple[int, ...] = (64, 64)
-    """Widths of the deep reward's hidden layers (ReLU); ignored by the linear reward."""
+    hidden_sizes: tuple[int, ...] = (32,)
+    """Widths of the deep reward's hidden layers (ReLU); ignored by the linear reward. With the
+    weight decay below, chosen on validation rollouts (50 demonstrations, seeds 200000-200039,
+    disjoint from demonstrations and evaluation): (64, 64) with 1e-4 crashed in 15 % of them,
+    (32,) with 1e-3 in 2.5 %, as the linear reward; on held-out seeds 22 % and 8 %
+    (``reports/maxent-50``, ``reports/maxent-50-h32``). A wide MLP fits the demonstrations best
+    and extrapolates worst to the states the planner's lookahead visits."""
     lr: float = 3e-3
     """Adam learning rate."""
-    weight_decay: float = 1e-4
+    weight_decay: float = 1e-3
     """Adam weight decay (L2 on the parameters)."""
     epochs: int = 40
     """Passes over the demonstrated states."""
