@@ -150,7 +150,13 @@ class RowStore:
         self.runs = self.out / "runs"
 
     def check_version(self) -> None:
+        """Finished runs are reused only by the code that computed them: the same bench format,
+        drive-il version and git commit (a run's id names its spec, not the code's defaults, so
+        rows of another commit could silently be stale). Unknown commits are not compared."""
+        from drive_il.data.io import git_commit
+
         stamp = self.out / "bench.json"
+        commit = git_commit()
         if stamp.exists():
             try:
                 info = json.loads(stamp.read_text())
@@ -162,8 +168,16 @@ class RowStore:
                     f"{info.get('format')}); this is {__version__} (format {BENCH_FORMAT}): "
                     "use a new --out folder"
                 )
+            theirs = info.get("git_commit", "unknown")
+            if "unknown" not in (theirs, commit) and theirs != commit:
+                raise DriveILError(
+                    f"{self.out} holds results of commit {theirs}; this is {commit}: use a new "
+                    "--out folder (finished runs are reused only by the code that computed them)"
+                )
         else:
-            atomic_write_json(stamp, {"format": BENCH_FORMAT, "drive_il": __version__})
+            atomic_write_json(
+                stamp, {"format": BENCH_FORMAT, "drive_il": __version__, "git_commit": commit}
+            )
 
     def done(self, spec: RunSpec) -> dict[str, Any] | None:
         p = self.runs / f"{spec.run_id}.json"

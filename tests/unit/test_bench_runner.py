@@ -77,6 +77,21 @@ def test_results_of_another_version_are_refused(tmp_path, fake_algo):
     assert RowStore(tmp_path).all_rows() == []
 
 
+def test_results_of_another_commit_are_refused(tmp_path, fake_algo, monkeypatch):
+    from drive_il.bench import runner
+    from drive_il.data import io as data_io
+
+    monkeypatch.setattr(data_io, "git_commit", lambda: "aaa111")
+    run_sweep(_specs(1), tmp_path, quiet=True)
+    assert json.loads((tmp_path / "bench.json").read_text())["git_commit"] == "aaa111"
+    monkeypatch.setattr(data_io, "git_commit", lambda: "bbb222")
+    with pytest.raises(DriveILError, match="holds results of commit aaa111; this is bbb222"):
+        run_sweep(_specs(2), tmp_path, quiet=True)
+    assert len(runner.RowStore(tmp_path).all_rows()) == 1  # nothing written over
+    monkeypatch.setattr(data_io, "git_commit", lambda: "unknown")  # no git: not compared
+    assert len(run_sweep(_specs(2), tmp_path, quiet=True)) == 2
+
+
 def test_unknown_backend_and_preset(tmp_path, fake_algo):
     with pytest.raises(DriveILError, match="unknown backend"):
         run_sweep(_specs(1), tmp_path, backend="slurm", quiet=True)
