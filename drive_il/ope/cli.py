@@ -191,6 +191,7 @@ def cmd_ope(args: argparse.Namespace) -> dict[str, Any]:
                 estimators=estimators,
                 gamma=args.gamma,
                 on_uncovered="report" if args.allow_uncovered else "raise",
+                fqe_features=getattr(args, "fqe_features", "state"),
                 n_bootstrap=args.n_bootstrap,
                 seed=args.bootstrap_seed,
             )
@@ -253,6 +254,14 @@ def add_ope_parser(subparsers: Any) -> argparse.ArgumentParser:
         help=f"comma-separated, from {','.join(ESTIMATORS)} (default: all)",
     )
     p.add_argument("--gamma", type=float, default=1.0, help="discount in [0, 1]")
+    p.add_argument(
+        "--fqe-features",
+        default="state",
+        choices=("state", "action"),
+        help="FQE model of dr/wdr: per-action weights on the logged observation (state) or "
+        "shared weights on per-action features (action: the lane and speed each action leads "
+        "into)",
+    )
     p.add_argument("--preset", default=None, help="re-simulation preset (default: the dataset's)")
     p.add_argument("--workers", type=int, default=1, help="re-simulation worker processes")
     p.add_argument("--n-bootstrap", type=int, default=200, help="bootstrap resamples for the CI")

@@ -280,6 +280,12 @@ def test_cli_log_then_ope(tmp_path, capsys):
     assert res["preset"] == "tiny" and res["episodes"] == 2
     assert json.loads(json.dumps(res))["results"][0]["n"] == 2  # plain JSON types
     assert capsys.readouterr().out == ""  # --json: the caller prints the one JSON object
+    args = parse(
+        "ope", "--logged", str(out), "--policy", "expert:fast", "--estimators", "dr",
+        "--fqe-features", "action", "--json", "--quiet",
+    )  # fmt: skip
+    (row,) = args.func(args)["results"]
+    assert row["estimator"] == "dr" and np.isfinite(row["value"])
 
 
 @pytest.mark.parametrize(
