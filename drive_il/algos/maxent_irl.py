@@ -105,8 +105,10 @@ class MaxEntConfig:
     weight decay below, chosen on validation rollouts (50 demonstrations, seeds 200000-200039,
     disjoint from demonstrations and evaluation): (64, 64) with 1e-4 crashed in 15 % of them,
     (32,) with 1e-3 in 2.5 %, as the linear reward; on held-out seeds 22 % and 8 %
-    (``reports/maxent-50``, ``reports/maxent-50-h32``). A wide MLP fits the demonstrations best
-    and extrapolates worst to the states the planner's lookahead visits."""
+    (``reports/maxent-50``, ``reports/maxent-50-h32``). On the same validation seeds (training
+    seeds 0 and 1): one layer of 16 or 32 with weight decay 1e-3 to 1e-2 crashed in 2.5-5 %,
+    (32, 32) in 12.5-20 %. The deeper the MLP, the better it fits the demonstrations and the
+    worse it extrapolates to the states the planner's lookahead visits."""
     lr: float = 3e-3
     """Adam learning rate."""
     weight_decay: float = 1e-3
