@@ -182,7 +182,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--out", default="reports/maxent")
     args = ap.parse_args(argv)
-    M.MaxEntConfig(**M.model_overrides(args)).validate()  # bad flags fail before any rollout
+    deep_cfg = M.MaxEntConfig(epochs=args.epochs, preset="fast", **M.model_overrides(args))
+    deep_cfg.validate()  # bad flags fail before any rollout
 
     import torch
 
@@ -213,9 +214,11 @@ def main(argv: list[str] | None = None) -> int:
     results: dict[str, M.MaxEntResult] = {}
     curves = []
     for model in M.MODELS:
-        deep = M.model_overrides(args) if model == "deep" else {}
-        cfg = M.MaxEntConfig(model=model, epochs=args.epochs, preset="fast", **deep)
-        cfg.validate()
+        cfg = (
+            deep_cfg
+            if model == "deep"
+            else M.MaxEntConfig(model=model, epochs=args.epochs, preset="fast")
+        )
         res = M.train(cfg, grid, seed=args.seed, progress=progress)
         results[model] = res
         walls[f"train_{model}_s"] = res.history["train_time_s"]
@@ -321,7 +324,7 @@ def main(argv: list[str] | None = None) -> int:
         "spearman": corr,
     }
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2, default=float))
-    write_markdown(out, args, summary, curves_df, quality, corr, walls, len(grid))
+    write_markdown(out, args, deep_cfg, summary, curves_df, quality, corr, walls, len(grid))
     log(f"wrote {out} in {walls['total_s']:.0f} s")
     return 0
 
@@ -342,6 +345,7 @@ def deep_text(cfg: M.MaxEntConfig) -> str:
 def write_markdown(
     out: Path,
     args: argparse.Namespace,
+    deep_cfg: M.MaxEntConfig,
     summary: pd.DataFrame,
     curves: pd.DataFrame,
     quality: pd.DataFrame,
@@ -363,7 +367,7 @@ def write_markdown(
         "`full` (trained on `fast` only). Mean [95% bootstrap interval]; normalized score "
         "against random and the expert on the same seeds.",
         "",
-        deep_text(M.MaxEntConfig(**M.model_overrides(args))),
+        deep_text(deep_cfg),
         "",
         "The MaxEnt policies are the expert's planner (TTC-grid value iteration + 3-step "
         "lookahead on simulator copies) scoring with the learned reward, its grid backup soft "

@@ -52,7 +52,12 @@ from drive_il.cli import exit_code  # noqa: E402
 from drive_il.envs import DriveILError  # noqa: E402
 from drive_il.ope import ESTIMATORS, estimate  # noqa: E402
 from drive_il.ope import tabular as tb  # noqa: E402
-from drive_il.ope.offline import ESS_WARNING, behavior_kind, fqe_values  # noqa: E402
+from drive_il.ope.offline import (  # noqa: E402
+    ESS_WARNING,
+    FQE_FEATURES,
+    behavior_kind,
+    fqe_values,
+)
 
 DEFAULT_TARGETS = (
     "expert:{e},expert:{e}@0.05,expert:{e}@0.3,expert:{e}@1,"
@@ -713,7 +718,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--fqe-features",
         default="state",
-        choices=sorted(FQE_TEXT),
+        choices=tuple(FQE_FEATURES),
         help="FQE model (driving): per-action weights on the state, or shared weights on "
         "per-action features",
     )

@@ -791,9 +791,10 @@ def train(
         for i in range(0, n, cfg.batch_size):
             idx = perm[i : i + cfg.batch_size]
             where = f"epoch {epoch + 1}, step {n_steps + 1}"
+            phi = data.flat_phi(idx)
             ll, hit, r = root_log_likelihood(
                 net,
-                data.flat_phi(idx),
+                phi,
                 data.next_state[idx],
                 data.done[idx],
                 data.root[idx],
@@ -806,7 +807,7 @@ def train(
             _check_finite(r, "reward", where)
             loss = -ll.mean() + cfg.reward_l2 * (r**2).mean()
             if cfg.residual_l2 > 0:
-                loss = loss + cfg.residual_l2 * (net.residual(data.flat_phi(idx)) ** 2).mean()
+                loss = loss + cfg.residual_l2 * (net.residual(phi) ** 2).mean()
             _check_finite(loss, "loss", where)
             opt.zero_grad(set_to_none=True)
             loss.backward()

@@ -28,7 +28,7 @@ from typing import Any
 
 from drive_il.envs import OBS_TYPES, PRESETS, DriveILError
 from drive_il.ope.estimators import ESTIMATORS, OPEInputError
-from drive_il.ope.offline import LOG_SEED_BASE, LOG_SEED_END
+from drive_il.ope.offline import FQE_FEATURES, LOG_SEED_BASE, LOG_SEED_END
 
 
 def _positive(name: str, value: int) -> None:
@@ -191,7 +191,7 @@ def cmd_ope(args: argparse.Namespace) -> dict[str, Any]:
                 estimators=estimators,
                 gamma=args.gamma,
                 on_uncovered="report" if args.allow_uncovered else "raise",
-                fqe_features=getattr(args, "fqe_features", "state"),
+                fqe_features=args.fqe_features,
                 n_bootstrap=args.n_bootstrap,
                 seed=args.bootstrap_seed,
             )
@@ -257,7 +257,7 @@ def add_ope_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--fqe-features",
         default="state",
-        choices=("state", "action"),
+        choices=tuple(FQE_FEATURES),
         help="FQE model of dr/wdr: per-action weights on the logged observation (state) or "
         "shared weights on per-action features (action: the lane and speed each action leads "
         "into)",

@@ -59,8 +59,13 @@ class FQEResult:
 
     def q(self, features: npt.ArrayLike) -> FloatArray:
         """Q(s, .) for m states, features (m, d) or (m, n_actions, d): array (m, n_actions)."""
-        x = _design(np.asarray(features, dtype=np.float64), self.fit_intercept)
-        return x @ self.weights.T if self.weights.ndim == 2 else x @ self.weights
+        return _q(_design(np.asarray(features, dtype=np.float64), self.fit_intercept), self.weights)
+
+
+def _q(x: FloatArray, weights: FloatArray) -> FloatArray:
+    """Q(s, .) (m, n_actions) of design rows: (m, d) with per-action weights (n_actions, d), or
+    (m, n_actions, d) with shared weights (d,)."""
+    return x @ weights.T if weights.ndim == 2 else x @ weights
 
 
 def _design(x: FloatArray, fit_intercept: bool) -> FloatArray:
@@ -122,10 +127,11 @@ def fit_fqe(
     _check_same_shape("actions", acts, "dones", ds)
     rows = f"(T, {n_actions}, d) or (T+1, {n_actions}, d)" if shared else "(T, d) or (T+1, d)"
     for i, (a, x, pi) in enumerate(zip(acts, xs, pis)):
-        bad_rows = shared and x.shape[1] != n_actions
-        if x.shape[0] not in (len(a), len(a) + 1) or pi.shape != (x.shape[0], n_actions):
-            bad_rows = True
-        if bad_rows:
+        if (
+            x.shape[0] not in (len(a), len(a) + 1)
+            or pi.shape != (x.shape[0], n_actions)
+            or (shared and x.shape[1] != n_actions)
+        ):
             raise OPEInputError(
                 f"episode {i}: states {x.shape} must be {rows} with T={len(a)}, "
                 f"and target_dists {pi.shape} must be ({x.shape[0]}, {n_actions})"
@@ -157,25 +163,21 @@ def fit_fqe(
         if shared
         else _per_action_solver(x_all, a_all, n_actions, ridge)
     )
-    result = FQEResult([], [], np.zeros(0), fit_intercept)
+    dim = x_all.shape[-1]
+    weights = np.zeros(dim) if shared else np.zeros((n_actions, dim))
     for _ in range(n_iterations):
-        q_next = _q_rows(x_next, result.weights, shared)
-        y = r_all + cont * np.sum(pi_n * q_next, axis=1)
-        result = dataclasses.replace(result, weights=solve(y))
-    q_all = _q_rows(x_all, result.weights, shared)
+        y = r_all + cont * np.sum(pi_n * _q(x_next, weights), axis=1)
+        weights = solve(y)
+    q_all = _q(x_all, weights)
     q_logged = q_all[np.arange(len(a_all)), a_all]
     v_all = np.sum(pi_all * q_all, axis=1)
     splits = np.cumsum(lengths)[:-1]
-    return dataclasses.replace(
-        result, q_values=np.split(q_logged, splits), v_values=np.split(v_all, splits)
+    return FQEResult(
+        q_values=np.split(q_logged, splits),
+        v_values=np.split(v_all, splits),
+        weights=weights,
+        fit_intercept=fit_intercept,
     )
-
-
-def _q_rows(x: FloatArray, weights: FloatArray, shared: bool) -> FloatArray:
-    """Q(s, .) (m, n_actions) of design rows x; zero before the first fit (empty weights)."""
-    if weights.size == 0:
-        return np.zeros((x.shape[0], x.shape[1] if shared else 1))
-    return x @ weights if shared else x @ weights.T
 
 
 def _per_action_solver(

@@ -599,7 +599,8 @@ def target_probs(
 
 # -------------------------------------------------------------------------------- estimates
 FQEFeatures = Callable[[Sequence[Trajectory]], list[np.ndarray]]
-"""Maps episodes to per-episode (T, d) state features for FQE."""
+"""Maps episodes to per-episode FQE rows: (T, d) state features (a weight vector per action) or
+(T, N_ACTIONS, d) state-action features (one shared weight vector)."""
 
 
 def _with_time(x: np.ndarray, horizon: int) -> np.ndarray:
