@@ -273,7 +273,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--styles",
         type=_names,
         default=None,
-        help="reference expert styles (the default expert always runs: it normalizes scores)",
+        help="reference expert styles (the demonstrator always runs: it normalizes scores)",
+    )
+    g.add_argument(
+        "--expert",
+        default=None,
+        help="the demonstrator: demonstrations, DAgger labels, OPE behavior and the normalizing "
+        "reference (default: fast)",
     )
     g.add_argument("--eval-episodes", type=int, default=None, help="evaluation episodes per run")
     p.set_defaults(func=cmd_bench)

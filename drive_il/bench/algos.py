@@ -24,6 +24,13 @@ AlgoFn = Callable[[RunSpec, RunContext], dict[str, Any]]
 DEMO_SEED_STRIDE = 10_000
 
 
+def demonstrator(spec: RunSpec) -> str:
+    """The expert a run learns from (the sweep's ``expert``; the default expert when absent)."""
+    from drive_il.experts import DEFAULT_EXPERT
+
+    return str(spec.opts.get("expert", DEFAULT_EXPERT))
+
+
 def demo_seeds(seed: int, budget: int) -> list[int]:
     """Demonstration seeds of training seed ``seed``: nested prefixes, below EVAL_SEED_BASE."""
     first = seed * DEMO_SEED_STRIDE
@@ -91,17 +98,12 @@ def eval_row(policy: Policy, spec: RunSpec, obs_type: str = "features") -> dict[
 
 # -- phase 0 -------------------------------------------------------------------------------------
 def run_demos(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
-    o = spec.opts
+    expert = demonstrator(spec)
     trajs = _collect_demos(
-        ctx,
-        o.get("expert", "fast"),
-        spec.preset,
-        o.get("obs_type", "features"),
-        spec.seed,
-        spec.budget,
+        ctx, expert, spec.preset, spec.opts.get("obs_type", "features"), spec.seed, spec.budget
     )
     return {
-        "policy": f"demos:{o.get('expert', 'fast')}",
+        "policy": f"demos:{expert}",
         "demo_return": sum(t.ret for t in trajs) / len(trajs),
         "demo_crash_rate": sum(t.crashed for t in trajs) / len(trajs),
         "demo_steps": sum(len(t) for t in trajs),
@@ -111,9 +113,7 @@ def run_demos(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
 def run_expert(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
     from drive_il.experts import load_expert
 
-    expert = load_expert(
-        spec.opts.get("expert", "fast"), temperature=spec.opts.get("temperature", 0.0)
-    )
+    expert = load_expert(demonstrator(spec), temperature=spec.opts.get("temperature", 0.0))
     row = eval_row(expert, spec)
     t = expert.timings
     row["decision_ms_vi"] = 1000 * t.vi / max(t.decisions, 1)
@@ -135,7 +135,7 @@ ALGOS: dict[str, AlgoFn] = {
 # -- phase 1: learners ---------------------------------------------------------------------------
 def _learner_setup(spec: RunSpec, ctx: RunContext) -> tuple[list[Trajectory], str]:
     obs_type = spec.opts.get("obs_type", "features")
-    demos = load_demos(ctx, "fast", spec.preset, obs_type, spec.seed, spec.budget)
+    demos = load_demos(ctx, demonstrator(spec), spec.preset, obs_type, spec.seed, spec.budget)
     return demos, obs_type
 
 
@@ -158,7 +158,7 @@ def compounding_curves(policy: Policy, spec: RunSpec, label: str, episodes: int)
         spec.eval_preset,
         [EVAL_SEED_BASE + i for i in range(episodes)],
         obs_type=getattr(policy, "obs_type", "features"),
-        labeler=load_expert("fast"),
+        labeler=load_expert(demonstrator(spec)),
     )
     horizon = max(len(e.trajectory) for e in eps)
     dis, alive, crash = np.zeros(horizon), np.zeros(horizon), np.zeros(horizon)
@@ -259,7 +259,9 @@ def run_dagger(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
         preset=spec.preset,
         obs_type=spec.opts.get("obs_type", "features"),
     )
-    res = dagger.train(cfg, expert=load_expert("fast"), seed=spec.seed * DEMO_SEED_STRIDE)
+    res = dagger.train(
+        cfg, expert=load_expert(demonstrator(spec)), seed=spec.seed * DEMO_SEED_STRIDE
+    )
     path = ctx.model_path(spec.run_id)
     res.save(path)
     extra = {
@@ -303,7 +305,9 @@ def run_imitation_dagger(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
         preset=spec.preset,
         obs_type=spec.opts.get("obs_type", "features"),
     )
-    res = peers.train_dagger(cfg, expert=load_expert("fast"), seed=spec.seed * DEMO_SEED_STRIDE)
+    res = peers.train_dagger(
+        cfg, expert=load_expert(demonstrator(spec)), seed=spec.seed * DEMO_SEED_STRIDE
+    )
     path = ctx.model_path(spec.run_id)
     res.policy.save(path, kind="imitation-dagger")
     return _evaluated(res.policy, spec, path, {"train_time_s": res.wall_time_s})
@@ -422,9 +426,9 @@ def run_maxent_linear(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
 
 
 # -- phase 2: off-policy evaluation of the learned policies --------------------------------------
-def _ope_targets(ctx: RunContext, preset: str) -> list[tuple[str, str, list[float]]]:
+def _ope_targets(ctx: RunContext, preset: str, expert: str) -> list[tuple[str, str, list[float]]]:
     """(label, policy spec, on-policy returns) of one finished run per algorithm: the largest
-    budget, the lowest seed, evaluated on ``preset``."""
+    budget, the lowest seed, evaluated on ``preset``; of the experts, the demonstrator only."""
     from drive_il.bench.report import label_of
     from drive_il.bench.runner import RowStore
 
@@ -439,7 +443,7 @@ def _ope_targets(ctx: RunContext, preset: str) -> list[tuple[str, str, list[floa
             continue
         if spec["eval_preset"] != preset or not r.get("episodes"):
             continue
-        if spec["algo"] == "expert" and dict(spec["options"]).get("expert") != "fast":
+        if spec["algo"] == "expert" and dict(spec["options"]).get("expert") != expert:
             continue
         lab = label_of(r)
         key = (-spec["budget"], spec["seed"])
@@ -449,7 +453,11 @@ def _ope_targets(ctx: RunContext, preset: str) -> list[tuple[str, str, list[floa
     for lab, r in sorted(best.items()):
         algo = r["spec"]["algo"]
         pol = (
-            "expert:fast" if algo == "expert" else "random" if algo == "random" else r.get("model")
+            f"expert:{expert}"
+            if algo == "expert"
+            else "random"
+            if algo == "random"
+            else r.get("model")
         )
         if pol:
             rets = [e["return"] for e in r["episodes"] if e.get("eval_preset", preset) == preset]
@@ -472,15 +480,16 @@ def run_ope(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
 
     o = spec.opts
     temp = float(o.get("temperature", 0.2))
+    expert = demonstrator(spec)
     logged = log_behavior(
-        "fast",
+        expert,
         temperature=temp,
         preset=spec.preset,
         episodes=spec.budget,
         seed=LOG_SEED_BASE + spec.seed * DEMO_SEED_STRIDE,
         workers=ctx.workers,
     )
-    targets = _ope_targets(ctx, spec.eval_preset)
+    targets = _ope_targets(ctx, spec.eval_preset, expert)
     policies = [load_policy(p) for _, p, _ in targets]
     dists = target_probs_many(policies, logged, preset=spec.preset, workers=ctx.workers)
     recs = []
@@ -518,7 +527,7 @@ def run_ope(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
             }
         )
     return {
-        "policy": f"expert:fast@T={temp:g} (behavior)",
+        "policy": f"expert:{expert}@T={temp:g} (behavior)",
         "logged_episodes": len(logged),
         "curves": _ope_curves(recs),
         "tables": {"ope_estimates": recs, "ope_summary": summary},

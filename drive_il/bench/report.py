@@ -6,8 +6,8 @@ Rows may carry, besides ``episodes``:
   the same ``plot`` name is drawn in one PNG (DAgger rounds, compounding error, convergence);
 * ``tables``: ``{name: [records]}``, rendered as extra tables (OPE estimates, confusion matrix).
 
-Normalized scores use the random policy and the default expert (``fast``) evaluated on the same
-preset and seeds: ``(R - R_random) / (R_expert - R_random)``.
+Normalized scores use the random policy and the demonstrator (the sweep's ``expert``, by default
+``fast``) evaluated on the same preset and seeds: ``(R - R_random) / (R_expert - R_random)``.
 """
 
 from __future__ import annotations
@@ -26,7 +26,6 @@ import pandas as pd
 from drive_il.data.io import git_commit
 from drive_il.eval import bootstrap_ci
 
-REFERENCE_EXPERT = "fast"
 EPISODE_COLS = ("return", "length", "crashed", "mean_speed", "lane_changes", "right_lane_share")
 
 
@@ -85,12 +84,28 @@ def runs_frame(rows: list[dict[str, Any]]) -> pd.DataFrame:
     return pd.DataFrame(recs)
 
 
-def references(ep: pd.DataFrame) -> dict[str, tuple[float, float]]:
-    """Per evaluation preset: (random return, reference expert return)."""
+def reference_expert(rows: list[dict[str, Any]]) -> str:
+    """The sweep's demonstrator: the expert its ``demos`` runs collect from (the default expert
+    when there are none). Rows of several demonstrators cannot share one normalized score."""
+    from drive_il.envs import DriveILError
+    from drive_il.experts import DEFAULT_EXPERT
+
+    names = {
+        str(dict(r["spec"].get("options") or []).get("expert", DEFAULT_EXPERT))
+        for r in rows
+        if r["spec"]["algo"] == "demos"
+    }
+    if len(names) > 1:
+        raise DriveILError(f"one report cannot mix demonstrators: {sorted(names)}")
+    return names.pop() if names else DEFAULT_EXPERT
+
+
+def references(ep: pd.DataFrame, expert: str) -> dict[str, tuple[float, float]]:
+    """Per evaluation preset: (random return, the reference ``expert``'s return)."""
     out = {}
     for preset, g in ep.groupby("eval_preset"):
         rnd = g[g["algo"] == "random"]["return"]
-        exp = g[g["label"] == f"expert:{REFERENCE_EXPERT}"]["return"]
+        exp = g[g["label"] == f"expert:{expert}"]["return"]
         if len(rnd) and len(exp) and abs(exp.mean() - rnd.mean()) > 1e-9:
             out[str(preset)] = (float(rnd.mean()), float(exp.mean()))
     return out
@@ -306,7 +321,8 @@ def write_report(
     out = Path(out)
     (out / "plots").mkdir(parents=True, exist_ok=True)
     ep = episodes_frame(rows)
-    refs = references(ep) if not ep.empty else {}
+    ref_expert = reference_expert(rows)
+    refs = references(ep, ref_expert) if not ep.empty else {}
     if not ep.empty:
         ep = add_normalized(ep, refs)
         ep.to_parquet(out / "results.parquet", index=False)
@@ -354,9 +370,7 @@ def write_report(
         f"- git commit: `{git_commit()}`",
     ]
     for preset, (r0, r1) in refs.items():
-        md.append(
-            f"- references on `{preset}`: random {r0:.2f}, expert:{REFERENCE_EXPERT} {r1:.2f}"
-        )
+        md.append(f"- references on `{preset}`: random {r0:.2f}, expert:{ref_expert} {r1:.2f}")
     md += [f"- {n}" for n in notes or []]
     md += ["", "## Main table", "", main_table_markdown(mt) if not mt.empty else "(no results)", ""]
     md += [

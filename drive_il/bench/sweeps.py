@@ -45,6 +45,9 @@ class SweepPreset:
     """Per-learner options, e.g. (("apprenticeship", (("iterations", 10),)),)."""
     ope_episodes: int = 0
     """Logged behavior episodes for the off-policy evaluation of the learned policies (0: none)."""
+    expert: str = "fast"
+    """The demonstrator: it gives the demonstrations and DAgger's labels, logs the OPE behavior
+    data, and normalizes the scores (1 = its return on the evaluation seeds)."""
 
 
 SWEEPS: dict[str, SweepPreset] = {
@@ -120,14 +123,14 @@ SWEEPS: dict[str, SweepPreset] = {
 }
 
 
-OVERRIDABLE = ("learners", "budgets", "seeds", "styles", "eval_episodes")
+OVERRIDABLE = ("learners", "budgets", "seeds", "styles", "eval_episodes", "expert")
 """Sweep fields ``drive-il bench`` can override from the command line."""
 
 
 def sweep_preset(name: str, overrides: dict[str, Any] | None = None) -> SweepPreset:
     """The sweep preset ``name`` with ``overrides`` (fields of :data:`OVERRIDABLE`) applied and
-    checked: known learners and styles, positive budgets and episode counts, seeds >= 0. The
-    default expert stays among the styles: the normalized score needs it."""
+    checked: known learners, styles and demonstrator, positive budgets and episode counts, seeds
+    >= 0. The demonstrator stays among the styles: the normalized score needs it."""
     from drive_il.bench.algos import ALGOS
     from drive_il.experts import DEFAULT_EXPERT, available_experts
 
@@ -149,9 +152,13 @@ def sweep_preset(name: str, overrides: dict[str, Any] | None = None) -> SweepPre
     styles = [s for s in ov.get("styles", ()) if s not in available_experts()]
     if styles:
         raise DriveILError(f"unknown expert style(s) {styles}; choose from {available_experts()}")
-    if "styles" in ov and DEFAULT_EXPERT not in ov["styles"]:
-        # The normalized score is measured against the default expert on the same seeds.
-        ov["styles"] = (DEFAULT_EXPERT, *ov["styles"])
+    expert = ov.get("expert", DEFAULT_EXPERT)
+    if expert not in available_experts():
+        raise DriveILError(f"unknown expert {expert!r}; choose from {available_experts()}")
+    styles_now = ov.get("styles", SWEEPS[name].styles)
+    if expert not in styles_now:
+        # The normalized score is measured against the demonstrator on the same seeds.
+        ov["styles"] = (expert, *styles_now)
     if any(int(b) < 1 for b in ov.get("budgets", ())):
         raise DriveILError(f"budgets must be >= 1 demonstration episodes, got {ov['budgets']}")
     if any(int(x) < 0 for x in ov.get("seeds", ())):
@@ -209,7 +216,7 @@ def sweep_runs(sw: SweepPreset) -> list[RunSpec]:
                 preset=sw.preset,
                 eval_preset=main_eval,
                 eval_episodes=0,
-                options={"expert": "fast"},
+                options={"expert": sw.expert},
             )
         )
     learners = [a for a in sw.learners if a in ALGOS]
@@ -217,7 +224,7 @@ def sweep_runs(sw: SweepPreset) -> list[RunSpec]:
     if len(sw.eval_presets) > 1 and sw.transfer_eval_episodes > 0:
         transfer = {"transfer": sw.eval_presets[1], "transfer_episodes": sw.transfer_eval_episodes}
     for algo in learners:
-        opts = dict(transfer)
+        opts: dict[str, Any] = {"expert": sw.expert, **transfer}
         if algo in ("bc", "dagger") and sw.compounding_episodes:
             opts.update(compounding=sw.compounding_episodes, curves_budget=max(sw.budgets))
         if algo == "dagger" and sw.round_eval:
@@ -247,6 +254,7 @@ def sweep_runs(sw: SweepPreset) -> list[RunSpec]:
                 preset=sw.preset,
                 eval_preset=main_eval,
                 eval_episodes=0,
+                options={"expert": sw.expert},
             )
         )
     return specs

@@ -1,5 +1,6 @@
 import json
 
+import pandas as pd
 import pytest
 
 from drive_il.bench import algos
@@ -158,9 +159,43 @@ def test_sweep_overrides():
     assert build_sweep("quick", {"budgets": None}) == base  # None: keep the preset's
 
 
+def test_demonstrator_override_reaches_every_run():
+    """--expert names who demonstrates, labels, logs and normalizes: every learner, demos and OPE
+    run carries it and its reference evaluation runs even when --styles leaves it out."""
+    specs = build_sweep("quick", {"expert": "cautious", "styles": ["right_lane"]})
+    users = [s for s in specs if s.algo not in ("expert", "random")]
+    assert users and {s.opts["expert"] for s in users} == {"cautious"}
+    assert [s.opts["expert"] for s in specs if s.algo == "expert"] == ["cautious", "right_lane"]
+    assert {s.opts["expert"] for s in build_sweep("quick") if s.algo == "demos"} == {"fast"}
+
+
+def test_report_normalizes_by_the_demonstrator():
+    from drive_il.bench.report import reference_expert, references
+
+    def row(algo, expert=None):
+        opts = [] if expert is None else [("expert", expert)]
+        return {"spec": {"algo": algo, "options": opts}}
+
+    assert reference_expert([row("demos", "cautious"), row("bc", "cautious")]) == "cautious"
+    assert reference_expert([row("random")]) == "fast"
+    with pytest.raises(DriveILError, match="cannot mix demonstrators"):
+        reference_expert([row("demos", "cautious"), row("demos", "fast")])
+    ep = pd.DataFrame(
+        {
+            "eval_preset": ["fast"] * 3,
+            "algo": ["random", "expert", "expert"],
+            "label": ["random", "expert:fast", "expert:cautious"],
+            "return": [8.0, 26.0, 23.0],
+        }
+    )
+    assert references(ep, "cautious") == {"fast": (8.0, 23.0)}
+    assert references(ep, "fast") == {"fast": (8.0, 26.0)}
+
+
 @pytest.mark.parametrize(
     "overrides, match",
     [
+        ({"expert": "nope"}, "unknown expert 'nope'"),
         ({"learners": ["bc", "nope"]}, "unknown learner"),
         ({"learners": ["random"]}, "unknown learner"),
         ({"styles": ["nope"]}, "unknown expert style"),
