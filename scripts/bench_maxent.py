@@ -207,7 +207,8 @@ def main(argv: list[str] | None = None) -> int:
         f"({walls['collect_s']:.0f} s)"
     )
     t0 = time.perf_counter()
-    grid = M.build_grid_demos(demos, "fast", progress=progress)
+    look = deep_cfg.planner if deep_cfg.lookahead_likelihood else None
+    grid = M.build_grid_demos(demos, "fast", lookahead=look, progress=progress)
     walls["build_grid_mdps_s"] = time.perf_counter() - t0
     log(f"grid MDPs of {len(grid)} states built in {walls['build_grid_mdps_s']:.1f} s")
 
@@ -217,7 +218,12 @@ def main(argv: list[str] | None = None) -> int:
         cfg = (
             deep_cfg
             if model == "deep"
-            else M.MaxEntConfig(model=model, epochs=args.epochs, preset="fast")
+            else M.MaxEntConfig(
+                model=model,
+                epochs=args.epochs,
+                preset="fast",
+                lookahead_likelihood=deep_cfg.lookahead_likelihood,
+            )
         )
         res = M.train(cfg, grid, seed=args.seed, progress=progress)
         results[model] = res
@@ -335,10 +341,17 @@ def deep_text(cfg: M.MaxEntConfig) -> str:
         if cfg.linear_skip
         else ""
     )
+    objective = (
+        "the planner's lookahead values (each action's 3 simulated steps, then the soft grid "
+        "value where it ends)"
+        if cfg.lookahead_likelihood
+        else "the soft Q-values of the grid MDP's root"
+    )
     return (
         f"Deep reward: MLP with hidden widths {list(cfg.hidden_sizes)} (ReLU){skip}, Adam weight "
         f"decay {cfg.weight_decay:g}, reward penalty {cfg.reward_l2:g}; the linear reward shares "
-        "the rest of the configuration."
+        "the rest of the configuration. Both maximize the demonstrated actions' likelihood under "
+        f"a softmax (temperature {cfg.temperature:g}) of {objective}."
     )
 
 
@@ -370,9 +383,13 @@ def write_markdown(
         deep_text(deep_cfg),
         "",
         "The MaxEnt policies are the expert's planner (TTC-grid value iteration + 3-step "
-        "lookahead on simulator copies) scoring with the learned reward, its grid backup soft "
-        "at the training temperature. BC decides from observations alone, without simulator "
-        "access.",
+        "lookahead on simulator copies) scoring with the learned reward, its grid backup "
+        + (
+            "soft at the training temperature"
+            if deep_cfg.soft_planning
+            else "hard (max), as the expert's"
+        )
+        + ". BC decides from observations alone, without simulator access.",
         "",
         "| preset | policy | n | normalized | return | crash rate | mean speed |",
         "|---|---|---|---|---|---|---|",

@@ -71,16 +71,14 @@ from scipy import optimize
 from drive_il.envs import DriveILError, get_preset
 from drive_il.features import FEATURE_INDEX, N_ACTIONS, N_FEATURES, REWARD_FEATURES, ttc_grid
 from drive_il.planners.ttc_vi import (
-    IDLE,
     LinearReward,
     PlannerConfig,
     TTCPlanner,
+    candidate_groups,
     grid_features,
     grid_transitions,
-    light_copy,
+    lookahead_rollouts,
     q_to_probs,
-    reward_features,
-    simulate_policy_step,
     value_iteration,
 )
 from drive_il.policies import plain
@@ -445,38 +443,17 @@ def multi_q_values(env: Any, weights: np.ndarray, cfg: PlannerConfig) -> np.ndar
         for k in range(n_k):
             out[k] = qs[k][s0]
         return out
-    frames = int(env.config["simulation_frequency"] // env.config["policy_frequency"])
-    dt = 1.0 / env.config["simulation_frequency"]
-    groups = _CANDIDATES.candidates(env)
-    for a, same in groups.items():
-        sim = light_copy(env, cfg.lookahead_radius)
-        feats = []
-        crashed = False
-        for step in range(cfg.lookahead_steps):
-            act = a if step == 0 else IDLE
-            prev_lane = int(sim.vehicle.target_lane_index[2])
-            simulate_policy_step(sim, act, frames, dt)
-            feats.append(reward_features(sim, act, prev_lane))
-            if sim.vehicle.crashed:
-                crashed = True
-                break
+    ro = lookahead_rollouts(env, cfg, shape, candidate_groups(env))
+    for a in range(N_ACTIONS):
         total = np.zeros(n_k)
         disc = 1.0
-        for f in feats:  # same summation order as TTCPlanner.lookahead_q
+        for f in ro.phi[a, : ro.steps[a]]:  # same summation order as TTCPlanner.lookahead_q
             total += disc * (wt @ f)
             disc *= cfg.gamma
-        if not crashed:
-            h = int(np.clip(sim.vehicle.speed_index, 0, n_v - 1))
-            lane = int(np.clip(sim.vehicle.target_lane_index[2], 0, n_l - 1))
-            t = min(cfg.lookahead_steps, n_t - 1)
-            idx = np.ravel_multi_index((h, lane, t), shape)
-            total += disc * np.array([v[idx] for v in vs])
-        out[:, same] = total[:, None]
+        if not ro.crashed[a]:
+            total += disc * np.array([v[ro.end[a]] for v in vs])
+        out[:, a] = total
     return out
-
-
-_CANDIDATES = TTCPlanner(LinearReward((0.0,) * N_FEATURES))
-"""Used only for :meth:`TTCPlanner.candidates` (which does not depend on the reward)."""
 
 
 class MixturePolicy(ProbsPolicy):

@@ -80,7 +80,13 @@ from torch import nn
 
 from drive_il.envs import DriveILError, get_preset, make_env
 from drive_il.features import N_ACTIONS, N_FEATURES, REWARD_FEATURES, grid_features, ttc_grid
-from drive_il.planners.ttc_vi import PlannerConfig, TTCPlanner, grid_transitions
+from drive_il.planners.ttc_vi import (
+    PlannerConfig,
+    TTCPlanner,
+    candidate_groups,
+    grid_transitions,
+    lookahead_rollouts,
+)
 from drive_il.policies import plain
 from drive_il.types import Trajectory
 
@@ -149,6 +155,12 @@ class MaxEntConfig:
     soft_planning: bool = False
     """The policy's grid value iteration is soft at ``temperature`` (as in training without
     ``absorbing_entropy``) instead of ``planner.soft_vi``."""
+    lookahead_likelihood: bool = False
+    """Explain each demonstrated action with the values the policy will decide on: the planner's
+    lookahead ``Q_look(a)`` (the candidate's simulated steps, stored once per dataset, then the
+    soft grid value where it ends; see :func:`lookahead_log_likelihood`) instead of the grid
+    root's soft Q. The demonstrator's choices that only its lookahead explains (a lane change
+    that the grid calls safe but the simulation shows crashing) then constrain the reward."""
 
     def policy_planner(self) -> PlannerConfig:
         """The planner configuration the IRL policy uses."""
@@ -180,6 +192,8 @@ class MaxEntConfig:
             raise DriveILError(f"temperature must be > 0, got {self.temperature}")
         if self.absorbing_entropy and self.gamma >= 1.0:
             raise DriveILError("absorbing_entropy needs gamma < 1")
+        if self.lookahead_likelihood and self.planner.lookahead_steps < 1:
+            raise DriveILError("lookahead_likelihood needs a planner with lookahead_steps >= 1")
         if self.reward_bound < 0 or self.max_grad_norm < 0:
             raise DriveILError("reward_bound and max_grad_norm must be >= 0")
         get_preset(self.preset)
@@ -205,6 +219,33 @@ class MaxEntConfig:
 
 # -- grid MDPs of the demonstrated states --------------------------------------------------------
 @dataclasses.dataclass(frozen=True, eq=False)
+class LookaheadDemos:
+    """:class:`~drive_il.planners.ttc_vi.Rollouts` of N demonstrated states, stacked: ``phi``
+    (N, A, K, k) float32, ``steps`` / ``end`` / ``rep`` (N, A) int64, ``crashed`` (N, A) bool.
+    The rollouts do not depend on the reward, so they are simulated once per dataset."""
+
+    phi: torch.Tensor
+    steps: torch.Tensor
+    crashed: torch.Tensor
+    end: torch.Tensor
+    rep: torch.Tensor
+    steps_per_rollout: int
+    """The planner's ``lookahead_steps`` K."""
+    radius: float
+    """The planner's ``lookahead_radius``."""
+
+    def select(self, idx: torch.Tensor) -> LookaheadDemos:
+        return dataclasses.replace(
+            self,
+            phi=self.phi[idx],
+            steps=self.steps[idx],
+            crashed=self.crashed[idx],
+            end=self.end[idx],
+            rep=self.rep[idx],
+        )
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
 class GridDemos:
     """One TTC-grid MDP per demonstrated state (N states, S = V*L*T grid states, A actions).
 
@@ -222,6 +263,8 @@ class GridDemos:
     step: torch.Tensor
     preset: str
     seeds: tuple[int, ...]
+    lookahead: LookaheadDemos | None = None
+    """The planner's lookahead rollouts of every action from every state (optional)."""
 
     def __post_init__(self) -> None:
         n = int(self.acts.shape[0])
@@ -250,6 +293,10 @@ class GridDemos:
                 raise DriveILError(f"grid {name} has shape {tuple(t.shape)}, expected {shape}")
         if n == 0:
             raise DriveILError("empty dataset: no demonstrated states to learn from")
+        if self.lookahead is not None and self.lookahead.phi.shape[0] != n:
+            raise DriveILError(
+                f"lookahead rollouts cover {self.lookahead.phi.shape[0]} states, expected {n}"
+            )
 
     def __len__(self) -> int:
         return int(self.acts.shape[0])
@@ -291,11 +338,17 @@ def _check_demo(tr: Any, i: int) -> None:
 
 
 def build_grid_demos(
-    demos: Sequence[Trajectory], preset: str = "fast", *, progress: bool = False
+    demos: Sequence[Trajectory],
+    preset: str = "fast",
+    *,
+    lookahead: PlannerConfig | None = None,
+    progress: bool = False,
 ) -> GridDemos:
     """Re-simulate every demonstration from ``reset(seed)`` + its actions and record the grid MDP
-    of each visited state (see :class:`GridDemos`). Checks that the replay reproduces the stored
-    features step by step (a wrong preset or seed raises :class:`DriveILError`)."""
+    of each visited state (see :class:`GridDemos`) and, with a ``lookahead`` planner
+    configuration, its lookahead rollouts (:class:`LookaheadDemos`; they run on copies and leave
+    the replay untouched). Checks that the replay reproduces the stored features step by step (a
+    wrong preset or seed raises :class:`DriveILError`)."""
     demos = list(demos)
     if not demos:
         raise DriveILError("empty dataset: no demonstrations")
@@ -308,6 +361,7 @@ def build_grid_demos(
     p = get_preset(preset)
     env = make_env(p, obs_type="ttc")
     phis, nxts, dones, roots, acts, eps, steps = [], [], [], [], [], [], []
+    rollouts = []
     it: Any = enumerate(demos)
     if progress:
         from tqdm import tqdm
@@ -320,9 +374,9 @@ def build_grid_demos(
             u: Any = env.unwrapped
             for t, a in enumerate(np.asarray(tr.acts, dtype=int)):
                 grid = ttc_grid(u)
-                shape = tuple(int(x) for x in grid.shape)
+                shape = (int(grid.shape[0]), int(grid.shape[1]), int(grid.shape[2]))
                 if shape0 is None:
-                    shape0 = shape  # type: ignore[assignment]
+                    shape0 = shape
                 elif shape != shape0:
                     raise DriveILError(
                         f"demonstration {i} (seed {tr.seed}): grid shape {shape} differs from "
@@ -335,6 +389,8 @@ def build_grid_demos(
                 done = (grid.reshape(-1) >= 1.0) | (t_idx == n_t - 1)
                 h = int(np.clip(u.vehicle.speed_index, 0, n_v - 1))
                 lane = int(np.clip(u.vehicle.target_lane_index[2], 0, n_l - 1))
+                if lookahead is not None:
+                    rollouts.append(lookahead_rollouts(u, lookahead, shape, candidate_groups(u)))
                 phis.append(phi.astype(np.float32))
                 nxts.append(nxt.reshape(-1, N_ACTIONS))
                 dones.append(done)
@@ -360,6 +416,17 @@ def build_grid_demos(
     phi_all = np.stack(phis)
     if not np.isfinite(phi_all).all():
         raise DriveILError("non-finite grid features in the rebuilt MDPs")
+    look = None
+    if lookahead is not None:
+        look = LookaheadDemos(
+            phi=torch.from_numpy(np.stack([r.phi for r in rollouts]).astype(np.float32)),
+            steps=torch.from_numpy(np.stack([r.steps for r in rollouts])),
+            crashed=torch.from_numpy(np.stack([r.crashed for r in rollouts])),
+            end=torch.from_numpy(np.stack([r.end for r in rollouts])),
+            rep=torch.from_numpy(np.stack([r.rep for r in rollouts])),
+            steps_per_rollout=int(lookahead.lookahead_steps),
+            radius=float(lookahead.lookahead_radius),
+        )
     return GridDemos(
         phi=torch.from_numpy(phi_all),
         next_state=torch.from_numpy(np.stack(nxts).astype(np.int64)),
@@ -370,6 +437,7 @@ def build_grid_demos(
         step=torch.tensor(steps, dtype=torch.int64),
         preset=p.name,
         seeds=tuple(int(tr.seed) for tr in demos),
+        lookahead=look,
     )
 
 
@@ -702,6 +770,17 @@ class MaxEntResult:
         }
 
 
+def _class_likelihood(
+    q: torch.Tensor, classes: torch.Tensor, temperature: float
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """``log sum_{a in class} softmax(q / tau)_a`` (B,) and whether ``argmax q`` is in the class
+    (B,), from action values ``q`` (B, A) and the demonstrated class ``classes`` (B, A) bool."""
+    log_pi = torch.log_softmax(q / temperature, dim=-1)
+    ll = torch.logsumexp(log_pi.masked_fill(~classes, -math.inf), dim=-1)
+    hit = classes.gather(1, q.argmax(-1, keepdim=True))[:, 0]
+    return ll, hit
+
+
 def root_log_likelihood(
     net: nn.Module,
     phi: torch.Tensor,
@@ -713,16 +792,50 @@ def root_log_likelihood(
     temperature: float,
     n_sweeps: int,
     absorbing_value: float = 0.0,
+    lookahead: tuple[LookaheadDemos, torch.Tensor] | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Per-state log-likelihood (B,) of the demonstrated action class at the root under the soft
-    policy, whether the greedy root action falls in the class (B,), and the rewards (B, S, A)."""
+    """Per-state log-likelihood (B,) of the demonstrated action class under the soft policy,
+    whether the greedy action falls in the class (B,), and the grid rewards (B, S, A).
+
+    The action values are the soft grid Q at the root, or with ``lookahead`` = (rollouts of the
+    batch, demonstrated actions (B,)) the planner's lookahead values
+    (:func:`lookahead_q_values`) over the soft grid values."""
     r = net(phi)
     q, v = soft_value_iteration(r, next_state, done, gamma, temperature, n_sweeps, absorbing_value)
+    if lookahead is not None:
+        look, acts = lookahead
+        q_look = lookahead_q_values(net, look, v, gamma, absorbing_value)
+        classes = look.rep == look.rep.gather(1, acts[:, None])
+        ll, hit = _class_likelihood(q_look, classes, temperature)
+        return ll, hit, r
     ar = torch.arange(phi.shape[0])
-    log_pi = soft_policy(q[ar, root], v[ar, root], temperature)  # (B, A)
-    ll = torch.logsumexp(log_pi.masked_fill(~classes, -math.inf), dim=-1)
-    hit = classes.gather(1, q[ar, root].argmax(-1, keepdim=True))[:, 0]
+    ll, hit = _class_likelihood(q[ar, root], classes, temperature)
     return ll, hit, r
+
+
+def lookahead_q_values(
+    net: nn.Module,
+    look: LookaheadDemos,
+    v_grid: torch.Tensor,
+    gamma: float,
+    absorbing_value: float = 0.0,
+) -> torch.Tensor:
+    """The planner's lookahead values, differentiable in the reward (B, A):
+
+    ``Q_look(a) = sum_{k < n_a} gamma^k r(phi_k(a)) + gamma^{n_a} C(a)``, with ``n_a`` the steps
+    simulated and ``C(a) = V_grid(end_a)`` (the soft grid value, (B, S)) if the rollout did not
+    crash, else the absorbing value (0 for the planner). This is
+    :meth:`~drive_il.planners.ttc_vi.TTCPlanner.lookahead_q` with a soft grid value.
+    """
+    k = look.phi.shape[2]
+    r = net(look.phi)  # (B, A, K)
+    ks = torch.arange(k, dtype=r.dtype)
+    alive = ks < look.steps[..., None]
+    ret = (r * alive * gamma**ks).sum(-1)
+    cont = torch.where(
+        look.crashed, torch.full_like(ret, absorbing_value), v_grid.gather(1, look.end)
+    )
+    return ret + gamma ** look.steps.to(r.dtype) * cont
 
 
 def _check_finite(x: torch.Tensor, what: str, where: str) -> None:
@@ -755,8 +868,19 @@ def train(
                 f"grid MDPs were built on preset {data.preset!r} but the config says {cfg.preset!r}"
             )
     else:
-        data = build_grid_demos(demos, cfg.preset, progress=progress)
+        look_cfg = cfg.planner if cfg.lookahead_likelihood else None
+        data = build_grid_demos(demos, cfg.preset, lookahead=look_cfg, progress=progress)
     build_time = time.perf_counter() - t0
+    look = data.lookahead if cfg.lookahead_likelihood else None
+    if cfg.lookahead_likelihood and (
+        look is None
+        or look.steps_per_rollout != cfg.planner.lookahead_steps
+        or look.radius != cfg.planner.lookahead_radius
+    ):
+        raise DriveILError(
+            "lookahead_likelihood needs grid MDPs built with the policy's lookahead: "
+            "build_grid_demos(..., lookahead=cfg.planner)"
+        )
 
     n = len(data)
     n_t = data.grid_shape[2]
@@ -803,6 +927,7 @@ def train(
                 cfg.temperature,
                 n_t,
                 v_abs,
+                None if look is None else (look.select(idx), data.acts[idx]),
             )
             _check_finite(r, "reward", where)
             loss = -ll.mean() + cfg.reward_l2 * (r**2).mean()
@@ -949,6 +1074,12 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="penalty on the MLP part (with --linear-skip)",
     )
+    _add(
+        parser,
+        "--lookahead-likelihood",
+        action="store_true",
+        help="explain the demonstrations with the planner's lookahead values (deep and linear)",
+    )
 
 
 def model_overrides(args: argparse.Namespace) -> dict[str, Any]:
@@ -969,6 +1100,8 @@ def model_overrides(args: argparse.Namespace) -> dict[str, Any]:
         out["linear_skip"] = True
     if getattr(args, "residual_l2", None) is not None:
         out["residual_l2"] = float(args.residual_l2)
+    if getattr(args, "lookahead_likelihood", False):
+        out["lookahead_likelihood"] = True
     return out
 
 

@@ -218,6 +218,77 @@ def simulate_policy_step(sim: SimpleNamespace, action: int, frames: int, dt: flo
             return
 
 
+def candidate_groups(env: Any) -> dict[int, list[int]]:
+    """Distinct candidate actions: {representative: [equivalent actions]} (e.g. LANE_LEFT in
+    the leftmost lane is IDLE)."""
+    v = env.vehicle
+    lane = v.target_lane_index[2]
+    n_lanes = len(env.road.network.all_side_lanes(v.lane_index))
+    n_speeds = v.target_speeds.size
+    noop = {
+        0: lane == 0,
+        2: lane == n_lanes - 1,
+        3: v.speed_index >= n_speeds - 1,
+        4: v.speed_index <= 0,
+    }
+    groups: dict[int, list[int]] = {IDLE: [IDLE]}
+    for a, is_noop in noop.items():
+        groups.setdefault(IDLE if is_noop else a, []).append(a)
+    return groups
+
+
+@dataclasses.dataclass(frozen=True)
+class Rollouts:
+    """The lookahead of every action from one state: what :meth:`TTCPlanner.lookahead_q` scores
+    with its reward, independent of that reward (the candidate, then IDLE).
+
+    ``phi`` (A, K, k) features of the simulated steps (zeros after a crash), ``steps`` (A,) steps
+    simulated (K, or up to and including the crash), ``crashed`` (A,), ``end`` (A,) the raveled
+    grid cell ``(speed, lane, min(K, T - 1))`` where an uncrashed rollout ends, ``rep`` (A,) the
+    candidate each action is equivalent to (equivalent actions share one rollout).
+    """
+
+    phi: np.ndarray
+    steps: np.ndarray
+    crashed: np.ndarray
+    end: np.ndarray
+    rep: np.ndarray
+
+
+def lookahead_rollouts(
+    env: Any, cfg: PlannerConfig, shape: tuple[int, int, int], groups: dict[int, list[int]]
+) -> Rollouts:
+    """Simulate each distinct candidate of ``groups`` ({representative: [equivalent actions]})
+    for ``cfg.lookahead_steps`` policy steps on a :func:`light_copy` of ``env`` (the env and its
+    random generator are untouched)."""
+    frames = int(env.config["simulation_frequency"] // env.config["policy_frequency"])
+    dt = 1.0 / env.config["simulation_frequency"]
+    n_v, n_l, n_t = shape
+    n_k = cfg.lookahead_steps
+    phi = np.zeros((N_ACTIONS, n_k, len(REWARD_FEATURES)))
+    steps = np.zeros(N_ACTIONS, dtype=np.int64)
+    crashed = np.zeros(N_ACTIONS, dtype=bool)
+    end = np.zeros(N_ACTIONS, dtype=np.int64)
+    rep = np.arange(N_ACTIONS)
+    for a, same in groups.items():
+        sim = light_copy(env, cfg.lookahead_radius)
+        for k in range(n_k):
+            act = a if k == 0 else IDLE
+            prev_lane = int(sim.vehicle.target_lane_index[2])
+            simulate_policy_step(sim, act, frames, dt)
+            phi[a, k] = reward_features(sim, act, prev_lane)
+            steps[a] = k + 1
+            if sim.vehicle.crashed:
+                crashed[a] = True
+                break
+        h = int(np.clip(sim.vehicle.speed_index, 0, n_v - 1))
+        lane = int(np.clip(sim.vehicle.target_lane_index[2], 0, n_l - 1))
+        end[a] = np.ravel_multi_index((h, lane, min(n_k, n_t - 1)), shape)
+        for b in same:
+            phi[b], steps[b], crashed[b], end[b], rep[b] = phi[a], steps[a], crashed[a], end[a], a
+    return Rollouts(phi, steps, crashed, end, rep)
+
+
 @dataclasses.dataclass
 class PlanTimings:
     vi: float = 0.0
@@ -254,49 +325,21 @@ class TTCPlanner:
 
     # -- lookahead -----------------------------------------------------------------------
     def candidates(self, env: Any) -> dict[int, list[int]]:
-        """Distinct candidate actions: {representative: [equivalent actions]} (e.g. LANE_LEFT in
-        the leftmost lane is IDLE)."""
-        v = env.vehicle
-        lane = v.target_lane_index[2]
-        n_lanes = len(env.road.network.all_side_lanes(v.lane_index))
-        n_speeds = v.target_speeds.size
-        noop = {
-            0: lane == 0,
-            2: lane == n_lanes - 1,
-            3: v.speed_index >= n_speeds - 1,
-            4: v.speed_index <= 0,
-        }
-        groups: dict[int, list[int]] = {IDLE: [IDLE]}
-        for a, is_noop in noop.items():
-            groups.setdefault(IDLE if is_noop else a, []).append(a)
-        return groups
+        """Distinct candidate actions (see :func:`candidate_groups`)."""
+        return candidate_groups(env)
 
     def lookahead_q(self, env: Any, v_grid: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
-        cfg = self.cfg
-        frames = int(env.config["simulation_frequency"] // env.config["policy_frequency"])
-        dt = 1.0 / env.config["simulation_frequency"]
-        n_v, n_l, n_t = shape
+        """``Q_look(a)`` of every action (see the module doc) from :func:`lookahead_rollouts`."""
+        ro = lookahead_rollouts(env, self.cfg, shape, self.candidates(env))
         q = np.zeros(N_ACTIONS)
-        for a, same in self.candidates(env).items():
-            sim = light_copy(env, cfg.lookahead_radius)
+        for a in range(N_ACTIONS):
             total, disc = 0.0, 1.0
-            crashed = False
-            for k in range(cfg.lookahead_steps):
-                act = a if k == 0 else IDLE
-                prev_lane = int(sim.vehicle.target_lane_index[2])
-                simulate_policy_step(sim, act, frames, dt)
-                phi = reward_features(sim, act, prev_lane)
-                total += disc * float(self.reward(phi))
-                disc *= cfg.gamma
-                if sim.vehicle.crashed:
-                    crashed = True
-                    break
-            if not crashed:
-                h = int(np.clip(sim.vehicle.speed_index, 0, n_v - 1))
-                lane = int(np.clip(sim.vehicle.target_lane_index[2], 0, n_l - 1))
-                t = min(cfg.lookahead_steps, n_t - 1)
-                total += disc * v_grid[np.ravel_multi_index((h, lane, t), shape)]
-            q[same] = total
+            for k in range(int(ro.steps[a])):
+                total += disc * float(self.reward(ro.phi[a, k]))
+                disc *= self.cfg.gamma
+            if not ro.crashed[a]:
+                total += disc * v_grid[ro.end[a]]
+            q[a] = total
         return q
 
     # -- policy interface -----------------------------------------------------------------

@@ -42,6 +42,55 @@ def test_wrong_preset_is_detected(demos):
         M.build_grid_demos(demos[:1], "fast")
 
 
+@pytest.fixture(scope="module")
+def look_demos(demos):
+    return M.build_grid_demos(demos, "tiny", lookahead=M.MaxEntConfig.fast().planner)
+
+
+def test_training_lookahead_values_are_the_planners(demos, look_demos):
+    """With the hard grid value and absorbing value 0, lookahead_q_values is the planner's own
+    Q_look at every re-simulated state: training explains the actions with what the policy
+    decides on."""
+    from drive_il.envs import make_env
+
+    cfg = M.MaxEntConfig.fast()
+    net = M.reward_model(dataclasses.replace(cfg, model="linear"))
+    with torch.no_grad():
+        net.net[0].weight.copy_(torch.linspace(-1.0, 1.0, net.net[0].weight.numel()).reshape(1, -1))
+    planner = M.TTCPlanner(M.LearnedReward(net), cfg.planner)
+    env = make_env("tiny", obs_type="ttc")
+    env.reset(seed=int(demos[0].seed))
+    u = env.unwrapped
+    look = look_demos.lookahead
+    assert look is not None and look.phi.shape[1:3] == (5, cfg.planner.lookahead_steps)
+    for t, a in enumerate(demos[0].acts):
+        _, v_grid, _ = planner.grid_values(u)
+        want = planner.q_values(u)
+        got = M.lookahead_q_values(
+            net.double(), look.select(torch.tensor([t])), torch.from_numpy(v_grid)[None], cfg.gamma
+        )[0]
+        net.float()
+        np.testing.assert_allclose(got.detach().numpy(), want, rtol=1e-5, atol=1e-5)
+        env.step(int(a))
+    env.close()
+    # equivalent actions share their representative's rollout
+    same = look.rep == look.rep.gather(1, look_demos.acts[:, None])
+    assert same[torch.arange(len(look_demos)), look_demos.acts].all()
+
+
+def test_lookahead_likelihood_trains_and_needs_rollouts(grid_demos, look_demos):
+    cfg = dataclasses.replace(M.MaxEntConfig.fast(), model="linear", lookahead_likelihood=True)
+    res = M.train(cfg, look_demos, seed=0)
+    assert all(np.isfinite(res.history["log_lik"])) and max(res.history["log_lik"]) <= 0.0
+    again = M.train(cfg, look_demos, seed=0)
+    assert again.history["log_lik"] == res.history["log_lik"]
+    with pytest.raises(DriveILError, match="needs grid MDPs built with the policy's lookahead"):
+        M.train(cfg, grid_demos, seed=0)
+    no_look = dataclasses.replace(cfg.planner, lookahead_steps=0)
+    with pytest.raises(DriveILError, match="needs a planner with lookahead_steps >= 1"):
+        M.train(dataclasses.replace(cfg, planner=no_look), look_demos, seed=0)
+
+
 @pytest.mark.parametrize("model", M.MODELS)
 def test_train_save_load_drive(model, grid_demos, tmp_path):
     from drive_il.eval import evaluate
