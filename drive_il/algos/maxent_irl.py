@@ -36,6 +36,15 @@ A small L2 penalty on the reward values (``reward_l2``), the output bound, Adam'
 and gradient clipping keep training finite; a non-finite loss, reward or gradient raises
 :class:`~drive_il.envs.DriveILError` (never continues silently).
 
+With ``lookahead_likelihood`` the action values are those the policy decides on: the planner's
+``Q_look(a) = sum_{k < n_a} gamma^k r(phi_k(a)) + gamma^{n_a} V_soft(end_a)`` (its candidate's
+simulated steps, stored once per dataset by :func:`build_grid_demos`, then the soft grid value
+where the rollout ends; the absorbing value after a crash), so the likelihood is that of the
+demonstrations under a Boltzmann version of the very planner the reward will drive
+(:func:`lookahead_q_values`; a test checks it equals :meth:`TTCPlanner.lookahead_q` with the hard
+grid value). Demonstrated choices that only the expert's lookahead explains then constrain the
+reward too.
+
 The classic MaxEnt gradient for a linear reward -- demonstration feature counts minus the
 expected feature counts of the soft policy, from forward state-visitation frequencies
 (:func:`expected_feature_counts`) -- is :func:`maxent_path_gradient` (a full demonstrated path,
@@ -160,7 +169,13 @@ class MaxEntConfig:
     lookahead ``Q_look(a)`` (the candidate's simulated steps, stored once per dataset, then the
     soft grid value where it ends; see :func:`lookahead_log_likelihood`) instead of the grid
     root's soft Q. The demonstrator's choices that only its lookahead explains (a lane change
-    that the grid calls safe but the simulation shows crashing) then constrain the reward."""
+    that the grid calls safe but the simulation shows crashing) then constrain the reward.
+    Measured on 50 demonstrations (deep reward, training seed 0): training accuracy 0.98 against
+    0.80; validation seeds 200000-200099 return 26.14 vs 25.99, crashes 3/100 both; held-out
+    (``reports/maxent-50-lookahead`` vs ``reports/maxent-50-h32``) 26.07 vs 24.96, crash 2 % vs
+    8 %, reward-quality Spearman 0.98 vs 0.77. The linear reward does worse with it (validation
+    crashes 3/40 vs 1/40, held-out 7 % vs 4 %). Off by default: validation does not separate the
+    deep variants, and the held-out difference was seen before any choice."""
 
     def policy_planner(self) -> PlannerConfig:
         """The planner configuration the IRL policy uses."""

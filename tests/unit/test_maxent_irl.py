@@ -298,9 +298,24 @@ def test_config_roundtrip_and_validation():
         {"gamma": 1.0},  # absorbing_entropy needs gamma < 1
         {"residual_l2": 0.1},  # needs linear_skip
         {"residual_l2": -1.0, "linear_skip": True},
+        {
+            "lookahead_likelihood": True,
+            "planner": dataclasses.replace(cfg.planner, lookahead_steps=0),
+        },
     ):
         with pytest.raises(DriveILError):
             dataclasses.replace(cfg, **bad).validate()
+
+
+def test_model_flags_become_config_overrides():
+    import argparse
+
+    ap = argparse.ArgumentParser()
+    M.add_model_arguments(ap)
+    assert M.model_overrides(ap.parse_args([])) == {}
+    got = M.model_overrides(ap.parse_args(["--hidden-sizes", "16,8", "--lookahead-likelihood"]))
+    assert got == {"hidden_sizes": (16, 8), "lookahead_likelihood": True}
+    assert M.MaxEntConfig(**got).lookahead_likelihood
 
 
 def test_checkpoint_roundtrip(tmp_path):
