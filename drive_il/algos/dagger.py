@@ -67,8 +67,16 @@ class DAggerConfig:
     """N of the linear schedule: rounds until beta reaches 0."""
     beta_decay: float = 0.5
     """p of the exponential schedule."""
-    bc: BCConfig = dataclasses.field(default_factory=BCConfig)
-    """Behavioral cloning settings for retraining on the aggregated data."""
+    bc: BCConfig = dataclasses.field(
+        default_factory=lambda: BCConfig(val_fraction=0.0, max_epochs=30)
+    )
+    """Behavioral cloning settings for retraining on the aggregated data: every label is
+    trained on, for a fixed 30 epochs (imitation's BC default), instead of BC's early stopping on
+    20 % of the episodes held out. On validation seeds 200000-200099 (the cautious expert, 5
+    rounds x 4 episodes, training seeds 0-2) the held-out split returned 18.87 / 20.94 / 15.93
+    with 31 / 9 / 62 % crashes, all labels 20.12 / 21.02 / 20.37 with 30 / 11 / 20 %: a few
+    episodes a round leave too little to split, and early stopping on so small a split is
+    noisy."""
     label_temperature: float = 0.0
     """0: the learner fits the expert's action (hard labels). T > 0: it fits the expert's
     Boltzmann distribution ``softmax(Q / T)`` over the planner's Q-values (policy distillation),
