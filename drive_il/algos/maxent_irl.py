@@ -167,7 +167,7 @@ class MaxEntConfig:
     lookahead_likelihood: bool = False
     """Explain each demonstrated action with the values the policy will decide on: the planner's
     lookahead ``Q_look(a)`` (the candidate's simulated steps, stored once per dataset, then the
-    soft grid value where it ends; see :func:`lookahead_log_likelihood`) instead of the grid
+    soft grid value where it ends; see :func:`lookahead_q_values`) instead of the grid
     root's soft Q. The demonstrator's choices that only its lookahead explains (a lane change
     that the grid calls safe but the simulation shows crashing) then constrain the reward.
     Measured on 50 demonstrations (deep reward, training seed 0): training accuracy 0.98 against
@@ -244,10 +244,13 @@ class LookaheadDemos:
     crashed: torch.Tensor
     end: torch.Tensor
     rep: torch.Tensor
-    steps_per_rollout: int
-    """The planner's ``lookahead_steps`` K."""
     radius: float
     """The planner's ``lookahead_radius``."""
+
+    @property
+    def steps_per_rollout(self) -> int:
+        """The planner's ``lookahead_steps`` K."""
+        return int(self.phi.shape[2])
 
     def select(self, idx: torch.Tensor) -> LookaheadDemos:
         return dataclasses.replace(
@@ -439,7 +442,6 @@ def build_grid_demos(
             crashed=torch.from_numpy(np.stack([r.crashed for r in rollouts])),
             end=torch.from_numpy(np.stack([r.end for r in rollouts])),
             rep=torch.from_numpy(np.stack([r.rep for r in rollouts])),
-            steps_per_rollout=int(lookahead.lookahead_steps),
             radius=float(lookahead.lookahead_radius),
         )
     return GridDemos(
@@ -786,11 +788,11 @@ class MaxEntResult:
 
 
 def _class_likelihood(
-    q: torch.Tensor, classes: torch.Tensor, temperature: float
+    log_pi: torch.Tensor, q: torch.Tensor, classes: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """``log sum_{a in class} softmax(q / tau)_a`` (B,) and whether ``argmax q`` is in the class
-    (B,), from action values ``q`` (B, A) and the demonstrated class ``classes`` (B, A) bool."""
-    log_pi = torch.log_softmax(q / temperature, dim=-1)
+    """``log sum_{a in class} pi(a)`` (B,) and whether ``argmax q`` is in the class (B,), from
+    the policy's log-probabilities ``log_pi`` and action values ``q`` (B, A) and the demonstrated
+    class ``classes`` (B, A) bool."""
     ll = torch.logsumexp(log_pi.masked_fill(~classes, -math.inf), dim=-1)
     hit = classes.gather(1, q.argmax(-1, keepdim=True))[:, 0]
     return ll, hit
@@ -821,10 +823,12 @@ def root_log_likelihood(
         look, acts = lookahead
         q_look = lookahead_q_values(net, look, v, gamma, absorbing_value)
         classes = look.rep == look.rep.gather(1, acts[:, None])
-        ll, hit = _class_likelihood(q_look, classes, temperature)
+        log_pi = torch.log_softmax(q_look / temperature, dim=-1)
+        ll, hit = _class_likelihood(log_pi, q_look, classes)
         return ll, hit, r
     ar = torch.arange(phi.shape[0])
-    ll, hit = _class_likelihood(q[ar, root], classes, temperature)
+    log_pi = soft_policy(q[ar, root], v[ar, root], temperature)  # (B, A)
+    ll, hit = _class_likelihood(log_pi, q[ar, root], classes)
     return ll, hit, r
 
 

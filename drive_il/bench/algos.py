@@ -24,8 +24,9 @@ AlgoFn = Callable[[RunSpec, RunContext], dict[str, Any]]
 DEMO_SEED_STRIDE = 10_000
 
 
-def demonstrator(spec: RunSpec) -> str:
-    """The expert a run learns from (the sweep's ``expert``; the default expert when absent)."""
+def expert_of(spec: RunSpec) -> str:
+    """The expert a run names in its ``expert`` option (the default expert when absent): the
+    style an ``expert`` run evaluates, the demonstrator every other run learns from or logs."""
     from drive_il.experts import DEFAULT_EXPERT
 
     return str(spec.opts.get("expert", DEFAULT_EXPERT))
@@ -98,7 +99,7 @@ def eval_row(policy: Policy, spec: RunSpec, obs_type: str = "features") -> dict[
 
 # -- phase 0 -------------------------------------------------------------------------------------
 def run_demos(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
-    expert = demonstrator(spec)
+    expert = expert_of(spec)
     trajs = _collect_demos(
         ctx, expert, spec.preset, spec.opts.get("obs_type", "features"), spec.seed, spec.budget
     )
@@ -113,7 +114,7 @@ def run_demos(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
 def run_expert(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
     from drive_il.experts import load_expert
 
-    expert = load_expert(demonstrator(spec), temperature=spec.opts.get("temperature", 0.0))
+    expert = load_expert(expert_of(spec), temperature=spec.opts.get("temperature", 0.0))
     row = eval_row(expert, spec)
     t = expert.timings
     row["decision_ms_vi"] = 1000 * t.vi / max(t.decisions, 1)
@@ -135,7 +136,7 @@ ALGOS: dict[str, AlgoFn] = {
 # -- phase 1: learners ---------------------------------------------------------------------------
 def _learner_setup(spec: RunSpec, ctx: RunContext) -> tuple[list[Trajectory], str]:
     obs_type = spec.opts.get("obs_type", "features")
-    demos = load_demos(ctx, demonstrator(spec), spec.preset, obs_type, spec.seed, spec.budget)
+    demos = load_demos(ctx, expert_of(spec), spec.preset, obs_type, spec.seed, spec.budget)
     return demos, obs_type
 
 
@@ -158,7 +159,7 @@ def compounding_curves(policy: Policy, spec: RunSpec, label: str, episodes: int)
         spec.eval_preset,
         [EVAL_SEED_BASE + i for i in range(episodes)],
         obs_type=getattr(policy, "obs_type", "features"),
-        labeler=load_expert(demonstrator(spec)),
+        labeler=load_expert(expert_of(spec)),
     )
     horizon = max(len(e.trajectory) for e in eps)
     dis, alive, crash = np.zeros(horizon), np.zeros(horizon), np.zeros(horizon)
@@ -259,9 +260,7 @@ def run_dagger(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
         preset=spec.preset,
         obs_type=spec.opts.get("obs_type", "features"),
     )
-    res = dagger.train(
-        cfg, expert=load_expert(demonstrator(spec)), seed=spec.seed * DEMO_SEED_STRIDE
-    )
+    res = dagger.train(cfg, expert=load_expert(expert_of(spec)), seed=spec.seed * DEMO_SEED_STRIDE)
     path = ctx.model_path(spec.run_id)
     res.save(path)
     extra = {
@@ -306,7 +305,7 @@ def run_imitation_dagger(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
         obs_type=spec.opts.get("obs_type", "features"),
     )
     res = peers.train_dagger(
-        cfg, expert=load_expert(demonstrator(spec)), seed=spec.seed * DEMO_SEED_STRIDE
+        cfg, expert=load_expert(expert_of(spec)), seed=spec.seed * DEMO_SEED_STRIDE
     )
     path = ctx.model_path(spec.run_id)
     res.policy.save(path, kind="imitation-dagger")
@@ -452,13 +451,7 @@ def _ope_targets(ctx: RunContext, preset: str, expert: str) -> list[tuple[str, s
     out = []
     for lab, r in sorted(best.items()):
         algo = r["spec"]["algo"]
-        pol = (
-            f"expert:{expert}"
-            if algo == "expert"
-            else "random"
-            if algo == "random"
-            else r.get("model")
-        )
+        pol = {"expert": f"expert:{expert}", "random": "random"}.get(algo, r.get("model"))
         if pol:
             rets = [e["return"] for e in r["episodes"] if e.get("eval_preset", preset) == preset]
             out.append((lab, pol, rets))
@@ -480,7 +473,7 @@ def run_ope(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
 
     o = spec.opts
     temp = float(o.get("temperature", 0.2))
-    expert = demonstrator(spec)
+    expert = expert_of(spec)
     logged = log_behavior(
         expert,
         temperature=temp,
