@@ -183,7 +183,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="reports/maxent")
     args = ap.parse_args(argv)
     deep_cfg = M.MaxEntConfig(epochs=args.epochs, preset="fast", **M.model_overrides(args))
-    deep_cfg.validate()  # bad flags fail before any rollout
+    # The linear reward takes the defaults and the deep reward's objective; the model flags
+    # (architecture, weight decay, skip) are the deep reward's.
+    configs = {
+        "deep": deep_cfg,
+        "linear": M.MaxEntConfig(
+            model="linear",
+            epochs=args.epochs,
+            preset="fast",
+            lookahead_likelihood=deep_cfg.lookahead_likelihood,
+        ),
+    }
+    for model_cfg in configs.values():
+        model_cfg.validate()  # bad flags fail before any rollout
 
     import torch
 
@@ -215,17 +227,7 @@ def main(argv: list[str] | None = None) -> int:
     results: dict[str, M.MaxEntResult] = {}
     curves = []
     for model in M.MODELS:
-        cfg = (
-            deep_cfg
-            if model == "deep"
-            else M.MaxEntConfig(
-                model=model,
-                epochs=args.epochs,
-                preset="fast",
-                lookahead_likelihood=deep_cfg.lookahead_likelihood,
-            )
-        )
-        res = M.train(cfg, grid, seed=args.seed, progress=progress)
+        res = M.train(configs[model], grid, seed=args.seed, progress=progress)
         results[model] = res
         walls[f"train_{model}_s"] = res.history["train_time_s"]
         h = res.history
@@ -330,12 +332,12 @@ def main(argv: list[str] | None = None) -> int:
         "spearman": corr,
     }
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2, default=float))
-    write_markdown(out, args, deep_cfg, summary, curves_df, quality, corr, walls, len(grid))
+    write_markdown(out, args, configs, summary, curves_df, quality, corr, walls, len(grid))
     log(f"wrote {out} in {walls['total_s']:.0f} s")
     return 0
 
 
-def deep_text(cfg: M.MaxEntConfig) -> str:
+def deep_text(cfg: M.MaxEntConfig, linear: M.MaxEntConfig) -> str:
     skip = (
         f", plus a linear map (MLP part penalized by {cfg.residual_l2:g})"
         if cfg.linear_skip
@@ -349,8 +351,9 @@ def deep_text(cfg: M.MaxEntConfig) -> str:
     )
     return (
         f"Deep reward: MLP with hidden widths {list(cfg.hidden_sizes)} (ReLU){skip}, Adam weight "
-        f"decay {cfg.weight_decay:g}, reward penalty {cfg.reward_l2:g}; the linear reward shares "
-        "the rest of the configuration. Both maximize the demonstrated actions' likelihood under "
+        f"decay {cfg.weight_decay:g}, reward penalty {cfg.reward_l2:g}; the linear reward: weight "
+        f"decay {linear.weight_decay:g}, reward penalty {linear.reward_l2:g}. Both maximize the "
+        "demonstrated actions' likelihood under "
         f"a softmax (temperature {cfg.temperature:g}) of {objective}."
     )
 
@@ -358,7 +361,7 @@ def deep_text(cfg: M.MaxEntConfig) -> str:
 def write_markdown(
     out: Path,
     args: argparse.Namespace,
-    deep_cfg: M.MaxEntConfig,
+    configs: dict[str, M.MaxEntConfig],
     summary: pd.DataFrame,
     curves: pd.DataFrame,
     quality: pd.DataFrame,
@@ -380,13 +383,13 @@ def write_markdown(
         "`full` (trained on `fast` only). Mean [95% bootstrap interval]; normalized score "
         "against random and the expert on the same seeds.",
         "",
-        deep_text(deep_cfg),
+        deep_text(configs["deep"], configs["linear"]),
         "",
         "The MaxEnt policies are the expert's planner (TTC-grid value iteration + 3-step "
         "lookahead on simulator copies) scoring with the learned reward, its grid backup "
         + (
             "soft at the training temperature"
-            if deep_cfg.soft_planning
+            if configs["deep"].soft_planning
             else "hard (max), as the expert's"
         )
         + ". BC decides from observations alone, without simulator access.",
