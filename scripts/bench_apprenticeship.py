@@ -39,6 +39,7 @@ from drive_il.algos.apprenticeship import (
     ApprenticeshipConfig,
     feature_columns,
     feature_expectations,
+    parse_feature_scales,
     train,
 )
 from drive_il.cli import exit_code
@@ -143,6 +144,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--eps", type=float, default=ApprenticeshipConfig.eps)
     ap.add_argument("--gamma", type=float, default=ApprenticeshipConfig.gamma)
     ap.add_argument("--seed", type=int, default=0, help="first demo seed; algorithm seed")
+    ap.add_argument(
+        "--feature-scales",
+        default="",
+        help="NAME=S,...: feature NAME times S in mu and in the planner reward (collision=26)",
+    )
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument(
@@ -178,7 +184,9 @@ def main(argv: list[str] | None = None) -> int:
         episodes=args.episodes,
         gamma=args.gamma,
         preset=args.preset,
+        feature_scales=parse_feature_scales(args.feature_scales),
     )
+    base_cfg.validate()
     for style in styles:
         spec = specs[style]
         cfg0 = dataclasses.replace(
@@ -196,7 +204,8 @@ def main(argv: list[str] | None = None) -> int:
         walls[f"{style}/expert"] = time.perf_counter() - t0
         mus[(style, "expert")] = exp_eval["mu"]
         rows.append({"style": style, "policy": "expert", "variant": "", **exp_eval})
-        ew = np.array([spec.weights()[n] for n in cfg0.features])
+        # The expert's reward in the scaled features: w_E . phi = (w_E / s) . (s * phi).
+        ew = np.array([spec.weights()[n] for n in cfg0.features]) / cfg0.scales()
         nc = np.array([n != "collision" for n in cfg0.features])
         for variant in variants:
             cfg = dataclasses.replace(cfg0, variant=variant)
@@ -356,7 +365,8 @@ def replot(out: Path, args: argparse.Namespace) -> int:
     }
     # The run's own settings, not this invocation's defaults.
     run_args = argparse.ArgumentParser()
-    for a in ("--preset", "--episodes", "--iterations", "--eval-episodes", "--gamma", "--seed"):
+    for a in ("--preset", "--episodes", "--iterations", "--eval-episodes", "--gamma", "--seed",
+              "--feature-scales"):  # fmt: skip
         run_args.add_argument(a, default=getattr(args, a[2:].replace("-", "_")))
     known, _ = run_args.parse_known_args(manifest.get("argv", []))
     for a in ("episodes", "iterations", "eval_episodes", "seed"):
@@ -497,6 +507,8 @@ def write_summary(
         f"Preset `{args.preset}`; {args.episodes} greedy expert demonstrations per style (seeds "
         f"{args.seed}..{args.seed + args.episodes - 1}); every mu estimate rolls out on the same "
         f"seeds (paired); at most {args.iterations} policies per run; gamma {args.gamma}; "
+        f"feature scales: {args.feature_scales or 'none'} (mu, distances and w are in the "
+        "scaled features); "
         f"held-out evaluation on {args.eval_episodes} seeds from {EVAL_SEED_BASE}. Wall time "
         f"{wall:.0f} s.",
         "",

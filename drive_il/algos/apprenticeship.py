@@ -190,6 +190,33 @@ class ApprenticeshipConfig:
         return cls(**kw)
 
 
+def parse_feature_scales(text: str) -> tuple[tuple[str, float], ...]:
+    """``"collision=26,speed=2"`` -> ``(("collision", 26.0), ("speed", 2.0))`` (empty: none).
+
+    Abbeel & Ng's guarantee assumes features of one range (phi in [0, 1]^k); the collision
+    indicator fires at most once an episode while per-step features sum over the horizon, so its
+    share of ``||mu - mu_E||`` is tiny. ``collision=sum_{t<H} gamma^t`` (26.0 for gamma 0.99 and
+    the fast preset's H = 30 decisions) gives every feature the same largest mu."""
+    out: list[tuple[str, float]] = []
+    for item in (x.strip() for x in text.split(",")):
+        if not item:
+            continue
+        name, sep, value = item.partition("=")
+        try:
+            scale = float(value) if sep else float("nan")
+        except ValueError:
+            scale = float("nan")
+        if not name.strip() or not (scale > 0 and math.isfinite(scale)):
+            raise DriveILError(
+                f"bad feature scale {item!r}: expected NAME=S with S a positive number"
+            )
+        out.append((name.strip(), scale))
+    names = [n for n, _ in out]
+    if len(set(names)) != len(names):
+        raise DriveILError(f"feature scales name a feature twice: {text!r}")
+    return tuple(out)
+
+
 def planner_config_from_dict(d: dict[str, Any]) -> PlannerConfig:
     names = {f.name for f in dataclasses.fields(PlannerConfig)}
     return PlannerConfig(**{k: v for k, v in d.items() if k in names})
@@ -872,6 +899,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=",".join(d.features),
         help="comma-separated reward features (must include collision)",
     )
+    _add(
+        parser,
+        "--feature-scales",
+        default="",
+        help="NAME=S,...: multiply feature NAME by S in mu and in the planner reward "
+        "(e.g. collision=26: the collision indicator as large as a per-step feature)",
+    )
     _add(parser, "--preset", default="fast", help="environment preset")
     _add(parser, "--seed", type=int, default=0, help="first demo seed and the algorithm's seed")
     _add(parser, "--workers", type=int, default=1, help="rollout worker processes")
@@ -896,6 +930,19 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise DriveILError(f"--episodes must be >= 1, got {args.episodes}")
     if args.iterations < 1:
         raise DriveILError(f"--iterations must be >= 1, got {args.iterations}")
+    features = tuple(f.strip() for f in str(args.features).split(",") if f.strip())
+    cfg = ApprenticeshipConfig(
+        variant=args.variant,
+        iterations=args.iterations,
+        eps=args.eps,
+        episodes=args.episodes,
+        gamma=args.gamma,
+        preset=args.preset,
+        features=features,
+        feature_scales=parse_feature_scales(str(getattr(args, "feature_scales", ""))),
+        planner=dataclasses.replace(spec.planner_config, temperature=0.0),
+    )
+    cfg.validate()
     quiet = bool(getattr(args, "quiet", False))
     workers = int(getattr(args, "workers", 1))
     if args.demos:
@@ -920,17 +967,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 expert, args.preset, seeds, workers=workers, progress=not quiet, desc="demos"
             )
         ]
-    features = tuple(f.strip() for f in str(args.features).split(",") if f.strip())
-    cfg = ApprenticeshipConfig(
-        variant=args.variant,
-        iterations=args.iterations,
-        eps=args.eps,
-        episodes=args.episodes,
-        gamma=args.gamma,
-        preset=args.preset,
-        features=features,
-        planner=dataclasses.replace(spec.planner_config, temperature=0.0),
-    )
     res = train(cfg, demos, seed=args.seed, workers=workers, progress=not quiet)
     path = res.save(args.out, policy=args.policy)
     out = {"out": str(path), "expert": spec.name, "policy": args.policy, **res.summary()}
