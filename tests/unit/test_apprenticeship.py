@@ -19,6 +19,7 @@ from drive_il.algos.apprenticeship import (
     full_weights,
     max_margin_weights,
     mixture_weights,
+    parse_feature_scales,
     policy_from_checkpoint,
     projection_step,
     rollout_seeds,
@@ -221,6 +222,40 @@ def test_full_weights_maps_subset_into_reward_features():
     expected[FEATURE_INDEX["collision"]] = -0.6 * 10.0
     expected[FEATURE_INDEX["speed"]] = 0.8
     np.testing.assert_allclose(w, expected)
+
+
+def test_parse_feature_scales_and_bad_input():
+    assert parse_feature_scales("") == ()
+    assert parse_feature_scales(" collision=26, speed=0.5 ") == (
+        ("collision", 26.0),
+        ("speed", 0.5),
+    )
+    for bad in ("collision", "collision=", "collision=abc", "collision=-1", "=2", "speed=inf"):
+        with pytest.raises(DriveILError, match="bad feature scale"):
+            parse_feature_scales(bad)
+    with pytest.raises(DriveILError, match="twice"):
+        parse_feature_scales("collision=2,collision=3")
+    cfg = ApprenticeshipConfig(feature_scales=parse_feature_scales("collision=26"))
+    cfg.validate()
+    assert cfg.scales()[list(cfg.features).index("collision")] == 26.0
+    with pytest.raises(DriveILError, match="not in use"):
+        ApprenticeshipConfig(feature_scales=(("on_road", 2.0),)).validate()
+
+
+def test_cli_bad_feature_scale_fails_before_any_rollout(tmp_path, monkeypatch):
+    from drive_il.algos import apprenticeship as ap
+    from drive_il.data import rollout
+
+    def no_rollouts(*a, **k):
+        raise AssertionError("collected before validating the configuration")
+
+    monkeypatch.setattr(rollout, "collect", no_rollouts)
+    p = argparse.ArgumentParser()
+    ap.add_arguments(p)
+    args = p.parse_args(["--feature-scales", "lane_width=2", "--out", str(tmp_path / "m.pt")])
+    with pytest.raises(DriveILError, match="not in use"):
+        ap.run(args)
+    assert not (tmp_path / "m.pt").exists()
 
 
 def test_rollout_seeds_paired_then_fresh_and_never_eval_range():
