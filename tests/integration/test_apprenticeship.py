@@ -13,6 +13,7 @@ from drive_il.algos.apprenticeship import (
     MixturePolicy,
     add_arguments,
     feature_columns,
+    feature_expectations,
     multi_q_values,
     planner_policy,
     policy_from_checkpoint,
@@ -60,6 +61,21 @@ def test_train_fast_config_on_tiny(demos, variant, tmp_path):
     assert p.shape == (5,) and p.sum() == pytest.approx(1.0) and (p >= 0).all()
     a = pol.act(obs, env, np.random.default_rng(0))
     assert p[a] > 0
+
+
+def test_feature_scales_enter_mu_and_the_planner_reward_alike(demos):
+    """With collision scaled by s, mu_E's collision entry is s times the unscaled one and each
+    planner gets s times the (unit-norm) collision weight: the expert stays realizable."""
+    s = 26.0
+    base = ApprenticeshipConfig.fast()
+    cfg = ApprenticeshipConfig(**{**base.__dict__, "feature_scales": (("collision", s),)})
+    res = train(cfg, demos, seed=0)
+    cols = feature_columns(cfg.features)
+    unscaled = feature_expectations([d.features for d in demos], cfg.gamma, cols)
+    np.testing.assert_allclose(res.mu_expert, unscaled * cfg.scales(), rtol=1e-12)
+    for r in res.records:
+        w = np.asarray(r.w) / np.linalg.norm(r.w)
+        np.testing.assert_allclose(np.asarray(r.planner_w)[cols], w * cfg.scales(), atol=1e-12)
 
 
 def test_mixture_shares_lookahead_but_matches_separate_planners():
