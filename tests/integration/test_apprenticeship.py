@@ -116,3 +116,24 @@ def test_cli_run_collects_trains_and_saves(tmp_path, capsys):
     from drive_il.policies import load_policy
 
     assert isinstance(load_policy(str(out)), MixturePolicy)
+
+
+def test_bench_with_feature_scales_and_its_confirmation_rebuild(load_script, tmp_path):
+    """bench_apprenticeship with --feature-scales on tiny, then confirm_apprenticeship rebuilds
+    the mixtures from the report (its own check: they reproduce the report's held-out figures)
+    and evaluates them on other seeds."""
+    import pandas as pd
+
+    bench, confirm = load_script("bench_apprenticeship"), load_script("confirm_apprenticeship")
+    out = tmp_path / "rep"
+    argv = ["--out", str(out), "--styles", "fast", "--variants", "projection", "--episodes", "2",
+            "--iterations", "2", "--eval-episodes", "2", "--quiet",
+            "--feature-scales", "collision=8"]  # fmt: skip
+    assert bench.main(argv) == 0
+    assert "feature scales: collision=8" in (out / "summary.md").read_text()
+    csv = tmp_path / "fresh.csv"
+    argv = [str(out), "--first-seed", "1000100", "--episodes", "1", "--workers", "1"]
+    assert confirm.main([*argv, "--out", str(csv)]) == 0
+    df = pd.read_csv(csv)
+    assert list(df["policy"]) == ["expert", "projection-mixture"]
+    assert (df["episodes"] == 1).all() and df["lane_tv"].iloc[1] >= 0
