@@ -163,6 +163,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.replot:
         return replot(Path(args.out), args)
     specs = {s: load_spec(s) for s in styles}
+    base_cfg = ApprenticeshipConfig(
+        iterations=args.iterations,
+        eps=args.eps,
+        episodes=args.episodes,
+        gamma=args.gamma,
+        preset=args.preset,
+        feature_scales=parse_feature_scales(args.feature_scales),
+    )
+    base_cfg.validate()  # bad flags fail before any directory or rollout
     out = Path(args.out)
     (out / "plots").mkdir(parents=True, exist_ok=True)
     progress = not args.quiet
@@ -178,15 +187,6 @@ def main(argv: list[str] | None = None) -> int:
     mus: dict[tuple[str, str], np.ndarray] = {}  # (style, policy) -> held-out mu
     configs: dict[str, Any] = {}
     walls: dict[str, float] = {}
-    base_cfg = ApprenticeshipConfig(
-        iterations=args.iterations,
-        eps=args.eps,
-        episodes=args.episodes,
-        gamma=args.gamma,
-        preset=args.preset,
-        feature_scales=parse_feature_scales(args.feature_scales),
-    )
-    base_cfg.validate()
     for style in styles:
         spec = specs[style]
         cfg0 = dataclasses.replace(

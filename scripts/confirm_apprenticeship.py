@@ -40,14 +40,19 @@ from drive_il.eval import EVAL_SEED_BASE  # noqa: E402
 from drive_il.experts import load_expert  # noqa: E402
 
 
+def run_config(manifest: dict[str, Any], style: str, variant: str) -> ApprenticeshipConfig:
+    """The configuration the report's ``style``/``variant`` run trained with."""
+    key = f"{style}/{variant}"
+    if key not in manifest.get("configs", {}):
+        raise DriveILError(f"the report has no run {key}")
+    return ApprenticeshipConfig.from_dict(manifest["configs"][key])
+
+
 def mixture(
     manifest: dict[str, Any], iterations: pd.DataFrame, style: str, variant: str
 ) -> tuple[ApprenticeshipConfig, MixturePolicy]:
     """The run's config and per-step mixture policy of ``style``/``variant``."""
-    key = f"{style}/{variant}"
-    if key not in manifest.get("configs", {}):
-        raise DriveILError(f"the report has no run {key}")
-    cfg = ApprenticeshipConfig.from_dict(manifest["configs"][key])
+    cfg = run_config(manifest, style, variant)
     rows = iterations[(iterations["style"] == style) & (iterations["variant"] == variant)]
     rows = rows.sort_values("iteration")
     cols, scales = feature_columns(cfg.features), cfg.scales()
@@ -59,8 +64,13 @@ def mixture(
             for _, r in rows.iterrows()
         ]
     )
-    pol = MixturePolicy(w, rows["lambda"].to_numpy(float), cfg.planner, name=f"app-{key}")
-    return cfg, pol
+    name = f"app-{style}/{variant}"
+    return cfg, MixturePolicy(w, rows["lambda"].to_numpy(float), cfg.planner, name=name)
+
+
+def figures(ev: dict[str, Any]) -> dict[str, Any]:
+    """The CSV columns of a ``bench.behaviour`` result (all but the mu vector)."""
+    return {k: v for k, v in ev.items() if k != "mu"}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -82,11 +92,10 @@ def main(argv: list[str] | None = None) -> int:
         raise DriveILError(f"--first-seed must be >= {EVAL_SEED_BASE} and --episodes >= 1")
     styles = list(dict.fromkeys(iterations["style"]))
     variants = list(dict.fromkeys(iterations["variant"]))
-    preset = ApprenticeshipConfig.from_dict(manifest["configs"][f"{styles[0]}/{variants[0]}"])
     n_run = int(results.loc[results["policy"] == "expert", "episodes"].iloc[0])  # its seeds
     run_seeds = list(range(EVAL_SEED_BASE, EVAL_SEED_BASE + n_run))
     cfg, pol = mixture(manifest, iterations, styles[0], variants[0])
-    ev = bench.behaviour(collect(pol, preset.preset, run_seeds, workers=args.workers), cfg)
+    ev = bench.behaviour(collect(pol, cfg.preset, run_seeds, workers=args.workers), cfg)
     row = results[(results["style"] == styles[0]) & (results["policy"] == f"{variants[0]}-mixture")]
     want = (float(row["mean_speed"].iloc[0]), float(row["crash_rate"].iloc[0]))
     if not np.allclose((ev["mean_speed"], ev["crash_rate"]), want, rtol=0, atol=1e-9):
@@ -98,25 +107,19 @@ def main(argv: list[str] | None = None) -> int:
     seeds = list(range(args.first_seed, args.first_seed + args.episodes))
     rows: list[dict[str, Any]] = []
     for style in styles:
-        cfg0, _ = mixture(manifest, iterations, style, variants[0])
+        cfg0 = run_config(manifest, style, variants[0])
         exp = bench.behaviour(
             collect(load_expert(style), cfg0.preset, seeds, workers=args.workers), cfg0
         )
-        rows.append(
-            {"style": style, "policy": "expert", **{k: v for k, v in exp.items() if k != "mu"}}
-        )
+        rows.append({"style": style, "policy": "expert", **figures(exp)})
         for variant in variants:
             cfg, pol = mixture(manifest, iterations, style, variant)
             app = bench.behaviour(collect(pol, cfg.preset, seeds, workers=args.workers), cfg)
+            vs_expert = bench.compare(app, exp)
             rows.append(
-                {
-                    "style": style,
-                    "policy": f"{variant}-mixture",
-                    **{k: v for k, v in app.items() if k != "mu"},
-                    **bench.compare(app, exp),
-                }
+                {"style": style, "policy": f"{variant}-mixture", **figures(app), **vs_expert}
             )
-            print(style, variant, {k: round(v, 3) for k, v in bench.compare(app, exp).items()})
+            print(style, variant, {k: round(v, 3) for k, v in vs_expert.items()})
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     pd.DataFrame(rows).to_csv(args.out, index=False)
     return 0
