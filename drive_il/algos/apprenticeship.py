@@ -155,6 +155,9 @@ class ApprenticeshipConfig:
             raise DriveILError(f"weight_bound must be a positive number, got {self.weight_bound}")
         get_preset(self.preset)
         feature_columns(self.features)
+        names = [n for n, _ in self.feature_scales]
+        if len(set(names)) != len(names):
+            raise DriveILError(f"feature_scales name a feature twice: {names}")
         scales = dict(self.feature_scales)
         unknown = set(scales) - set(self.features)
         if unknown:
@@ -211,10 +214,7 @@ def parse_feature_scales(text: str) -> tuple[tuple[str, float], ...]:
                 f"bad feature scale {item!r}: expected NAME=S with S a positive number"
             )
         out.append((name.strip(), scale))
-    names = [n for n, _ in out]
-    if len(set(names)) != len(names):
-        raise DriveILError(f"feature scales name a feature twice: {text!r}")
-    return tuple(out)
+    return tuple(out)  # a name given twice is rejected by ApprenticeshipConfig.validate
 
 
 def planner_config_from_dict(d: dict[str, Any]) -> PlannerConfig:

@@ -234,7 +234,9 @@ def test_parse_feature_scales_and_bad_input():
         with pytest.raises(DriveILError, match="bad feature scale"):
             parse_feature_scales(bad)
     with pytest.raises(DriveILError, match="twice"):
-        parse_feature_scales("collision=2,collision=3")
+        ApprenticeshipConfig(
+            feature_scales=parse_feature_scales("collision=2,collision=3")
+        ).validate()
     cfg = ApprenticeshipConfig(feature_scales=parse_feature_scales("collision=26"))
     cfg.validate()
     assert cfg.scales()[list(cfg.features).index("collision")] == 26.0
