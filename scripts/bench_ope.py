@@ -443,6 +443,7 @@ def run_driving(args: argparse.Namespace, out: Path) -> dict[str, Any]:
         "ranking": rankings[rankings["log"] == 0].drop(columns="log").reset_index(drop=True),
         "repeated": repeated_log_metrics(est_all, rankings) if args.logs > 1 else None,
         "truth": truth.reset_index(),
+        "truth_rank_ceiling": truth_rank_ceiling(truth),
         "timings": timings,
         "behavior_mean_return": behavior_means[0],
         "behavior_mean_returns": behavior_means,
@@ -503,6 +504,24 @@ def ranking_metrics(est: pd.DataFrame) -> pd.DataFrame:
             }
         )
     return pd.DataFrame(rows)
+
+
+def truth_rank_ceiling(
+    truth: pd.DataFrame, draws: int = 2000, seed: int = 0
+) -> tuple[float, float, float]:
+    """How well an estimator with no error of its own could rank against this Monte Carlo truth.
+
+    The truth of target i is itself an estimate, ``t_i = v_i + e_i`` with ``e_i ~ N(0, se_i^2)``,
+    so even ``v`` ranks imperfectly against ``t`` when targets are closer than their SEs.
+    Parametric bootstrap, with ``t`` standing in for ``v``: the Spearman correlation of
+    ``t + e'`` (``e'_i ~ N(0, se_i^2)``, ``draws`` draws) with ``t``. Returns its mean and 5 %
+    and 95 % quantiles.
+    """
+    t = truth["truth"].to_numpy(dtype=float)
+    se = truth["truth_se"].to_numpy(dtype=float)
+    noisy = t + np.random.default_rng(seed).standard_normal((draws, len(t))) * se
+    rho = np.array([stats.spearmanr(row, t).statistic for row in noisy])
+    return float(rho.mean()), float(np.quantile(rho, 0.05)), float(np.quantile(rho, 0.95))
 
 
 def _short(policy: str) -> str:
@@ -596,6 +615,10 @@ def write_summary(out: Path, args: argparse.Namespace, drv: dict | None, tab: di
             f"policies with ESS/n >= {ESS_WARNING:g}.",
             "",
             md_table(rk),
+            "",
+            "Noise of the truth itself: against this truth, an estimator with no error of its "
+            "own would reach a Spearman of {:.3f} (5-95 %: {:.3f}-{:.3f}; parametric bootstrap of "
+            "each target's truth SE, `truth_rank_ceiling`).".format(*drv["truth_rank_ceiling"]),
             "",
         ]
         ok = []
@@ -778,6 +801,7 @@ def main(argv: list[str] | None = None) -> int:
         "wall_time_s": wall,
         "driving_timings_s": drv["timings"] if drv else None,
         "seeds": {"logged": drv["log_seeds"], "truth": drv["truth_seeds"]} if drv else None,
+        "truth_rank_ceiling": drv["truth_rank_ceiling"] if drv else None,
     }
     (out / "manifest.json").write_text(json.dumps(manifest, indent=1, default=str))
     if not args.quiet:

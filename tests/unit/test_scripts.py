@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from scipy import stats
 
 
 @pytest.fixture(scope="module")
@@ -96,6 +97,19 @@ def test_repeated_log_metrics_count_coverage_over_logs(bench_ope):
     assert r["coverage_reliable"] == 1.0
     assert r["max_rel_error_reliable"] == pytest.approx(0.04)
     assert (r["spearman_mean"], r["spearman_min"]) == (0.75, 0.5)
+
+
+def test_truth_rank_ceiling_tracks_how_far_apart_the_targets_are(bench_ope):
+    truth = pd.DataFrame({"truth": [1.0, 2.0, 3.0, 4.0, 5.0], "truth_se": [0.01] * 5})
+    assert bench_ope.truth_rank_ceiling(truth) == pytest.approx((1.0, 1.0, 1.0))  # SE << gaps
+    # Two targets 0.1 apart with SE 1: their order is a coin flip, the others stay put. Swapping
+    # one adjacent pair of 5 costs 6 * 2 / (5 * 24) = 0.1 of Spearman.
+    tied = truth.assign(truth=[1.0, 2.0, 3.0, 10.0, 10.1], truth_se=[0.01, 0.01, 0.01, 1.0, 1.0])
+    mean, lo, hi = bench_ope.truth_rank_ceiling(tied, draws=4000)
+    assert (lo, hi) == pytest.approx((0.9, 1.0))
+    p_swap = 1 - stats.norm.cdf(0.1 / np.sqrt(2))  # P(noise reverses a 0.1 gap, SE 1 each)
+    assert mean == pytest.approx(1 - 0.1 * p_swap, abs=0.01)
+    assert bench_ope.truth_rank_ceiling(tied, draws=4000) == (mean, lo, hi)  # seeded
 
 
 def test_exit_code_turns_bad_input_into_one_line_and_code_2(capsys):
