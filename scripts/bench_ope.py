@@ -37,6 +37,7 @@ import json
 import re
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -442,6 +443,9 @@ def run_driving(args: argparse.Namespace, out: Path) -> dict[str, Any]:
         "estimates_all_logs": est_all,
         "ranking": rankings[rankings["log"] == 0].drop(columns="log").reset_index(drop=True),
         "repeated": repeated_log_metrics(est_all, rankings) if args.logs > 1 else None,
+        "per_target": per_target_over_logs(est_all, ("pdis", "wpdis", "dr", "wdr"))
+        if args.logs > 1
+        else None,
         "truth": truth.reset_index(),
         "truth_rank_ceiling": truth_rank_ceiling(truth),
         "timings": timings,
@@ -477,6 +481,21 @@ def repeated_log_metrics(est_all: pd.DataFrame, rankings: pd.DataFrame) -> pd.Da
             }
         )
     return pd.DataFrame(rows)
+
+
+def per_target_over_logs(est_all: pd.DataFrame, estimators: Sequence[str]) -> pd.DataFrame:
+    """One row per target: the truth, mean ESS/n over the logs, and for each of ``estimators``
+    the mean and the standard deviation of its estimate over the independent logs."""
+    present = [e for e in estimators if e in set(est_all["estimator"])]
+    g = est_all[est_all["estimator"].isin(present)]
+    by = g.groupby(["policy", "estimator"], sort=False)["value"]
+    wide = by.agg(["mean", "std"]).unstack("estimator")
+    wide.columns = [f"{name}_{stat}" for stat, name in wide.columns]
+    wide = wide[[f"{e}_{s}" for e in present for s in ("mean", "std")]]
+    first = g.groupby("policy", sort=False).agg(
+        truth=("truth", "first"), ess_over_n=("ess_over_n", "mean")
+    )
+    return first.join(wide).reset_index()
 
 
 def ranking_metrics(est: pd.DataFrame) -> pd.DataFrame:
@@ -647,6 +666,11 @@ def write_summary(out: Path, args: argparse.Namespace, drv: dict | None, tab: di
                 "mean and worst log.",
                 "",
                 md_table(rep),
+                "",
+                "Per target over the logs: mean and standard deviation of the estimates, the "
+                "truth, and the mean ESS/n.",
+                "",
+                md_table(drv["per_target"]),
             ]
         lines += ["", "![estimates](plots/driving_estimates.png)", ""]
         t = drv["timings"]
@@ -786,6 +810,7 @@ def main(argv: list[str] | None = None) -> int:
         if drv["repeated"] is not None:
             drv["estimates_all_logs"].to_csv(out / "driving_estimates_all_logs.csv", index=False)
             drv["repeated"].to_csv(out / "driving_repeated_logs.csv", index=False)
+            drv["per_target"].to_csv(out / "driving_per_target_over_logs.csv", index=False)
         drv["truth"].to_csv(out / "driving_truth.csv", index=False)
         plot_driving(drv["estimates"], plots / "driving_estimates.png")
     text = write_summary(out, args, drv, tab)

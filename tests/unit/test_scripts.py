@@ -99,6 +99,26 @@ def test_repeated_log_metrics_count_coverage_over_logs(bench_ope):
     assert (r["spearman_mean"], r["spearman_min"]) == (0.75, 0.5)
 
 
+def test_per_target_over_logs_averages_each_estimator_over_the_logs(bench_ope):
+    est = pd.DataFrame(
+        {
+            "log": [0, 0, 1, 1, 0, 1],
+            "policy": ["a", "a", "a", "a", "b", "b"],
+            "estimator": ["dr", "pdis", "dr", "pdis", "dr", "dr"],
+            "value": [1.0, 5.0, 3.0, 7.0, 10.0, 10.0],
+            "truth": [2.0] * 4 + [9.0] * 2,
+            "ess_over_n": [0.2, 0.2, 0.4, 0.4, 0.1, 0.3],
+        }
+    )
+    t = bench_ope.per_target_over_logs(est, ("pdis", "wpdis", "dr")).set_index("policy")
+    assert list(t.columns) == ["truth", "ess_over_n", "pdis_mean", "pdis_std", "dr_mean", "dr_std"]
+    assert t.loc["a", "dr_mean"] == 2.0 and t.loc["a", "dr_std"] == pytest.approx(np.sqrt(2))
+    assert (t.loc["a", "pdis_mean"], t.loc["a", "truth"]) == (6.0, 2.0)
+    assert t.loc["a", "ess_over_n"] == pytest.approx(0.3)
+    assert (t.loc["b", "dr_std"], t.loc["b", "truth"]) == (0.0, 9.0)
+    assert np.isnan(t.loc["b", "pdis_mean"])  # not estimated for b
+
+
 def test_truth_rank_ceiling_tracks_how_far_apart_the_targets_are(bench_ope):
     truth = pd.DataFrame({"truth": [1.0, 2.0, 3.0, 4.0, 5.0], "truth_se": [0.01] * 5})
     assert bench_ope.truth_rank_ceiling(truth) == pytest.approx((1.0, 1.0, 1.0))  # SE << gaps
