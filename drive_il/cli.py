@@ -32,14 +32,14 @@ def _common_rollout(p: argparse.ArgumentParser, *, seed_default: int | None) -> 
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def _names(text: str) -> tuple[str, ...]:
+def comma_names(text: str) -> tuple[str, ...]:
     """A comma-separated list of names (empty items dropped)."""
     return tuple(x.strip() for x in text.split(",") if x.strip())
 
 
-def _ints(text: str) -> tuple[int, ...]:
+def comma_ints(text: str) -> tuple[int, ...]:
     try:
-        return tuple(int(x) for x in _names(text))
+        return tuple(int(x) for x in comma_names(text))
     except ValueError:
         msg = f"not a comma-separated list of integers: {text!r}"
         raise argparse.ArgumentTypeError(msg) from None
@@ -266,12 +266,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     g = p.add_argument_group("sweep overrides (default: the preset's)")
-    g.add_argument("--learners", type=_names, default=None, help="comma-separated learners")
-    g.add_argument("--budgets", type=_ints, default=None, help="demonstration budgets, e.g. 1,5,50")
-    g.add_argument("--seeds", type=_ints, default=None, help="training seeds, e.g. 0,1,2")
+    g.add_argument("--learners", type=comma_names, default=None, help="comma-separated learners")
+    g.add_argument(
+        "--budgets", type=comma_ints, default=None, help="demonstration budgets, e.g. 1,5,50"
+    )
+    g.add_argument("--seeds", type=comma_ints, default=None, help="training seeds, e.g. 0,1,2")
     g.add_argument(
         "--styles",
-        type=_names,
+        type=comma_names,
         default=None,
         help="reference expert styles (the demonstrator always runs: it normalizes scores)",
     )

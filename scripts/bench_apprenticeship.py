@@ -37,9 +37,9 @@ import pandas as pd
 from drive_il.algos.apprenticeship import (
     VARIANTS,
     ApprenticeshipConfig,
+    config_from_args,
     feature_columns,
     feature_expectations,
-    parse_feature_scales,
     train,
 )
 from drive_il.cli import exit_code
@@ -163,15 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.replot:
         return replot(Path(args.out), args)
     specs = {s: load_spec(s) for s in styles}
-    base_cfg = ApprenticeshipConfig(
-        iterations=args.iterations,
-        eps=args.eps,
-        episodes=args.episodes,
-        gamma=args.gamma,
-        preset=args.preset,
-        feature_scales=parse_feature_scales(args.feature_scales),
-    )
-    base_cfg.validate()  # bad flags fail before any directory or rollout
+    base_cfg = config_from_args(args)  # bad flags fail before any directory or rollout
     out = Path(args.out)
     (out / "plots").mkdir(parents=True, exist_ok=True)
     progress = not args.quiet

@@ -27,15 +27,17 @@ from typing import Any
 
 import pandas as pd
 
+from drive_il.cli import comma_ints, comma_names, exit_code
 from drive_il.envs import DriveILError
 from drive_il.types import Trajectory
 
 
 def parse_ints(text: str, what: str) -> list[int]:
+    """``--what``'s integers (drive-il's own list parser), as a one-line error when malformed."""
     try:
-        out = [int(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise DriveILError(f"--{what} must be comma-separated integers, got {text!r}") from None
+        out = list(comma_ints(text))
+    except argparse.ArgumentTypeError as e:
+        raise DriveILError(f"--{what}: {e}") from None
     if not out or min(out) < 0:
         raise DriveILError(f"--{what} needs one or more non-negative integers, got {text!r}")
     return out
@@ -120,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     from drive_il.experts import load_expert
 
-    experts = [e.strip() for e in args.experts.split(",") if e.strip()]
+    experts = list(comma_names(args.experts))
     for e in experts:
         load_expert(e)  # an unknown style fails here, before any work
     budgets = parse_ints(args.budgets, "budgets")
@@ -155,6 +157,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from drive_il.cli import exit_code
-
     sys.exit(exit_code(main, "bench_bc_speed"))

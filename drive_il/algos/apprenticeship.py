@@ -920,6 +920,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     _add(parser, "--quiet", action="store_true", help="no per-iteration output")
 
 
+def config_from_args(args: argparse.Namespace, **fields: Any) -> ApprenticeshipConfig:
+    """The validated config of the flags ``drive-il train apprenticeship`` and
+    ``scripts/bench_apprenticeship.py`` share (``--iterations --eps --episodes --gamma --preset
+    --feature-scales``), plus ``fields``."""
+    cfg = ApprenticeshipConfig(
+        iterations=args.iterations,
+        eps=args.eps,
+        episodes=args.episodes,
+        gamma=args.gamma,
+        preset=args.preset,
+        feature_scales=parse_feature_scales(str(getattr(args, "feature_scales", ""))),
+        **fields,
+    )
+    cfg.validate()
+    return cfg
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
     """``drive-il train apprenticeship``: demos -> train -> save; returns the summary."""
     from drive_il.experts import load_spec
@@ -931,18 +948,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.iterations < 1:
         raise DriveILError(f"--iterations must be >= 1, got {args.iterations}")
     features = tuple(f.strip() for f in str(args.features).split(",") if f.strip())
-    cfg = ApprenticeshipConfig(
+    cfg = config_from_args(
+        args,
         variant=args.variant,
-        iterations=args.iterations,
-        eps=args.eps,
-        episodes=args.episodes,
-        gamma=args.gamma,
-        preset=args.preset,
         features=features,
-        feature_scales=parse_feature_scales(str(getattr(args, "feature_scales", ""))),
         planner=dataclasses.replace(spec.planner_config, temperature=0.0),
     )
-    cfg.validate()
     quiet = bool(getattr(args, "quiet", False))
     workers = int(getattr(args, "workers", 1))
     if args.demos:
