@@ -331,9 +331,10 @@ class TrainResult:
 
     policy: BCPolicy
     history: dict[str, Any]
-    """Per epoch ``train_loss, train_acc, val_loss, val_acc`` (lists; validation entries are
-    absent without a validation split), plus ``epochs, best_epoch, n_train, n_val,
-    wall_time_s, stopped_early``."""
+    """Per epoch ``train_loss, train_acc`` (running means over the epoch's minibatches) and
+    ``val_loss, val_acc`` (of the weights at the epoch's end; absent without a validation
+    split), plus ``epochs, best_epoch, n_train, n_val, wall_time_s, stopped_early`` and
+    ``final_train_loss, final_train_acc``: the returned policy's on the whole training split."""
 
     def summary(self) -> dict[str, Any]:
         h = self.history
@@ -341,9 +342,9 @@ class TrainResult:
         return {
             "epochs": h["epochs"],
             "best_epoch": h["best_epoch"],
-            "train_accuracy": h["train_acc"][b],
+            "train_accuracy": h["final_train_acc"],
             "val_accuracy": h["val_acc"][b] if h["val_acc"] else None,
-            "train_loss": h["train_loss"][b],
+            "train_loss": h["final_train_loss"],
             "val_loss": h["val_loss"][b] if h["val_loss"] else None,
             "n_train": h["n_train"],
             "n_val": h["n_val"],
@@ -451,30 +452,36 @@ def train_on_arrays(
 
         epochs = tqdm(epochs, desc=f"train {name}", unit="epoch", leave=False)
     n = len(y_tr)
+    y_tr_hard = _hard(y_tr)
     for epoch in epochs:
         model.train()
         perm = torch.randperm(n, generator=gen)
+        x_ep, y_ep, h_ep = x_tr[perm], y_tr[perm], y_tr_hard[perm]
+        loss_sum, correct = torch.zeros(()), torch.zeros((), dtype=torch.long)
         for i in range(0, n, cfg.batch_size):
-            idx = perm[i : i + cfg.batch_size]
-            loss = nn.functional.cross_entropy(model(x_tr[idx]), y_tr[idx])
+            logits = model(x_ep[i : i + cfg.batch_size])
+            loss = nn.functional.cross_entropy(logits, y_ep[i : i + cfg.batch_size])
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
-        tl, ta = _evaluate(model, x_tr, y_tr)
+            loss_sum += loss.detach() * len(logits)
+            correct += (logits.detach().argmax(1) == h_ep[i : i + cfg.batch_size]).sum()
+        # Running means over the epoch's minibatches (the weights move while they accumulate):
+        # a second pass over the training split would cost a third of the epoch's compute.
+        tl, ta = float(loss_sum) / n, int(correct) / n
         hist["train_loss"].append(tl)
         hist["train_acc"].append(ta)
-        monitored = tl
         if has_val:
             vl, va = _evaluate(model, x_va, y_va)
             hist["val_loss"].append(vl)
             hist["val_acc"].append(va)
             # Lower is better: the loss, or minus the accuracy with the loss as tie-break.
             monitored = vl if cfg.monitor == "val_loss" else -va + 1e-6 * vl
-        if monitored < best_loss - cfg.min_delta or best_state is None:
-            best_loss, best_epoch, bad_epochs = monitored, epoch + 1, 0
-            best_state = copy.deepcopy(model.state_dict())
-        else:
-            bad_epochs += 1
+            if monitored < best_loss - cfg.min_delta or best_state is None:
+                best_loss, best_epoch, bad_epochs = monitored, epoch + 1, 0
+                best_state = copy.deepcopy(model.state_dict())
+            else:
+                bad_epochs += 1
         if progress and hasattr(epochs, "set_postfix"):
             post = {"loss": f"{tl:.3f}", "acc": f"{ta:.3f}"}
             if has_val:
@@ -483,11 +490,11 @@ def train_on_arrays(
         if has_val and bad_epochs >= cfg.patience:
             stopped_early = True
             break
-    assert best_state is not None
-    if has_val:
+    if best_state is not None:
         model.load_state_dict(best_state)
     else:  # no validation split: keep the last epoch
         best_epoch = len(hist["train_loss"])
+    final_loss, final_acc = _evaluate(model, x_tr, y_tr)
     hist.update(
         epochs=len(hist["train_loss"]),
         best_epoch=best_epoch,
@@ -495,6 +502,8 @@ def train_on_arrays(
         n_val=int(len(y_va)),
         n_groups=int(len(np.unique(g))),
         stopped_early=stopped_early,
+        final_train_loss=final_loss,
+        final_train_acc=final_acc,
         wall_time_s=time.perf_counter() - t0,
     )
     policy = BCPolicy(

@@ -61,7 +61,7 @@ def fitted() -> bc.TrainResult:
 def test_fits_a_separable_labeling(fitted: bc.TrainResult) -> None:
     h = fitted.history
     assert h["train_loss"][-1] < 0.5 * h["train_loss"][0]
-    assert h["train_acc"][h["best_epoch"] - 1] > 0.95
+    assert fitted.summary()["train_accuracy"] == h["final_train_acc"] > 0.95
     assert h["val_acc"][h["best_epoch"] - 1] > 0.85
     assert h["n_train"] + h["n_val"] == 300 and h["n_val"] == 60  # 20 % held out
     assert len(h["train_loss"]) == len(h["val_loss"]) == h["epochs"]
@@ -189,6 +189,20 @@ def test_pickle_round_trip(fitted: bc.TrainResult) -> None:
     back = pickle.loads(pickle.dumps(fitted.policy))
     x, _ = separable(n=10, seed=3)
     np.testing.assert_array_equal(back.batch_probs(x), fitted.policy.batch_probs(x))
+
+
+def test_final_train_figures_are_the_returned_policys() -> None:
+    """The per-epoch train figures are running means over minibatches; the summary's are the
+    returned policy's own, on the whole training split (here all of it: no validation)."""
+    x, y = separable()
+    cfg = dataclasses.replace(CFG, val_fraction=0.0, max_epochs=3)
+    res = bc.train_on_arrays(cfg, x, y, seed=0, obs_type="synthetic")
+    probs = res.policy.batch_probs(x)
+    acc = float(np.mean(probs.argmax(1) == y))
+    loss = float(-np.mean(np.log(probs[np.arange(len(y)), y])))
+    assert res.summary()["train_accuracy"] == pytest.approx(acc, abs=1e-6)
+    assert res.summary()["train_loss"] == pytest.approx(loss, rel=1e-4)
+    assert res.history["best_epoch"] == res.history["epochs"] == 3
 
 
 def test_warm_start_continues_from_init(fitted: bc.TrainResult) -> None:
