@@ -263,29 +263,19 @@ def run_dagger(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
     res = dagger.train(cfg, expert=load_expert(expert_of(spec)), seed=spec.seed * DEMO_SEED_STRIDE)
     path = ctx.model_path(spec.run_id)
     res.save(path)
-    extra = {
-        "expert_labels": res.records[-1]["labels_cumulative"],
-        "train_time_s": res.wall_time_s,
-        "curves": _dagger_curves(res.records, ""),
-        "tables": {
-            "dagger_rounds": [
-                {
-                    k: r[k]
-                    for k in (
-                        "round",
-                        "beta",
-                        "labels_cumulative",
-                        "disagreement",
-                        "eval_return",
-                        "eval_crash_rate",
-                    )
-                    if k in r
-                }
-                for r in res.records
-            ]
-        },
+    return _evaluated(res.policy, spec, path, _dagger_extra(res.records, res.wall_time_s))
+
+
+def _dagger_extra(records: list[dict[str, Any]], wall_time_s: float) -> dict[str, Any]:
+    """A DAgger run's labels, training time, per-round table and curves (ours and the peer's
+    records share these keys)."""
+    keys = ("round", "beta", "labels_cumulative", "disagreement", "eval_return", "eval_crash_rate")
+    return {
+        "expert_labels": records[-1]["labels_cumulative"],
+        "train_time_s": wall_time_s,
+        "curves": _dagger_curves(records, ""),
+        "tables": {"dagger_rounds": [{k: r[k] for k in keys if k in r} for r in records]},
     }
-    return _evaluated(res.policy, spec, path, extra)
 
 
 def run_imitation_dagger(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
@@ -309,7 +299,7 @@ def run_imitation_dagger(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
     )
     path = ctx.model_path(spec.run_id)
     res.policy.save(path, kind="imitation-dagger")
-    return _evaluated(res.policy, spec, path, {"train_time_s": res.wall_time_s})
+    return _evaluated(res.policy, spec, path, _dagger_extra(res.records, res.wall_time_s))
 
 
 def run_gail(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:

@@ -217,3 +217,23 @@ def test_every_preset_learner_is_registered():
 
     assert {n: list(skipped_learners(sw)) for n, sw in SWEEPS.items()} == {n: [] for n in SWEEPS}
     assert any(s.algo == "gail" for s in build_sweep("full"))
+
+
+def test_dagger_extra_records_labels_for_ours_and_the_peer():
+    """Both DAgger learners report the expert labels they used and their per-round table; a
+    curve needs per-round evaluations (the peer's bench runs have none)."""
+    from drive_il.bench.algos import _dagger_extra
+
+    peer = [
+        {"round": r, "beta": 1.0 - r / 2, "labels_cumulative": 30 * (r + 1), "steps": 30}
+        for r in range(3)
+    ]
+    extra = _dagger_extra(peer, 4.5)
+    assert extra["expert_labels"] == 90 and extra["train_time_s"] == 4.5
+    assert extra["curves"] == []
+    assert [set(row) for row in extra["tables"]["dagger_rounds"]] == [
+        {"round", "beta", "labels_cumulative"}
+    ] * 3
+    ours = [dict(r, eval_return=10.0 + r["round"], eval_crash_rate=0.1) for r in peer]
+    (curve,) = _dagger_extra(ours, 1.0)["curves"]
+    assert curve["x"] == [30, 60, 90] and curve["y"] == [10.0, 11.0, 12.0]
