@@ -467,7 +467,7 @@ def train_on_arrays(
             loss_sum += loss.detach() * len(logits)
             correct += (logits.detach().argmax(1) == h_ep[i : i + cfg.batch_size]).sum()
         # Running means over the epoch's minibatches (the weights move while they accumulate):
-        # a second pass over the training split would cost a third of the epoch's compute.
+        # a second pass over the training split cost about a tenth of BC's training time.
         tl, ta = float(loss_sum) / n, int(correct) / n
         hist["train_loss"].append(tl)
         hist["train_acc"].append(ta)
