@@ -32,14 +32,15 @@ from drive_il.envs import DriveILError
 from drive_il.types import Trajectory
 
 
-def parse_ints(text: str, what: str) -> list[int]:
-    """``--what``'s integers (drive-il's own list parser), as a one-line error when malformed."""
+def parse_ints(text: str, what: str, minimum: int) -> list[int]:
+    """``--what``'s integers (drive-il's own list parser), each >= ``minimum``; a one-line error
+    when malformed or out of range."""
     try:
         out = list(comma_ints(text))
     except argparse.ArgumentTypeError as e:
         raise DriveILError(f"--{what}: {e}") from None
-    if not out or min(out) < 0:
-        raise DriveILError(f"--{what} needs one or more non-negative integers, got {text!r}")
+    if not out or min(out) < minimum:
+        raise DriveILError(f"--{what} needs one or more integers >= {minimum}, got {text!r}")
     return out
 
 
@@ -125,10 +126,8 @@ def main(argv: list[str] | None = None) -> int:
     experts = list(comma_names(args.experts))
     for e in experts:
         load_expert(e)  # an unknown style fails here, before any work
-    budgets = parse_ints(args.budgets, "budgets")
-    seeds = parse_ints(args.seeds, "seeds")
-    if min(budgets) < 1:
-        raise DriveILError("--budgets must be >= 1")
+    budgets = parse_ints(args.budgets, "budgets", minimum=1)
+    seeds = parse_ints(args.seeds, "seeds", minimum=0)
     out = Path(args.out)
     t0 = time.perf_counter()
     df = time_runs(experts, budgets, seeds, args.preset, Path(args.cache or out))
