@@ -23,11 +23,12 @@ import dataclasses
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
 from torch import nn
+from torch.optim.adam import adam as functional_adam
 
 from drive_il.envs import OBS_TYPES, DriveILError
 from drive_il.features import N_ACTIONS, OBS_DIM
@@ -352,6 +353,54 @@ class TrainResult:
         }
 
 
+class FusedAdam:
+    """Adam (Kingma & Ba 2015) with L2 weight decay on a fixed list of parameters, stepped by
+    torch's own fused kernel through its functional form ``torch.optim.adam.adam(fused=True)``:
+
+        g <- grad + wd * theta;  m <- b1 m + (1 - b1) g;  v <- b2 v + (1 - b2) g^2
+        theta <- theta - lr * (m / (1 - b1^t)) / (sqrt(v / (1 - b2^t)) + eps)
+
+    The same update as ``torch.optim.Adam(params, lr, weight_decay=wd, fused=True)``, bit for
+    bit (a unit test checks it), without the optimizer object's per-step hooks, profiler
+    records and state lookups. For BC's small MLP those cost more than the kernel itself: on 50
+    demonstrations about a tenth of the training time. The fused kernel updates each parameter
+    in one pass instead of a dozen small operations (about a fifth less time than the default
+    ``foreach`` Adam)."""
+
+    def __init__(self, params: list[torch.Tensor], *, lr: float, weight_decay: float) -> None:
+        self.params = params
+        self.lr, self.weight_decay = lr, weight_decay
+        self.exp_avgs = [torch.zeros_like(p) for p in params]
+        self.exp_avg_sqs = [torch.zeros_like(p) for p in params]
+        self.steps = [torch.zeros((), dtype=torch.float32) for _ in params]
+
+    def zero_grad(self) -> None:
+        for p in self.params:
+            p.grad = None
+
+    @torch.no_grad()
+    def step(self) -> None:
+        grads = [p.grad for p in self.params]
+        if any(g is None for g in grads):
+            raise RuntimeError("FusedAdam.step: a parameter has no gradient")
+        functional_adam(
+            self.params,
+            cast(list[torch.Tensor], grads),
+            self.exp_avgs,
+            self.exp_avg_sqs,
+            [],
+            self.steps,
+            fused=True,
+            amsgrad=False,
+            beta1=0.9,
+            beta2=0.999,
+            lr=self.lr,
+            weight_decay=self.weight_decay,
+            eps=1e-8,
+            maximize=False,
+        )
+
+
 def split_groups(
     groups: np.ndarray, val_fraction: float, rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -438,9 +487,7 @@ def train_on_arrays(
         std = x_tr.std(0, unbiased=False)
         model.obs_mean.copy_(mean)
         model.obs_std.copy_(torch.where(std > 1e-6, std, torch.ones_like(std)))
-    # Fused: one kernel per parameter instead of a dozen small ops; the same Adam update up to
-    # float rounding; on CPU, BC on 50 demonstrations takes about 20 % less time.
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, fused=True)
+    opt = FusedAdam(list(model.net.parameters()), lr=cfg.lr, weight_decay=cfg.weight_decay)
     gen = torch.Generator().manual_seed(seed)
 
     hist: dict[str, Any] = {"train_loss": [], "train_acc": [], "val_loss": [], "val_acc": []}
@@ -451,24 +498,29 @@ def train_on_arrays(
         from tqdm import tqdm
 
         epochs = tqdm(epochs, desc=f"train {name}", unit="epoch", leave=False)
-    n = len(y_tr)
+    n, bs = len(y_tr), cfg.batch_size
     y_tr_hard = _hard(y_tr)
+    # The loop trains the layers behind the standardization on inputs standardized once: the
+    # same values the model computes per minibatch, so the same weights, for fewer operations.
+    net = model.net
+    z_tr = (x_tr - model.obs_mean) / model.obs_std
     for epoch in epochs:
         model.train()
         perm = torch.randperm(n, generator=gen)
-        x_ep, y_ep, h_ep = x_tr[perm], y_tr[perm], y_tr_hard[perm]
-        loss_sum, correct = torch.zeros(()), torch.zeros((), dtype=torch.long)
-        for i in range(0, n, cfg.batch_size):
-            logits = model(x_ep[i : i + cfg.batch_size])
-            loss = nn.functional.cross_entropy(logits, y_ep[i : i + cfg.batch_size])
-            opt.zero_grad(set_to_none=True)
+        z_ep, y_ep = z_tr[perm], y_tr[perm]
+        seen = torch.empty(n, N_ACTIONS)  # the logits each minibatch was trained on
+        for i in range(0, n, bs):
+            logits = net(z_ep[i : i + bs])
+            loss = nn.functional.cross_entropy(logits, y_ep[i : i + bs])
+            opt.zero_grad()
             loss.backward()
             opt.step()
-            loss_sum += loss.detach() * len(logits)
-            correct += (logits.detach().argmax(1) == h_ep[i : i + cfg.batch_size]).sum()
-        # Running means over the epoch's minibatches (the weights move while they accumulate):
-        # a second pass over the training split cost about a tenth of BC's training time.
-        tl, ta = float(loss_sum) / n, int(correct) / n
+            seen[i : i + bs] = logits.detach()
+        # Running means over the epoch's minibatches (the weights move while they accumulate),
+        # from the logits they were trained on: a second pass over the training split cost
+        # about a tenth of BC's training time.
+        tl = float(nn.functional.cross_entropy(seen, y_ep, reduction="sum")) / n
+        ta = int((seen.argmax(1) == y_tr_hard[perm]).sum()) / n
         hist["train_loss"].append(tl)
         hist["train_acc"].append(ta)
         if has_val:
@@ -534,6 +586,7 @@ def train(
 __all__ = [
     "BCConfig",
     "BCPolicy",
+    "FusedAdam",
     "MLP",
     "OBS_SHAPES",
     "TrainResult",

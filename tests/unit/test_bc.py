@@ -205,6 +205,42 @@ def test_final_train_figures_are_the_returned_policys() -> None:
     assert res.history["best_epoch"] == res.history["epochs"] == 3
 
 
+def test_running_train_figures_are_those_the_minibatches_trained_on() -> None:
+    """With one minibatch per epoch, epoch 2's running figures are those of the weights after
+    epoch 1 on the whole training split: a one-epoch training's final figures."""
+    x, y = separable()
+    cfg = dataclasses.replace(CFG, val_fraction=0.0, batch_size=len(y), max_epochs=2)
+    two = bc.train_on_arrays(cfg, x, y, seed=0, obs_type="synthetic").history
+    one = bc.train_on_arrays(
+        dataclasses.replace(cfg, max_epochs=1), x, y, seed=0, obs_type="synthetic"
+    ).history
+    assert two["train_loss"][1] == pytest.approx(one["final_train_loss"], rel=1e-6)
+    assert two["train_acc"][1] == pytest.approx(one["final_train_acc"], abs=1e-6)
+    assert two["train_loss"][0] == one["train_loss"][0]
+
+
+def test_fused_adam_is_torchs_adam_bit_for_bit() -> None:
+    def model() -> torch.nn.Module:
+        torch.manual_seed(0)
+        return torch.nn.Sequential(torch.nn.Linear(6, 16), torch.nn.ReLU(), torch.nn.Linear(16, 5))
+
+    x, y = (torch.from_numpy(a) for a in separable(n=64))
+    ours, ref = model(), model()
+    opt = bc.FusedAdam(list(ours.parameters()), lr=3e-3, weight_decay=1e-2)
+    ref_opt = torch.optim.Adam(ref.parameters(), lr=3e-3, weight_decay=1e-2, fused=True)
+    for _ in range(5):
+        for m, o in ((ours, opt), (ref, ref_opt)):
+            o.zero_grad()
+            torch.nn.functional.cross_entropy(m(x), y).backward()
+            o.step()
+    for a, b in zip(ours.parameters(), ref.parameters(), strict=True):
+        assert torch.equal(a, b)
+    assert not torch.equal(ours[0].weight, model()[0].weight)  # it did move
+    ours[0].weight.grad = None
+    with pytest.raises(RuntimeError, match="no gradient"):
+        opt.step()
+
+
 def test_warm_start_continues_from_init(fitted: bc.TrainResult) -> None:
     x, y = separable()
     cfg = dataclasses.replace(CFG, max_epochs=1)
