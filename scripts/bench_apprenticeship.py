@@ -42,10 +42,10 @@ from drive_il.algos.apprenticeship import (
     feature_expectations,
     train,
 )
-from drive_il.cli import exit_code
+from drive_il.cli import comma_names, exit_code
 from drive_il.data.io import git_commit, package_versions
 from drive_il.data.rollout import Episode, collect
-from drive_il.envs import get_preset
+from drive_il.envs import DriveILError, get_preset
 from drive_il.eval import EVAL_SEED_BASE, eval_seeds
 from drive_il.experts import available_experts, load_expert, load_spec
 from drive_il.features import FEATURE_INDEX
@@ -158,8 +158,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = ap.parse_args(argv)
     get_preset(args.preset)
-    styles = [s for s in args.styles.split(",") if s]
-    variants = [v for v in args.variants.split(",") if v]
+    styles, variants = list(comma_names(args.styles)), list(comma_names(args.variants))
+    if not styles or not variants:
+        raise DriveILError("--styles and --variants each need one or more names")
+    unknown = sorted(set(variants) - set(VARIANTS))
+    if unknown:
+        raise DriveILError(f"unknown variant(s) {unknown}; choose from {list(VARIANTS)}")
     if args.replot:
         return replot(Path(args.out), args)
     specs = {s: load_spec(s) for s in styles}

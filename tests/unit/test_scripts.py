@@ -151,3 +151,24 @@ def test_script_bad_input_exits_2_without_traceback(realizability, capsys):
     assert exit_code(lambda: realizability.main(["--episodes", "1", "--folds", "2"])) == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize(
+    ("flags", "match"),
+    [
+        (["--variants", "projection, nope"], "unknown variant(s) ['nope']"),
+        (["--styles", " , "], "--styles and --variants each need one or more names"),
+        (["--styles", "fast, nope"], "nope"),
+    ],
+)
+def test_bench_apprenticeship_checks_its_lists_before_writing(
+    bench_apprenticeship, capsys, tmp_path, flags, match
+):
+    from drive_il.cli import exit_code
+
+    out = tmp_path / "out"
+    argv = ["--preset", "tiny", "--out", str(out), *flags]
+    assert exit_code(lambda: bench_apprenticeship.main(argv)) == 2
+    err = capsys.readouterr().err
+    assert match in err and "Traceback" not in err and err.count("\n") == 1
+    assert not out.exists()
