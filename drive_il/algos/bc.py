@@ -1,4 +1,5 @@
-"""Behavioral cloning: a stochastic MLP policy fitted to expert (observation, action) pairs.
+"""Behavioral cloning: an MLP policy fitted to expert (observation, action) pairs; stochastic (it
+samples its softmax) unless ``BCConfig.greedy`` makes it take its most likely action.
 
 The policy decides from the observation alone (no simulator access), whatever observation type
 the demonstrations carry: ``features`` (125,), ``ttc`` (3, 3, 10) or ``kinematics`` (5, 5);
@@ -32,6 +33,7 @@ from torch.optim.adam import adam as functional_adam
 
 from drive_il.envs import OBS_TYPES, DriveILError
 from drive_il.features import N_ACTIONS, OBS_DIM
+from drive_il.planners.ttc_vi import q_to_probs
 from drive_il.policies import plain
 from drive_il.types import ProbsPolicy, Trajectory
 
@@ -70,6 +72,14 @@ class BCConfig:
     ``val_loss``. Validation loss starts rising (over-confidence) long before the policy stops
     improving: on 50 fast-preset demonstrations it peaks at epoch ~4 with 78% train accuracy,
     and that policy crashes in ~2/3 of episodes against ~1/3 when trained on."""
+
+    greedy: bool = False
+    """Decision rule of the trained policy. False: a stochastic policy that samples from its
+    softmax. True: a deterministic one that takes its most likely action (``action_probs`` is
+    one-hot; ties to IDLE, as the planner breaks them). With soft labels (DAgger's
+    ``label_temperature``) the softmax imitates the expert's Boltzmann distribution, and
+    sampling it re-enacts that distribution's risky actions; its argmax is the action the
+    ranking learned from the labels puts first."""
 
     @classmethod
     def fast(cls) -> BCConfig:
@@ -136,8 +146,9 @@ def softmax(logits: np.ndarray) -> np.ndarray:
 
 class BCPolicy(ProbsPolicy):
     """A trained MLP as a :class:`~drive_il.types.Policy`: ``action_probs`` is the softmax of its
-    logits (float64, sums to 1); ``act`` samples from it (a stochastic policy, as off-policy
-    evaluation needs its probabilities). ``env`` is ignored."""
+    logits (float64, sums to 1) and ``act`` samples from it: a stochastic policy, whose
+    probabilities off-policy evaluation reads. With ``config.greedy`` it is the one-hot of the
+    softmax's most likely action instead (a deterministic policy). ``env`` is ignored."""
 
     def __init__(
         self,
@@ -175,14 +186,18 @@ class BCPolicy(ProbsPolicy):
             return self.model(torch.from_numpy(x)).numpy()
 
     def batch_probs(self, obs: np.ndarray) -> np.ndarray:
-        """Action distributions of a batch of observations: (N, N_ACTIONS) float64."""
-        return softmax(self.logits(obs))
+        """Action distributions of a batch of observations: (N, N_ACTIONS) float64 (one-hot for
+        a greedy policy)."""
+        return self._decide(softmax(self.logits(obs)))
 
     def action_probs(self, obs: np.ndarray, env: Any = None) -> np.ndarray:
         x = self._check(obs, batched=False)
         with torch.inference_mode():
             z = self.model(torch.from_numpy(x)).numpy()[0]
-        return softmax(z)
+        return self._decide(softmax(z))
+
+    def _decide(self, probs: np.ndarray) -> np.ndarray:
+        return q_to_probs(probs, 0.0) if self.config.greedy else probs
 
     # -- persistence -------------------------------------------------------------------------
     def arch(self) -> dict[str, Any]:

@@ -373,17 +373,20 @@ class TTCPlanner:
 
 
 def q_to_probs(q: np.ndarray, temperature: float) -> np.ndarray:
-    """One-hot argmax if ``temperature <= 0``, else ``softmax(q / temperature)``.
+    """One-hot argmax if ``temperature <= 0``, else ``softmax(q / temperature)``, over the last
+    axis (one vector of action values, or a batch of them as rows).
 
     Ties in the argmax go to IDLE when it is among the maximizers (equivalent actions, e.g.
     LANE_LEFT in the leftmost lane, have exactly IDLE's value), else to the first maximizer, so the
     greedy expert labels a no-op consistently as IDLE.
     """
+    q = np.asarray(q)
     if temperature <= 0:
-        p = np.zeros_like(q, dtype=float)
-        best = np.flatnonzero(q >= q.max())
-        p[IDLE if IDLE in best else int(best[0])] = 1.0
+        best = q >= q.max(axis=-1, keepdims=True)
+        pick = np.where(best[..., IDLE], IDLE, best.argmax(axis=-1))
+        p = np.zeros(q.shape, dtype=float)
+        np.put_along_axis(p, np.expand_dims(pick, -1), 1.0, axis=-1)
         return p
-    z = (q - q.max()) / temperature
+    z = (q - q.max(axis=-1, keepdims=True)) / temperature
     e = np.exp(z)
-    return e / e.sum()
+    return e / e.sum(axis=-1, keepdims=True)

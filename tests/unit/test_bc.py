@@ -177,6 +177,26 @@ def test_save_load_round_trip(fitted: bc.TrainResult, tmp_path) -> None:
         np.testing.assert_array_equal(via_cli.batch_probs(x), pol.batch_probs(x))
 
 
+def test_greedy_policy_takes_the_most_likely_action(fitted: bc.TrainResult, tmp_path) -> None:
+    """``greedy``: the same network, one-hot on the softmax's argmax, in memory and on disk."""
+    from drive_il.policies import load_policy
+
+    stochastic = fitted.policy
+    cfg = dataclasses.replace(stochastic.config, greedy=True)
+    greedy = bc.BCPolicy(stochastic.model, obs_type="synthetic", obs_shape=(6,), config=cfg)
+    x, _ = separable(n=50, seed=4)
+    soft, hard = stochastic.batch_probs(x), greedy.batch_probs(x)
+    assert (soft.max(1) < 1).all()  # the softmax itself is not one-hot here
+    np.testing.assert_array_equal(hard, np.eye(N_ACTIONS)[soft.argmax(1)])
+    np.testing.assert_array_equal(greedy.action_probs(x[0]), hard[0])
+    rng = np.random.default_rng(0)
+    assert {greedy.act(x[0], None, rng) for _ in range(20)} == {int(soft[0].argmax())}
+    back = load_policy(str(greedy.save(tmp_path / "greedy.pt")))
+    np.testing.assert_array_equal(back.batch_probs(x), hard)
+    ties = np.array([[0.4, 0.4, 0.1, 0.05, 0.05], [0.1, 0.2, 0.3, 0.3, 0.1]])
+    np.testing.assert_array_equal(greedy._decide(ties), [[0, 1, 0, 0, 0], [0, 0, 1, 0, 0]])
+
+
 def test_corrupt_checkpoint() -> None:
     with pytest.raises(DriveILError, match="architecture"):
         bc.policy_from_checkpoint({"kind": "bc"})

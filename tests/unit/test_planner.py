@@ -43,6 +43,10 @@ def test_q_to_probs():
     p = q_to_probs(q, 1.0)
     np.testing.assert_allclose(p.sum(), 1.0)
     assert p[1] == pytest.approx(p[3]) and p[1] > p[2] > p[0] > p[4]
+    # A batch (rows) answers as row by row, with the same tie rule.
+    rows = np.array([q, [3.0, 3.0, 1, 1, 1], [1.0, 0, 1, 3, 3]])
+    for t in (0.0, 1.0):
+        np.testing.assert_array_equal(q_to_probs(rows, t), [q_to_probs(r, t) for r in rows])
 
 
 def _stopped_car_env(seed: int = 0):
