@@ -18,6 +18,8 @@ from drive_il.envs import OBS_TYPES, PRESETS, DriveILError
 
 EXIT_USAGE = 2
 
+POLICY_HELP = "random | expert:NAME[@T] | model path | greedy:POLICY"
+
 
 def _common_rollout(p: argparse.ArgumentParser, *, seed_default: int | None) -> None:
     p.add_argument("--preset", default="fast", help=f"environment preset: {', '.join(PRESETS)}")
@@ -235,7 +237,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_collect)
 
     p = sub.add_parser("eval", help="evaluate a policy on held-out seeds")
-    p.add_argument("policy", metavar="POLICY", help="random | expert:NAME[@T] | model path")
+    p.add_argument("policy", metavar="POLICY", help=POLICY_HELP)
     _common_rollout(p, seed_default=EVAL_SEED_BASE)
     p.add_argument("--obs-type", default="features", choices=OBS_TYPES)
     p.add_argument("--csv", default=None, help="also write one row per episode to this CSV")
@@ -243,7 +245,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_eval)
 
     p = sub.add_parser("video", help="render a browser-playable video of one episode")
-    p.add_argument("policy", metavar="POLICY", help="random | expert:NAME[@T] | model path")
+    p.add_argument("policy", metavar="POLICY", help=POLICY_HELP)
     p.add_argument("--out", required=True, help="output .mp4 (H.264) or .webm (VP9)")
     p.add_argument("--preset", default="fast")
     p.add_argument("--seed", type=int, default=EVAL_SEED_BASE)

@@ -1,9 +1,10 @@
 """Resolve a POLICY argument to a :class:`~drive_il.types.Policy`.
 
 Forms: ``random``; ``expert:NAME`` (greedy) or ``expert:NAME@T`` (softmax with temperature T);
-or the path of a saved model. A saved model is a ``torch.save`` dict loaded with
-``weights_only=True`` (no arbitrary pickles) holding at least ``{"kind": str, "format": 1}``;
-``kind`` selects the loader in :data:`MODEL_LOADERS`.
+the path of a saved model; ``greedy:POLICY``, any of these acting with its most likely action
+(e.g. a stochastic imitation peer evaluated as a deterministic policy). A saved model is a
+``torch.save`` dict loaded with ``weights_only=True`` (no arbitrary pickles) holding at least
+``{"kind": str, "format": 1}``; ``kind`` selects the loader in :data:`MODEL_LOADERS`.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from drive_il.envs import DriveILError
-from drive_il.types import Policy, RandomPolicy
+from drive_il.types import Policy, ProbsPolicy, RandomPolicy
 
 MODEL_FORMAT = 1
 MODEL_LOADERS: dict[str, str] = {
@@ -25,6 +26,31 @@ MODEL_LOADERS: dict[str, str] = {
     "apprenticeship": "drive_il.algos.apprenticeship:policy_from_checkpoint",
     "maxent": "drive_il.algos.maxent_irl:policy_from_checkpoint",
 }
+
+
+class Greedy(ProbsPolicy):
+    """``policy`` acting with its most likely action: a deterministic policy whose
+    distribution is the one-hot of ``policy``'s argmax (ties to IDLE, as the greedy planner
+    breaks them)."""
+
+    def __init__(self, policy: Policy, name: str | None = None) -> None:
+        self.policy = policy
+        self.name = name or policy.name
+        self.obs_type = getattr(policy, "obs_type", None)
+
+    def action_probs(self, obs: Any, env: Any) -> Any:
+        from drive_il.planners.ttc_vi import q_to_probs
+
+        return q_to_probs(self.policy.action_probs(obs, env), 0.0)
+
+    def batch_probs(self, obs: Any) -> Any:
+        """One-hot rows for a batch of observations (observation-only policies)."""
+        from drive_il.planners.ttc_vi import q_to_probs
+
+        inner = getattr(self.policy, "batch_probs", None)
+        if inner is None:
+            raise DriveILError(f"policy {self.name} needs the simulator, not only observations")
+        return q_to_probs(inner(obs), 0.0)
 
 
 def plain(x: Any) -> Any:
@@ -89,6 +115,8 @@ def load_policy(spec: str) -> Policy:
     """A policy from its command-line spec (see the module docstring)."""
     if spec == "random":
         return RandomPolicy()
+    if spec.startswith("greedy:"):
+        return Greedy(load_policy(spec[len("greedy:") :]), name=spec)
     if spec.startswith("expert:"):
         from drive_il.experts import load_expert
 
@@ -101,7 +129,8 @@ def load_policy(spec: str) -> Policy:
     path = Path(spec)
     if not path.exists():
         raise DriveILError(
-            f"unknown policy {spec!r}: use 'random', 'expert:NAME[@T]' or a saved model path"
+            f"unknown policy {spec!r}: use 'random', 'expert:NAME[@T]', a saved model path "
+            "or 'greedy:' before one of them"
         )
     ckpt = load_checkpoint(path)
     kind = ckpt["kind"]

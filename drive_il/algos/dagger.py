@@ -33,6 +33,7 @@ from drive_il.algos.bc import BCConfig, BCPolicy, TrainResult, demos_to_arrays, 
 from drive_il.envs import OBS_TYPES, DriveILError, get_preset
 from drive_il.features import N_ACTIONS
 from drive_il.planners.ttc_vi import TTCPlanner, q_to_probs
+from drive_il.policies import Greedy
 from drive_il.types import Policy, ProbsPolicy, Trajectory
 
 BetaSchedule = Callable[[int], float]
@@ -167,17 +168,6 @@ class ExpertCache(ProbsPolicy):
         d = dict(self.__dict__)
         d.update(_obs=None, _key=None, _probs=None)
         return d
-
-
-class Greedy(ProbsPolicy):
-    """The most likely action of ``policy`` (ties to IDLE, as the greedy planner breaks them)."""
-
-    def __init__(self, policy: Policy) -> None:
-        self.policy = policy
-        self.name = policy.name
-
-    def action_probs(self, obs: np.ndarray, env: Any) -> np.ndarray:
-        return q_to_probs(np.asarray(self.policy.action_probs(obs, env), dtype=np.float64), 0.0)
 
 
 def soft_expert(expert: Policy, temperature: float) -> Policy:

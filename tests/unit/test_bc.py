@@ -193,6 +193,13 @@ def test_greedy_policy_takes_the_most_likely_action(fitted: bc.TrainResult, tmp_
     assert {greedy.act(x[0], None, rng) for _ in range(20)} == {int(soft[0].argmax())}
     back = load_policy(str(greedy.save(tmp_path / "greedy.pt")))
     np.testing.assert_array_equal(back.batch_probs(x), hard)
+    # greedy:PATH makes any saved stochastic model act the same way.
+    wrapped = load_policy("greedy:" + str(stochastic.save(tmp_path / "stochastic.pt")))
+    assert wrapped.name.startswith("greedy:") and wrapped.obs_type == "synthetic"
+    np.testing.assert_array_equal(wrapped.batch_probs(x), hard)
+    np.testing.assert_array_equal(wrapped.action_probs(x[3], None), hard[3])
+    with pytest.raises(DriveILError, match="unknown policy 'nope'"):
+        load_policy("greedy:nope")
     ties = np.array([[0.4, 0.4, 0.1, 0.05, 0.05], [0.1, 0.2, 0.3, 0.3, 0.1]])
     np.testing.assert_array_equal(greedy._decide(ties), [[0, 1, 0, 0, 0], [0, 0, 1, 0, 0]])
 
