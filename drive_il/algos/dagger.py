@@ -69,20 +69,39 @@ class DAggerConfig:
     beta_decay: float = 0.5
     """p of the exponential schedule."""
     bc: BCConfig = dataclasses.field(
-        default_factory=lambda: BCConfig(val_fraction=0.0, max_epochs=30)
+        default_factory=lambda: BCConfig(val_fraction=0.0, max_epochs=30, greedy=True)
     )
     """Behavioral cloning settings for retraining on the aggregated data: every label is
     trained on, for a fixed 30 epochs (imitation's BC default), instead of BC's early stopping on
     20 % of the episodes held out. On validation seeds 200000-200099 (the cautious expert, 5
-    rounds x 4 episodes, training seeds 0-2) the held-out split returned 18.87 / 20.94 / 15.93
-    with 31 / 9 / 62 % crashes, all labels 20.12 / 21.02 / 20.37 with 30 / 11 / 20 %: a few
-    episodes a round leave too little to split, and early stopping on so small a split is
-    noisy."""
-    label_temperature: float = 0.0
+    rounds x 4 episodes, training seeds 0-2, hard labels, sampling learner) the held-out split
+    returned 18.87 / 20.94 / 15.93 with 31 / 9 / 62 % crashes, all labels 20.12 / 21.02 / 20.37
+    with 30 / 11 / 20 %: a few episodes a round leave too little to split, and early stopping
+    on so small a split is noisy. ``greedy``: the learner acts with its most likely action, in
+    the rollouts and as the returned policy (see ``label_temperature``)."""
+    label_temperature: float = 1.0
     """0: the learner fits the expert's action (hard labels). T > 0: it fits the expert's
-    Boltzmann distribution ``softmax(Q / T)`` over the planner's Q-values (policy distillation),
-    so states where several actions are near-equal -- or every action but one crashes -- teach
-    the ranking, not an arbitrary winner. The expert part of the rollouts stays greedy."""
+    Boltzmann distribution ``softmax(Q / T)`` over the planner's Q-values (policy distillation,
+    Rusu et al. 2016), so states where several actions are near-equal -- or every action but one
+    crashes -- teach the ranking, not an arbitrary winner. The expert part of the rollouts stays
+    greedy. Distillation pays only with a greedy learner (``bc.greedy``): sampled, the learner
+    re-enacts the Boltzmann expert, risky actions included. On validation seeds 200000-200099
+    (5 rounds x 4 episodes, training seeds 0-2), return / crash rate, mean of the 3 seeds:
+
+    =================================  ===============  =============
+    labels, learner                    cautious expert  fast expert
+    =================================  ===============  =============
+    hard, sampling (until 977f444)     20.50 / 20 %     18.65 / 53 %
+    hard, sampling; greedy only in
+    evaluation (training seeds 0-5)    20.65 / 17 %
+    T = 0.3, sampling                  19.39 / 29 %
+    T = 1, sampling                    19.52 / 26 %
+    T = 0.3, greedy                    21.61 / 8 %
+    T = 1, greedy (default)            21.77 / 9 %      21.26 / 25 %
+    =================================  ===============  =============
+
+    Imitation's DAgger on the same seeds (training seeds 0-5): 20.94 / 17 %, evaluated
+    greedily 21.21 / 15 %. The cautious expert: 22.88 / 0 %."""
     warm_start: bool = False
     """Retrain from the previous round's weights instead of from scratch."""
     eval_episodes: int = 10
@@ -99,7 +118,7 @@ class DAggerConfig:
             rounds=2,
             episodes_per_round=2,
             beta_rampdown=2,
-            bc=BCConfig.fast(),
+            bc=dataclasses.replace(BCConfig.fast(), greedy=True),
             eval_episodes=2,
             preset="tiny",
         )
@@ -174,7 +193,8 @@ def soft_expert(expert: Policy, temperature: float) -> Policy:
     """The planner ``expert`` answering with ``softmax(Q / temperature)``."""
     if not isinstance(expert, TTCPlanner):
         raise DriveILError(
-            f"soft labels need a planner expert with Q-values; {expert.name!r} is not one"
+            f"soft labels need a planner expert with Q-values; {expert.name!r} is not one "
+            "(label_temperature=0 trains on its actions)"
         )
     return TTCPlanner(
         expert.reward, dataclasses.replace(expert.cfg, temperature=temperature), expert.name

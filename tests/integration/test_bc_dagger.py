@@ -96,7 +96,8 @@ def test_bc_on_kinematics(demos) -> None:
 
 def test_dagger_two_rounds(expert) -> None:
     counting = CountingPolicy(expert)
-    cfg = dagger.DAggerConfig.fast()
+    # A counting wrapper is no planner, so no Q-values to soften: hard labels.
+    cfg = dataclasses.replace(dagger.DAggerConfig.fast(), label_temperature=0.0)
     res = dagger.train(cfg, expert=counting, seed=0)
     recs = res.records
     assert [r["round"] for r in recs] == [0, 1]
@@ -123,7 +124,7 @@ def test_dagger_two_rounds(expert) -> None:
 def test_dagger_soft_labels(expert) -> None:
     """With a label temperature the learner fits softmax(Q / T), while the rollouts' expert part
     stays greedy: the pure-expert round 0 drives exactly as with hard labels."""
-    cfg = dataclasses.replace(dagger.DAggerConfig.fast(), eval_episodes=0)
+    cfg = dataclasses.replace(dagger.DAggerConfig.fast(), eval_episodes=0, label_temperature=0.0)
     hard = dagger.train(cfg, expert=expert, seed=0)
     soft = dagger.train(dataclasses.replace(cfg, label_temperature=0.05), expert=expert, seed=0)
     keys = ("steps", "behavior_return", "behavior_crash_rate", "first_seed", "last_seed")
@@ -136,6 +137,25 @@ def test_dagger_soft_labels(expert) -> None:
         )
     with pytest.raises(DriveILError, match="label_temperature"):
         dagger.train(dataclasses.replace(cfg, label_temperature=-1.0), expert=expert, seed=0)
+
+
+def test_dagger_default_distills_soft_labels_into_a_greedy_learner(expert, demos) -> None:
+    """By default the learner fits softmax(Q / 1) and acts with its most likely action, in the
+    rollouts and as the returned policy."""
+    default = dagger.DAggerConfig()
+    assert default.label_temperature == 1.0 and default.bc.greedy
+    cfg = dataclasses.replace(dagger.DAggerConfig.fast(), eval_episodes=0)
+    res = dagger.train(cfg, expert=expert, seed=0)
+    obs = np.concatenate([tr.obs for tr in demos["features"]])
+    probs = res.policy.batch_probs(obs)
+    stochastic = bc.BCPolicy(
+        res.policy.model,
+        obs_type="features",
+        obs_shape=res.policy.obs_shape,
+        config=dataclasses.replace(res.policy.config, greedy=False),
+    ).batch_probs(obs)
+    assert (stochastic.max(1) < 1).all()  # soft labels: no one-hot softmax
+    np.testing.assert_array_equal(probs, np.eye(5)[stochastic.argmax(1)])
 
 
 def test_greedy_of_soft_is_the_greedy_planner(expert) -> None:
