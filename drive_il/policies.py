@@ -36,7 +36,8 @@ class Greedy(ProbsPolicy):
     def __init__(self, policy: Policy, name: str | None = None) -> None:
         self.policy = policy
         self.name = name or policy.name
-        self.obs_type = getattr(policy, "obs_type", None)
+        if hasattr(policy, "obs_type"):  # off-policy evaluation reads it as "decides from obs"
+            self.obs_type = policy.obs_type
 
     def action_probs(self, obs: Any, env: Any) -> Any:
         from drive_il.planners.ttc_vi import q_to_probs

@@ -171,6 +171,19 @@ def test_planners_differing_in_temperature_share_q(logged):
         np.testing.assert_allclose(hot, np.array([q_to_probs(np.log(c) / 4, 1.0) for c in cold]))
 
 
+def test_greedy_wrapper_of_a_planner_is_re_simulated(logged):
+    """``greedy:expert:NAME@T`` needs the simulator like the planner itself: its probabilities
+    come from the re-simulated states and equal the greedy planner's."""
+    from drive_il.policies import load_policy
+
+    wrapped = load_policy("greedy:expert:fast@0.5")
+    raw = target_probs_many(
+        [wrapped, load_expert("fast")], logged, preset="tiny", merge_equivalent_actions=False
+    )
+    for d_wrapped, d_greedy in zip(raw[0], raw[1], strict=True):
+        np.testing.assert_array_equal(d_wrapped, d_greedy)
+
+
 def test_merging_equivalent_actions_keeps_class_mass(logged):
     greedy = load_expert("fast")
     raw = target_probs(greedy, logged, preset="tiny", merge_equivalent_actions=False)
