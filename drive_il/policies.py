@@ -54,6 +54,17 @@ class Greedy(ProbsPolicy):
         return q_to_probs(inner(obs), 0.0)
 
 
+def observation_probs(policy: Policy, obs: Any) -> Any:
+    """(N, N_ACTIONS) float64 distributions of an observation-only policy on a batch of
+    observations: its ``batch_probs`` when it has one, else ``action_probs`` row by row."""
+    import numpy as np
+
+    batch = getattr(policy, "batch_probs", None)
+    if batch is not None:
+        return np.asarray(batch(obs), dtype=np.float64)
+    return np.stack([np.asarray(policy.action_probs(o, None), dtype=np.float64) for o in obs])
+
+
 def plain(x: Any) -> Any:
     """Numpy scalars/arrays, tuples and paths as plain Python, so a checkpoint loads with
     ``torch.load(weights_only=True)`` (tensors pass through)."""

@@ -33,7 +33,7 @@ from drive_il.algos.bc import BCConfig, BCPolicy, TrainResult, demos_to_arrays, 
 from drive_il.envs import OBS_TYPES, DriveILError, get_preset
 from drive_il.features import N_ACTIONS
 from drive_il.planners.ttc_vi import TTCPlanner, q_to_probs
-from drive_il.policies import Greedy
+from drive_il.policies import Greedy, observation_probs
 from drive_il.types import Policy, ProbsPolicy, Trajectory
 
 BetaSchedule = Callable[[int], float]
@@ -227,11 +227,7 @@ def disagreement(learner: Policy, obs: np.ndarray, labels: np.ndarray) -> float:
     """Fraction of states where the learner's most likely action differs from the label."""
     if len(labels) == 0:
         return float("nan")
-    batch = getattr(learner, "batch_probs", None)
-    probs = (
-        batch(obs) if batch is not None else np.stack([learner.action_probs(o, None) for o in obs])
-    )
-    return float((np.asarray(probs).argmax(1) != labels).mean())
+    return float((observation_probs(learner, obs).argmax(1) != labels).mean())
 
 
 def training_seeds(first: int, count: int, exclude: set[int]) -> list[int]:

@@ -69,6 +69,7 @@ from drive_il.ope.estimators import (
 )
 from drive_il.ope.fqe import fit_fqe
 from drive_il.planners.ttc_vi import TTCPlanner, q_to_probs
+from drive_il.policies import observation_probs
 from drive_il.types import Policy, ProbsPolicy, RandomPolicy, Trajectory
 
 LOG_SEED_BASE = 5_000_000
@@ -371,10 +372,7 @@ def _obs_probs(policy: Any, tr: Trajectory) -> np.ndarray:
             f"store {tr.obs_type!r} ones; log the behavior with --obs-type {want}"
         )
     obs = tr.obs[:-1]
-    if hasattr(policy, "batch_probs"):
-        out = np.asarray(policy.batch_probs(obs), dtype=np.float64)
-    else:
-        out = np.stack([np.asarray(policy.action_probs(o, None), float) for o in obs])
+    out = observation_probs(policy, obs)
     if out.shape != (t_len, N_ACTIONS):
         raise DriveILError(f"policy {policy.name}: probabilities of shape {out.shape}")
     for t in range(t_len):
