@@ -161,13 +161,12 @@ def main(argv: list[str] | None = None) -> int:
     styles, variants = list(comma_names(args.styles)), list(comma_names(args.variants))
     if not styles or not variants:
         raise DriveILError("--styles and --variants each need one or more names")
-    unknown = sorted(set(variants) - set(VARIANTS))
-    if unknown:
-        raise DriveILError(f"unknown variant(s) {unknown}; choose from {list(VARIANTS)}")
     if args.replot:
         return replot(Path(args.out), args)
     specs = {s: load_spec(s) for s in styles}
     base_cfg = config_from_args(args)  # bad flags fail before any directory or rollout
+    for v in variants:
+        dataclasses.replace(base_cfg, variant=v).validate()
     out = Path(args.out)
     (out / "plots").mkdir(parents=True, exist_ok=True)
     progress = not args.quiet

@@ -156,7 +156,7 @@ def test_script_bad_input_exits_2_without_traceback(realizability, capsys):
 @pytest.mark.parametrize(
     ("flags", "match"),
     [
-        (["--variants", "projection, nope"], "unknown variant(s) ['nope']"),
+        (["--variants", "projection, nope"], "unknown variant 'nope'"),
         (["--styles", " , "], "--styles and --variants each need one or more names"),
         (["--styles", "fast, nope"], "nope"),
     ],
