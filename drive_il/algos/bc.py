@@ -73,6 +73,18 @@ class BCConfig:
     improving: on 50 fast-preset demonstrations it peaks at epoch ~4 with 78% train accuracy,
     and that policy crashes in ~2/3 of episodes against ~1/3 when trained on."""
 
+    regret_weight: float = 0.0
+    """lambda of a cost-sensitive term added to the cross-entropy, for action-distribution
+    labels only: ``lambda * sum_a pi(a|s) c(s, a)`` with ``c(s, a) = log y_max(s) - log y(s, a)``,
+    the label's regret of ``a`` in units of its temperature (``(max Q - Q(s, a)) / T`` for
+    Boltzmann labels ``softmax(Q / T)``). It is AggreVaTe's expected cost-to-go loss (Ross &
+    Bagnell 2014) beside the distillation loss: cross-entropy pulls ``pi(a|s)`` by
+    ``pi(a|s) - y(a)`` whatever ``a`` costs, this term by ``pi(a|s) (c(s, a) - E_pi c)``, so
+    the few states where one action crashes weigh as much as they cost. Measured with DAgger's
+    defaults (cautious expert, 5 rounds x 4 episodes, training seeds 0-2, validation seeds
+    200000-200099), return / crash rate: lambda = 0 21.77 / 8.7 %, lambda = 1 21.65 / 7.7 %,
+    lambda = 3 21.67 / 7.7 %: within the seeds' spread (3-14 % at lambda = 0), so the default
+    stays 0. Offline, on held-out DAgger states, it cuts the argmax's mean regret by 15-17 %."""
     greedy: bool = False
     """Decision rule of the trained policy. False: a stochastic policy that samples from its
     softmax. True: a deterministic one that takes its most likely action (``action_probs`` is
@@ -95,6 +107,8 @@ class BCConfig:
             raise DriveILError("batch_size, max_epochs and patience must be >= 1")
         if not 0.0 <= self.val_fraction < 1.0:
             raise DriveILError(f"val_fraction must lie in [0, 1), got {self.val_fraction}")
+        if not self.regret_weight >= 0:
+            raise DriveILError(f"regret_weight must be >= 0, got {self.regret_weight}")
         if self.monitor not in ("val_acc", "val_loss"):
             raise DriveILError(f"monitor must be val_acc or val_loss, got {self.monitor!r}")
 
@@ -446,6 +460,18 @@ def _evaluate(model: MLP, x: torch.Tensor, y: torch.Tensor) -> tuple[float, floa
     return loss, acc
 
 
+def label_costs(y: torch.Tensor) -> torch.Tensor:
+    """``c(s, a) = log y_max(s) - log y(s, a)`` of action-distribution labels ``(N, N_ACTIONS)``:
+    ``(max Q - Q(s, a)) / T`` for Boltzmann labels (see ``BCConfig.regret_weight``)."""
+    if y.ndim != 2:
+        raise DriveILError(
+            "regret_weight needs action-distribution labels (soft labels, as DAgger's "
+            "label_temperature > 0 gives), not actions"
+        )
+    logy = torch.log(y.double().clamp_min(1e-300))
+    return (logy.max(1, keepdim=True).values - logy).float()
+
+
 def train_on_arrays(
     cfg: BCConfig,
     obs: np.ndarray,
@@ -515,6 +541,7 @@ def train_on_arrays(
         epochs = tqdm(epochs, desc=f"train {name}", unit="epoch", leave=False)
     n, bs = len(y_tr), cfg.batch_size
     y_tr_hard = _hard(y_tr)
+    cost_tr = label_costs(y_tr) if cfg.regret_weight > 0 else None
     # The loop trains the layers behind the standardization on inputs standardized once: the
     # same values the model computes per minibatch, so the same weights, for fewer operations.
     net = model.net
@@ -523,10 +550,14 @@ def train_on_arrays(
         model.train()
         perm = torch.randperm(n, generator=gen)
         z_ep, y_ep = z_tr[perm], y_tr[perm]
+        c_ep = None if cost_tr is None else cost_tr[perm]
         seen = torch.empty(n, N_ACTIONS)  # the logits each minibatch was trained on
         for i in range(0, n, bs):
             logits = net(z_ep[i : i + bs])
             loss = nn.functional.cross_entropy(logits, y_ep[i : i + bs])
+            if c_ep is not None:
+                expected = (logits.softmax(1) * c_ep[i : i + bs]).sum(1).mean()
+                loss = loss + cfg.regret_weight * expected
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -607,6 +638,7 @@ __all__ = [
     "TrainResult",
     "check_obs_shape",
     "demos_to_arrays",
+    "label_costs",
     "policy_from_checkpoint",
     "softmax",
     "split_groups",

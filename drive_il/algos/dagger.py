@@ -137,6 +137,11 @@ class DAggerConfig:
             raise DriveILError("eval_episodes must be >= 0")
         if not self.label_temperature >= 0:
             raise DriveILError(f"label_temperature must be >= 0, got {self.label_temperature}")
+        if self.bc.regret_weight > 0 and self.label_temperature == 0:
+            raise DriveILError(
+                "regret_weight needs soft labels: set label_temperature > 0 (hard labels carry "
+                "no action costs)"
+            )
         if self.obs_type not in OBS_TYPES:
             raise DriveILError(
                 f"unknown observation type {self.obs_type!r}; choose from {OBS_TYPES}"

@@ -350,6 +350,43 @@ def test_soft_labels_teach_the_distribution() -> None:
     np.testing.assert_allclose(res.policy.batch_probs(x).mean(0), target, atol=0.03)
 
 
+def test_label_costs_are_the_q_gaps_of_boltzmann_labels() -> None:
+    q = np.array([[1.0, 0.0, -5.0, 0.5, 1.0], [2.0, 2.0, 2.0, -3.0, 0.0]])
+    y = torch.softmax(torch.tensor(q) / 0.5, dim=1).float()
+    expected = (q.max(1, keepdims=True) - q) / 0.5
+    np.testing.assert_allclose(bc.label_costs(y).numpy(), expected, atol=1e-4)
+    with pytest.raises(DriveILError, match="action-distribution labels"):
+        bc.label_costs(torch.tensor([1, 2]))
+
+
+def test_regret_weight_moves_probability_off_the_costly_action() -> None:
+    """Labels that give the costly action the same small probability in every state: the
+    cost-sensitive term leaves less of the policy's mass on it than cross-entropy alone."""
+    x, _ = separable(n=400)
+    q = np.array([0.0, 0.2, -6.0, 0.1, -0.5])
+    y = np.tile(np.exp(q) / np.exp(q).sum(), (len(x), 1))
+    cfg = dataclasses.replace(CFG, max_epochs=10, val_fraction=0.0)
+    plain = bc.train_on_arrays(cfg, x, y, seed=0, obs_type="synthetic")
+    costly = bc.train_on_arrays(
+        dataclasses.replace(cfg, regret_weight=3.0), x, y, seed=0, obs_type="synthetic"
+    )
+    p0, p1 = plain.policy.batch_probs(x), costly.policy.batch_probs(x)
+    cost = q.max() - q
+    assert (p1 @ cost).mean() < 0.8 * (p0 @ cost).mean()
+    with pytest.raises(DriveILError, match="action-distribution labels"):
+        bc.train_on_arrays(
+            dataclasses.replace(cfg, regret_weight=1.0), x, y.argmax(1), seed=0, obs_type="x"
+        )
+    with pytest.raises(DriveILError, match="regret_weight must be >= 0"):
+        dataclasses.replace(cfg, regret_weight=-1.0).validate()
+    with pytest.raises(DriveILError, match="regret_weight needs soft labels"):
+        dataclasses.replace(
+            dagger.DAggerConfig.fast(),
+            label_temperature=0.0,
+            bc=dataclasses.replace(bc.BCConfig.fast(), regret_weight=1.0),
+        ).validate()
+
+
 # -- dagger pieces -------------------------------------------------------------------------------
 def test_beta_schedules() -> None:
     lin = dagger.linear_beta(4)
