@@ -460,16 +460,17 @@ def _evaluate(model: MLP, x: torch.Tensor, y: torch.Tensor) -> tuple[float, floa
     return loss, acc
 
 
-def label_costs(y: torch.Tensor) -> torch.Tensor:
+def label_costs(y: np.ndarray) -> np.ndarray:
     """``c(s, a) = log y_max(s) - log y(s, a)`` of action-distribution labels ``(N, N_ACTIONS)``:
     ``(max Q - Q(s, a)) / T`` for Boltzmann labels (see ``BCConfig.regret_weight``)."""
+    y = np.asarray(y, dtype=np.float64)
     if y.ndim != 2:
         raise DriveILError(
             "regret_weight needs action-distribution labels (soft labels, as DAgger's "
             "label_temperature > 0 gives), not actions"
         )
-    logy = torch.log(y.double().clamp_min(1e-300))
-    return (logy.max(1, keepdim=True).values - logy).float()
+    logy = np.log(np.maximum(y, 1e-300))
+    return logy.max(1, keepdims=True) - logy
 
 
 def train_on_arrays(
@@ -541,7 +542,11 @@ def train_on_arrays(
         epochs = tqdm(epochs, desc=f"train {name}", unit="epoch", leave=False)
     n, bs = len(y_tr), cfg.batch_size
     y_tr_hard = _hard(y_tr)
-    cost_tr = label_costs(y_tr) if cfg.regret_weight > 0 else None
+    cost_tr = (
+        torch.from_numpy(label_costs(y_np[train_mask]).astype(np.float32))
+        if cfg.regret_weight > 0
+        else None
+    )
     # The loop trains the layers behind the standardization on inputs standardized once: the
     # same values the model computes per minibatch, so the same weights, for fewer operations.
     net = model.net

@@ -29,7 +29,14 @@ from typing import Any
 
 import numpy as np
 
-from drive_il.algos.bc import BCConfig, BCPolicy, TrainResult, demos_to_arrays, train_on_arrays
+from drive_il.algos.bc import (
+    BCConfig,
+    BCPolicy,
+    TrainResult,
+    demos_to_arrays,
+    label_costs,
+    train_on_arrays,
+)
 from drive_il.envs import OBS_TYPES, DriveILError, get_preset
 from drive_il.features import N_ACTIONS
 from drive_il.planners.ttc_vi import TTCPlanner, q_to_probs
@@ -228,11 +235,44 @@ class MixturePolicy(ProbsPolicy):
         return p / p.sum()
 
 
-def disagreement(learner: Policy, obs: np.ndarray, labels: np.ndarray) -> float:
-    """Fraction of states where the learner's most likely action differs from the label."""
-    if len(labels) == 0:
+def tie_labeler(expert: Policy) -> Policy:
+    """The labeler that shows which actions the expert ranks first: a planner answers with
+    ``softmax(Q / 1)``, in which equivalent actions (LANE_LEFT in the leftmost lane and IDLE,
+    FASTER at top speed and IDLE) have exactly equal probability, since the planner gives them
+    exactly the same Q; its greedy action is ``q_to_probs(p, 0)``'s, as the greedy planner's.
+    Any other expert is its own labeler."""
+    return soft_expert(expert, 1.0) if isinstance(expert, TTCPlanner) else expert
+
+
+def disagrees(actions: np.ndarray, label_probs: np.ndarray) -> np.ndarray:
+    """(N,) bool: ``actions`` is not among the most likely actions of the label distributions
+    ``(N, N_ACTIONS)``. With :func:`tie_labeler`'s labels an equivalent action agrees: an
+    action of the same outcome as the expert's is not an error. One-hot labels name one action."""
+    p = np.asarray(label_probs, dtype=np.float64)
+    a = np.asarray(actions, dtype=np.int64)
+    return p[np.arange(len(a)), a] < p.max(1)
+
+
+def disagreement(learner: Policy, obs: np.ndarray, label_probs: np.ndarray) -> float:
+    """Fraction of states where the learner's most likely action is not one the expert ranks
+    first (:func:`disagrees`)."""
+    if len(label_probs) == 0:
         return float("nan")
-    return float((observation_probs(learner, obs).argmax(1) != labels).mean())
+    return float(disagrees(observation_probs(learner, obs).argmax(1), label_probs).mean())
+
+
+def expert_regret(
+    learner: Policy, obs: np.ndarray, label_probs: np.ndarray, temperature: float
+) -> float:
+    """Mean ``max_a Q(s, a) - Q(s, a_learner)`` over the states, the planner's value lost by the
+    learner's most likely action (AggreVaTe's cost, Ross & Bagnell 2014), read off Boltzmann
+    labels ``softmax(Q / temperature)`` as ``temperature * (log y_max - log y(a))``. Unlike the
+    disagreement it weighs a near-tie by how little it costs and a crash by how much."""
+    if len(label_probs) == 0:
+        return float("nan")
+    acts = observation_probs(learner, obs).argmax(1)
+    costs = label_costs(label_probs)[np.arange(len(acts)), acts]
+    return float(temperature * costs.mean())
 
 
 def training_seeds(first: int, count: int, exclude: set[int]) -> list[int]:
@@ -326,7 +366,9 @@ def train(
     has ``round, beta, seeds, steps`` (new states), ``labels_cumulative`` (expert labels
     queried so far, initial demonstrations included), ``dataset_size``, ``disagreement``
     (fraction of the new states where the learner that drove this round -- None in a
-    pure-expert round without learner -- disagrees with the expert's action),
+    pure-expert round without learner -- takes an action the expert does not rank first;
+    an action equivalent to the expert's agrees, see :func:`disagrees`), ``regret`` (that
+    learner's :func:`expert_regret` on those states; None also for an expert without Q-values),
     ``behavior_return, behavior_crash_rate`` (of the mixture), the retrained learner's
     ``epochs, train_accuracy, val_accuracy``, ``eval_return, eval_crash_rate`` (on the
     evaluation seeds) and the ``collect/train/eval/wall`` times in seconds.
@@ -337,10 +379,13 @@ def train(
     schedule = cfg.schedule()
     t_start = time.perf_counter()
     soft = cfg.label_temperature > 0
-    # One planner query per state serves both the label (soft or hard) and the rollout's
-    # expert action (greedy).
-    cache = ExpertCache(soft_expert(expert, cfg.label_temperature) if soft else expert)
-    driver = Greedy(cache) if soft else cache
+    # One planner query per state serves the label (soft, or hard: its argmax), the rollout's
+    # expert action (greedy) and the disagreement (up to equivalent actions).
+    labeler = soft_expert(expert, cfg.label_temperature) if soft else tie_labeler(expert)
+    cache = ExpertCache(labeler)
+    driver = Greedy(cache) if labeler is not expert else cache
+    # The labels are softmax(Q / label_t) when the expert is a planner.
+    label_t = cfg.label_temperature if soft else (1.0 if labeler is not expert else None)
 
     obs_parts: list[np.ndarray] = []
     label_parts: list[np.ndarray] = []
@@ -388,13 +433,15 @@ def train(
         kept = [e for e in eps if len(e.trajectory) and e.labels is not None]
         new_obs = [e.trajectory.obs[:-1] for e in kept]
         steps = int(sum(len(o) for o in new_obs))
-        dis = None
+        dis = reg = None
         if kept:
             obs_new = np.concatenate(new_obs).astype(np.float32)
             dist_new = np.concatenate([e.labels for e in kept if e.labels is not None])
             lab_new = np.array([int(q_to_probs(p, 0.0).argmax()) for p in dist_new])
             if learner is not None:
-                dis = disagreement(learner, obs_new, lab_new)
+                dis = disagreement(learner, obs_new, dist_new)
+                if label_t is not None:
+                    reg = expert_regret(learner, obs_new, dist_new, label_t)
             obs_parts.append(obs_new)
             label_parts.append(dist_new if soft else lab_new.astype(np.int64))
             group_parts.append(
@@ -428,6 +475,7 @@ def train(
             "labels_cumulative": labels_total,
             "dataset_size": int(sum(len(x) for x in label_parts)),
             "disagreement": dis,
+            "regret": reg,
             "behavior_return": float(np.mean([e.stats["return"] for e in eps])),
             "behavior_crash_rate": float(np.mean([bool(e.stats["crashed"]) for e in eps])),
             **_bc_stats(last),
@@ -458,9 +506,12 @@ __all__ = [
     "Greedy",
     "MixturePolicy",
     "disagreement",
+    "disagrees",
+    "expert_regret",
     "exponential_beta",
     "linear_beta",
     "soft_expert",
+    "tie_labeler",
     "train",
     "training_seeds",
 ]

@@ -50,9 +50,16 @@ import torch
 from torch import nn
 
 from drive_il.algos.bc import _check_arrays, demos_to_arrays
-from drive_il.algos.dagger import BETA_SCHEDULES, training_seeds
+from drive_il.algos.dagger import (
+    BETA_SCHEDULES,
+    disagreement,
+    expert_regret,
+    tie_labeler,
+    training_seeds,
+)
 from drive_il.envs import OBS_TYPES, DriveILError, get_preset
 from drive_il.features import N_ACTIONS
+from drive_il.planners.ttc_vi import q_to_probs
 from drive_il.policies import plain
 from drive_il.types import Policy, ProbsPolicy, Trajectory
 
@@ -564,6 +571,7 @@ def train_dagger(
 
     cfg.validate()
     t_start = time.perf_counter()
+    labeler = tie_labeler(expert)  # its argmax labels; its ties show equivalent actions
     used: set[int] = set()
     n_initial = 0
     agg_obs: list[np.ndarray] = []
@@ -630,15 +638,17 @@ def train_dagger(
                 collector = trainer.create_trajectory_collector()
                 beta = float(collector.beta)
                 seeds = all_seeds[r * cfg.episodes_per_round : (r + 1) * cfg.episodes_per_round]
-                obs_l, lab_l, rets, crashes = [], [], [], []
+                obs_l, lab_l, dist_l, rets, crashes = [], [], [], [], []
                 for s in seeds:
                     collector.seed(s)  # the env's next reset seed and the beta coin's generator
                     obs: Any = collector.reset()
                     done, ret, crashed = False, 0.0, False
                     while not done:
-                        a = int(np.argmax(expert.action_probs(obs[0], live)))
+                        p = np.asarray(labeler.action_probs(obs[0], live), np.float64)
+                        a = int(q_to_probs(p, 0.0).argmax())  # the greedy expert's action
                         obs_l.append(np.asarray(obs[0], np.float32))
                         lab_l.append(a)
+                        dist_l.append(p)
                         obs, rews, dones, infos = collector.step(np.array([a]))
                         done = bool(dones[0])
                         ret += float(rews[0])
@@ -647,10 +657,12 @@ def train_dagger(
                     crashes.append(crashed)
                 obs_new = np.stack(obs_l)
                 lab_new = np.asarray(lab_l, np.int64)
-                dis = None
+                dis = reg = None
                 if r > 0:
                     cur = ImitationPolicy(trainer.policy, **meta)
-                    dis = float((cur.batch_probs(obs_new).argmax(1) != lab_new).mean())
+                    dis = disagreement(cur, obs_new, np.stack(dist_l))
+                    if labeler is not expert:  # softmax(Q / 1) labels of a planner
+                        reg = expert_regret(cur, obs_new, np.stack(dist_l), 1.0)
                 labels_total += len(lab_new)
                 dataset_size += len(lab_new)
                 agg_obs.append(obs_new)
@@ -700,6 +712,7 @@ def train_dagger(
                         "labels_cumulative": int(labels_total),
                         "dataset_size": int(dataset_size),
                         "disagreement": dis,
+                        "regret": reg,
                         "behavior_return": float(np.mean(rets)),
                         "behavior_crash_rate": float(np.mean(crashes)),
                         "epochs": cfg.bc.n_epochs,

@@ -147,10 +147,12 @@ def _dagger_shape(budget: int) -> tuple[int, int]:
 
 
 def compounding_curves(policy: Policy, spec: RunSpec, label: str, episodes: int) -> list[dict]:
-    """Per time step: the learner's disagreement with the expert on its own states, and the
-    cumulative crash probability (episodes labeled by the expert, on evaluation seeds)."""
+    """Per time step: the learner's disagreement with the expert on its own states (up to
+    equivalent actions, :func:`~drive_il.algos.dagger.disagrees`), and the cumulative crash
+    probability (episodes labeled by the expert, on evaluation seeds)."""
     import numpy as np
 
+    from drive_il.algos.dagger import disagrees, tie_labeler
     from drive_il.data.rollout import collect
     from drive_il.experts import load_expert
 
@@ -159,7 +161,7 @@ def compounding_curves(policy: Policy, spec: RunSpec, label: str, episodes: int)
         spec.eval_preset,
         [EVAL_SEED_BASE + i for i in range(episodes)],
         obs_type=getattr(policy, "obs_type", "features"),
-        labeler=load_expert(expert_of(spec)),
+        labeler=tie_labeler(load_expert(expert_of(spec))),
     )
     horizon = max(len(e.trajectory) for e in eps)
     dis, alive, crash = np.zeros(horizon), np.zeros(horizon), np.zeros(horizon)
@@ -167,7 +169,7 @@ def compounding_curves(policy: Policy, spec: RunSpec, label: str, episodes: int)
         t = e.trajectory
         assert e.labels is not None  # collected with a labeler
         learner = t.behavior_probs.argmax(1)
-        dis[: len(t)] += learner != e.labels.argmax(1)
+        dis[: len(t)] += disagrees(learner, e.labels)
         alive[: len(t)] += 1
         if t.crashed:
             crash[len(t) - 1 :] += 1
@@ -269,7 +271,15 @@ def run_dagger(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
 def _dagger_extra(records: list[dict[str, Any]], wall_time_s: float) -> dict[str, Any]:
     """A DAgger run's labels, training time, per-round table and curves (ours and the peer's
     records share these keys)."""
-    keys = ("round", "beta", "labels_cumulative", "disagreement", "eval_return", "eval_crash_rate")
+    keys = (
+        "round",
+        "beta",
+        "labels_cumulative",
+        "disagreement",
+        "regret",
+        "eval_return",
+        "eval_crash_rate",
+    )
     return {
         "expert_labels": records[-1]["labels_cumulative"],
         "train_time_s": wall_time_s,

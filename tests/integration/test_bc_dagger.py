@@ -104,6 +104,7 @@ def test_dagger_two_rounds(expert) -> None:
     assert [r["beta"] for r in recs] == [1.0, 0.5]
     assert recs[0]["disagreement"] is None  # no learner drove round 0
     assert 0.0 <= recs[1]["disagreement"] <= 1.0
+    assert recs[1]["regret"] is None  # the counting wrapper has no Q-values to read a cost from
     steps = [r["steps"] for r in recs]
     assert all(s > 0 for s in steps)
     assert [r["labels_cumulative"] for r in recs] == list(np.cumsum(steps))
@@ -117,8 +118,18 @@ def test_dagger_two_rounds(expert) -> None:
         assert r["wall_time_s"] >= r["collect_time_s"] + r["train_time_s"]
     assert res.policy.obs_type == "features"
     # same seed, same records (up to wall times)
-    again = dagger.train(cfg, expert=expert, seed=0)
+    again = dagger.train(cfg, expert=CountingPolicy(expert), seed=0)
     assert _strip_times(again.records) == _strip_times(recs)
+    # The planner itself labels through its softmax (tie_labeler): the same hard labels, so the
+    # same rollouts and learners; only the error measures differ (ties, and the regret).
+    planner = dagger.train(cfg, expert=expert, seed=0)
+    measures = ("disagreement", "regret")
+    strip = [{k: v for k, v in r.items() if k not in measures} for r in _strip_times(recs)]
+    assert [
+        {k: v for k, v in r.items() if k not in measures} for r in _strip_times(planner.records)
+    ] == strip
+    assert planner.records[1]["disagreement"] <= recs[1]["disagreement"]
+    assert planner.records[1]["regret"] >= 0.0
 
 
 def test_dagger_soft_labels(expert) -> None:
@@ -130,6 +141,8 @@ def test_dagger_soft_labels(expert) -> None:
     keys = ("steps", "behavior_return", "behavior_crash_rate", "first_seed", "last_seed")
     assert [soft.records[0][k] for k in keys] == [hard.records[0][k] for k in keys]
     assert soft.records[1]["disagreement"] is not None
+    assert hard.records[1]["regret"] >= 0.0 and soft.records[1]["regret"] >= 0.0
+    assert hard.records[0]["regret"] is None  # no learner drove round 0
     assert soft.config.label_temperature == 0.05
     with pytest.raises(DriveILError, match="soft labels need a planner expert"):
         dagger.train(
@@ -175,6 +188,33 @@ def test_greedy_of_soft_is_the_greedy_planner(expert) -> None:
         assert p_soft[p_drive.argmax()] == p_soft.max()  # the greedy action is a most likely one
         obs, *_ = env.step(int(p_drive.argmax()))
     env.close()
+
+
+def test_tie_labeler_gives_equivalent_actions_equal_probability(expert) -> None:
+    """The disagreement's labeler: its argmax is the greedy planner's action, and an action the
+    planner treats as IDLE (LANE_LEFT in the leftmost lane, ...) has exactly IDLE's probability,
+    so a learner taking it is not counted as disagreeing."""
+    from drive_il.envs import make_env
+    from drive_il.planners.ttc_vi import candidate_groups
+
+    labeler = dagger.tie_labeler(expert)
+    counting = CountingPolicy(expert)
+    assert dagger.tie_labeler(counting) is counting  # no planner: its own labeler
+    env = make_env(PRESET)
+    obs, _ = env.reset(seed=3)
+    equivalents = 0
+    for _ in range(6):
+        p = labeler.action_probs(obs, env)
+        greedy = expert.action_probs(obs, env)
+        assert not dagger.disagrees(np.array([greedy.argmax()]), p[None])[0]
+        for a in candidate_groups(env.unwrapped)[1]:  # the actions that are IDLE here
+            assert p[a] == p[1]
+            if p[1] == p.max():
+                assert not dagger.disagrees(np.array([a]), p[None])[0]
+            equivalents += a != 1
+        obs, *_ = env.step(int(greedy.argmax()))
+    env.close()
+    assert equivalents > 0  # the states visited did hold equivalent actions
 
 
 def test_dagger_with_initial_demos(expert, demos, tmp_path) -> None:

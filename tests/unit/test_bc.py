@@ -352,11 +352,11 @@ def test_soft_labels_teach_the_distribution() -> None:
 
 def test_label_costs_are_the_q_gaps_of_boltzmann_labels() -> None:
     q = np.array([[1.0, 0.0, -5.0, 0.5, 1.0], [2.0, 2.0, 2.0, -3.0, 0.0]])
-    y = torch.softmax(torch.tensor(q) / 0.5, dim=1).float()
+    y = np.exp(q / 0.5) / np.exp(q / 0.5).sum(1, keepdims=True)
     expected = (q.max(1, keepdims=True) - q) / 0.5
-    np.testing.assert_allclose(bc.label_costs(y).numpy(), expected, atol=1e-4)
+    np.testing.assert_allclose(bc.label_costs(y), expected, atol=1e-9)
     with pytest.raises(DriveILError, match="action-distribution labels"):
-        bc.label_costs(torch.tensor([1, 2]))
+        bc.label_costs(np.array([1, 2]))
 
 
 def test_regret_weight_moves_probability_off_the_costly_action() -> None:
@@ -477,10 +477,25 @@ def test_training_seeds_skip_and_stay_in_range() -> None:
         dagger.training_seeds(-1, 3, set())
 
 
-def test_disagreement() -> None:
-    learner = FixedPolicy([0, 0, 1, 0, 0])
-    labels = np.array([2, 2, 1, 0])
-    assert dagger.disagreement(learner, np.zeros((4, 3)), labels) == 0.5
+def test_disagreement_counts_equivalent_actions_as_agreeing() -> None:
+    learner = FixedPolicy([0, 0, 1, 0, 0])  # always LANE_RIGHT
+    one_hot = np.eye(N_ACTIONS)[[2, 2, 1, 0]]
+    assert dagger.disagreement(learner, np.zeros((4, 3)), one_hot) == 0.5
+    # Boltzmann labels of planner Q-values: LANE_RIGHT equivalent to IDLE (rightmost lane),
+    # a near-tie that is not exact, and LANE_RIGHT second.
+    q = np.array([[0.0, 1.0, 1.0, 0.5, 0.2], [0.0, 1.0, 1.0 - 1e-9, 0.0, 0.0], [0, 1, 0.5, 0, 0]])
+    labels = np.exp(q) / np.exp(q).sum(1, keepdims=True)
+    np.testing.assert_array_equal(dagger.disagrees(np.array([2, 2, 2]), labels), [0, 1, 1])
+    np.testing.assert_array_equal(dagger.disagrees(np.array([1, 1, 1]), labels), [0, 0, 0])
+    assert dagger.disagreement(learner, np.zeros((3, 3)), labels) == pytest.approx(2 / 3)
+    # regret: 0 (equivalent), 1e-9 (near-tie), 0.5 (second best); labels at T = 1
+    assert dagger.expert_regret(learner, np.zeros((3, 3)), labels, 1.0) == pytest.approx(
+        (0 + 1e-9 + 0.5) / 3, abs=1e-7
+    )
+    cooler = np.exp(q / 0.1) / np.exp(q / 0.1).sum(1, keepdims=True)
+    assert dagger.expert_regret(learner, np.zeros((3, 3)), cooler, 0.1) == pytest.approx(
+        (0 + 1e-9 + 0.5) / 3, abs=1e-7
+    )
 
 
 # -- the CLI reads config fields from source ------------------------------------------------------
