@@ -53,7 +53,7 @@ import pandas as pd
 from drive_il.algos import bc
 from drive_il.cli import exit_code
 from drive_il.data.io import git_commit, package_versions
-from drive_il.data.rollout import collect
+from drive_il.data.rollout import collect, replay
 from drive_il.envs import DriveILError, make_env
 from drive_il.experts import load_expert
 from drive_il.types import Trajectory
@@ -92,14 +92,10 @@ def _resimulate(job: tuple[str, Trajectory]) -> tuple[np.ndarray, np.ndarray]:
         )
         _WORKER["expert"] = load_expert(expert_name)
     env, kin, expert = _WORKER["env"], _WORKER["kin"], _WORKER["expert"]
-    obs, _ = env.reset(seed=tr.seed)
     qs, ks = [], []
-    for t, a in enumerate(tr.acts):
-        if not np.allclose(obs, tr.obs[t], atol=1e-4):
-            raise DriveILError(f"seed {tr.seed}: re-simulation diverged at step {t}")
+    for _ in replay(env, tr):
         qs.append(expert.q_values(env.unwrapped))
         ks.append(kin.observe().reshape(-1))
-        obs, *_ = env.step(int(a))
     return np.asarray(qs), np.asarray(ks, dtype=np.float32)
 
 

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from drive_il.envs import EnvPreset, get_preset, make_env
+from drive_il.envs import DriveILError, EnvPreset, get_preset, make_env
 from drive_il.features import N_ACTIONS, N_FEATURES, reward_features
 from drive_il.types import Policy, Trajectory
 
@@ -103,6 +103,24 @@ def run_episode(
     }
     lab = np.asarray(labels).reshape(-1, N_ACTIONS) if labeler is not None else None
     return Episode(traj, stats, lab)
+
+
+def replay(env: Any, traj: Trajectory, *, atol: float = 1e-4) -> Iterator[tuple[int, Any]]:
+    """Re-simulate ``traj`` in ``env`` (highway-env is deterministic given the reset seed and the
+    actions): yields ``(t, obs)`` with ``env`` in the state of step ``t``, before its action,
+    which the generator takes when resumed. Raises :class:`DriveILError` where an observation
+    differs from the trajectory's by more than ``atol`` (another preset, observation type or
+    environment version)."""
+    obs, _ = env.reset(seed=int(traj.seed))
+    for t, a in enumerate(traj.acts):
+        ref = traj.obs[t]
+        if np.shape(obs) != ref.shape or not np.allclose(obs, ref, atol=atol):
+            raise DriveILError(
+                f"seed {traj.seed}: re-simulation diverged at step {t} (another preset, "
+                "observation type or environment version than the trajectory's)"
+            )
+        yield t, obs
+        obs, *_ = env.step(int(a))
 
 
 def _obs_type(env: Any) -> str:

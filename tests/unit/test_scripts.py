@@ -172,3 +172,83 @@ def test_bench_apprenticeship_checks_its_lists_before_writing(
     err = capsys.readouterr().err
     assert match in err and "Traceback" not in err and err.count("\n") == 1
     assert not out.exists()
+
+
+@pytest.fixture(scope="module")
+def diagnose_crashes(load_script):
+    return load_script("diagnose_crashes")
+
+
+def test_target_lane_view_reads_the_lane_an_action_leads_into(diagnose_crashes):
+    from drive_il.features import OBS_DIM, OBS_LANE_FIELDS, OBS_STATE_DIM
+
+    obs = np.zeros(OBS_DIM)
+    left = OBS_STATE_DIM + OBS_LANE_FIELDS  # the current lane's block comes first
+    obs[left : left + 7] = [1, 1, 0.5, 0.0, 1, 0.02, -0.1]  # a follower 2 m behind
+    obs[9] = 0.3  # ttc_risk_left
+    view = diagnose_crashes.target_lane_view(obs, 0)
+    assert view == {"target_lane_exists": True, "alongside_in_view": True, "target_ttc_risk": 0.3}
+    obs[left + 5] = 0.2  # 20 m behind: not alongside
+    assert not diagnose_crashes.target_lane_view(obs, 0)["alongside_in_view"]
+    right = diagnose_crashes.target_lane_view(obs, 2)  # no right lane in this observation
+    assert right == {
+        "target_lane_exists": False,
+        "alongside_in_view": False,
+        "target_ttc_risk": None,
+    }
+    assert diagnose_crashes.target_lane_view(obs, 1)["target_lane_exists"] is None  # IDLE
+    assert diagnose_crashes.target_lane_view(np.zeros(8), 0)["alongside_in_view"] is None
+
+
+def test_crash_summary_counts_per_step_and_last_actions(diagnose_crashes):
+    rows = []
+    for seed, (a, avoid, along) in enumerate([("LANE_LEFT", True, True), ("SLOWER", False, None)]):
+        rows.append(
+            {
+                "seed": seed,
+                "k": 1,
+                "action": a,
+                "regret": 6.0 if avoid else 0.5,
+                "expert_crashes_from_here": not avoid,
+                "target_lane_exists": None if along is None else True,
+                "alongside_in_view": along,
+            }
+        )
+        rows.append(
+            {
+                "seed": seed,
+                "k": 2,
+                "action": "IDLE",
+                "regret": 0.0,
+                "expert_crashes_from_here": False,
+                "target_lane_exists": None,
+                "alongside_in_view": None,
+            }
+        )
+    text = diagnose_crashes.summarize(pd.DataFrame(rows), episodes=10, crashes=2)
+    assert text.startswith("2 crashes in 10 episodes (20.0%)")
+    k1 = next(line for line in text.splitlines() if line.startswith("|   1 |"))
+    assert [float(x) for x in k1.strip("|").split("|")] == [1, 2, 3.25, 0.5, 0.5]
+    assert "Last actions: LANE_LEFT 1, SLOWER 1." in text
+    assert "Of the 1 last actions that are lane changes, 1 lead into a lane" in text
+    assert diagnose_crashes.summarize(pd.DataFrame(), episodes=5, crashes=0).startswith("0 crashes")
+
+
+@pytest.mark.parametrize(
+    ("flags", "match"),
+    [
+        (["--policy", "nope.pt"], "nope.pt"),
+        (["--policy", "random", "--lookback", "0"], "--lookback must be >= 1"),
+        (["--policy", "random", "--expert", "nope"], "nope"),
+    ],
+)
+def test_diagnose_crashes_bad_input_exits_2_before_writing(
+    diagnose_crashes, capsys, tmp_path, flags, match
+):
+    from drive_il.cli import exit_code
+
+    out = tmp_path / "out"
+    assert exit_code(lambda: diagnose_crashes.main([*flags, "--out", str(out)])) == 2
+    err = capsys.readouterr().err
+    assert match in err and "Traceback" not in err and err.count("\n") == 1
+    assert not out.exists()
