@@ -660,9 +660,10 @@ def train_dagger(
                 dis = reg = None
                 if r > 0:
                     cur = ImitationPolicy(trainer.policy, **meta)
-                    dis = disagreement(cur, obs_new, np.stack(dist_l))
+                    dist_new = np.stack(dist_l)
+                    dis = disagreement(cur, obs_new, dist_new)
                     if labeler is not expert:  # softmax(Q / 1) labels of a planner
-                        reg = expert_regret(cur, obs_new, np.stack(dist_l), 1.0)
+                        reg = expert_regret(cur, obs_new, dist_new, 1.0)
                 labels_total += len(lab_new)
                 dataset_size += len(lab_new)
                 agg_obs.append(obs_new)
