@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import zlib
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -38,13 +39,14 @@ from drive_il.algos.bc import (
     train_on_arrays,
 )
 from drive_il.envs import OBS_TYPES, DriveILError, get_preset
-from drive_il.features import N_ACTIONS
+from drive_il.features import LANE_CHANGE_ACTIONS, N_ACTIONS
 from drive_il.planners.ttc_vi import TTCPlanner, q_to_probs
 from drive_il.policies import Greedy, observation_probs
 from drive_il.types import Policy, ProbsPolicy, Trajectory
 
 BetaSchedule = Callable[[int], float]
 BETA_SCHEDULES = ("linear", "exponential")
+QUERY_MODES = ("all", "lane_changes")
 
 
 def linear_beta(rampdown_rounds: int) -> BetaSchedule:
@@ -109,6 +111,25 @@ class DAggerConfig:
 
     Imitation's DAgger on the same seeds (training seeds 0-5): 20.94 / 17 %, evaluated
     greedily 21.21 / 15 %. The cautious expert: 22.88 / 0 %."""
+    queries: str = "lane_changes"
+    """Which visited states the expert labels. ``all``: every state, the rollouts driven by the
+    beta mixture (Ross et al. 2011). ``lane_changes``: once there is a learner (after the
+    expert's round 0, or from the start with initial demonstrations) it drives alone, and the
+    expert labels only the states where the learner changes lanes plus a random
+    ``query_share`` of the others, until the round has spent its label budget
+    (``episodes_per_round`` episodes' worth of steps); the learner then drives on to the end of
+    the episode without labels, and more episodes follow. The same number of labels thus covers
+    more of the learner's own states, and above all its lane changes, where its crashes start
+    (``reports/crashes-dagger``: 98 of 111 crashes follow a lane change). Selective queries as in
+    SafeDAgger (Zhang & Cho 2017) and ThriftyDAgger (Hoque et al. 2021), with the learner's own
+    decision as the trigger. On validation seeds 200000-200099 (5 rounds x 4 episodes' worth,
+    training seeds 0-2), return / crash rate: cautious expert ``all`` 21.77 / 8.7 %,
+    ``lane_changes`` 22.28 / 4.3 % (per seed 6 / 0 / 7 %); the learner driving alone with every
+    state labeled (seed 0 only) 20.63 / 13 %, so the gain is the selection."""
+    query_share: float = 0.2
+    """With ``queries="lane_changes"``: the share of the learner's other states labeled too."""
+    max_episodes_per_round: int = 100
+    """With ``queries="lane_changes"``: at most this many episodes a round, labels or not."""
     warm_start: bool = False
     """Retrain from the previous round's weights instead of from scratch."""
     eval_episodes: int = 10
@@ -126,6 +147,7 @@ class DAggerConfig:
             episodes_per_round=2,
             beta_rampdown=2,
             bc=dataclasses.replace(BCConfig.fast(), greedy=True),
+            queries="all",
             eval_episodes=2,
             preset="tiny",
         )
@@ -142,6 +164,12 @@ class DAggerConfig:
             raise DriveILError("rounds and episodes_per_round must be >= 1")
         if self.eval_episodes < 0:
             raise DriveILError("eval_episodes must be >= 0")
+        if self.queries not in QUERY_MODES:
+            raise DriveILError(f"unknown queries {self.queries!r}; choose from {QUERY_MODES}")
+        if not 0.0 <= self.query_share <= 1.0:
+            raise DriveILError(f"query_share must lie in [0, 1], got {self.query_share}")
+        if self.max_episodes_per_round < self.episodes_per_round:
+            raise DriveILError("max_episodes_per_round must be >= episodes_per_round")
         if not self.label_temperature >= 0:
             raise DriveILError(f"label_temperature must be >= 0, got {self.label_temperature}")
         if self.bc.regret_weight > 0 and self.label_temperature == 0:
@@ -233,6 +261,52 @@ class MixturePolicy(ProbsPolicy):
         pe = np.asarray(self.expert.action_probs(obs, env), dtype=np.float64)
         p = self.beta * pe + (1.0 - self.beta) * pl
         return p / p.sum()
+
+
+class SelectiveLabeler:
+    """The expert's label where ``learner`` changes lanes and on a random ``share`` of the other
+    states, while ``budget`` labels remain; elsewhere None, no query (see
+    ``DAggerConfig.queries``). The draw is a function of the observation and ``salt``: the same
+    rollout gets the same queries, in any process."""
+
+    def __init__(
+        self, expert: Policy, learner: Policy, share: float, budget: int, salt: int
+    ) -> None:
+        self.expert = expert
+        self.learner = learner
+        self.share = float(share)
+        self.remaining = int(budget)
+        self.salt = int(salt)
+        self.name = f"{expert.name}-selective"
+
+    def action_probs(self, obs: np.ndarray, env: Any) -> np.ndarray | None:
+        if self.remaining <= 0:
+            return None
+        decision = int(np.argmax(self.learner.action_probs(obs, env)))
+        if decision not in LANE_CHANGE_ACTIONS and uniform_draw(obs, self.salt) >= self.share:
+            return None
+        self.remaining -= 1
+        return np.asarray(self.expert.action_probs(obs, env), dtype=np.float64)
+
+
+def uniform_draw(obs: np.ndarray, salt: int) -> float:
+    """A number in [0, 1) determined by the observation's bytes and ``salt``."""
+    key = zlib.crc32(np.ascontiguousarray(obs, dtype=np.float32).tobytes())
+    return float(np.random.default_rng([int(salt), key]).random())
+
+
+def episode_steps(preset: str) -> int:
+    """Decisions in a full episode of ``preset`` (duration x policy frequency): one episode's
+    worth of labels."""
+    from drive_il.envs import make_env
+
+    env = make_env(preset)
+    u: Any = env.unwrapped
+    try:
+        c = u.config
+        return int(round(c["duration"] * c["policy_frequency"]))
+    finally:
+        env.close()
 
 
 def tie_labeler(expert: Policy) -> Policy:
@@ -373,7 +447,7 @@ def train(
     ``epochs, train_accuracy, val_accuracy``, ``eval_return, eval_crash_rate`` (on the
     evaluation seeds) and the ``collect/train/eval/wall`` times in seconds.
     """
-    from drive_il.data.rollout import collect
+    from drive_il.data.rollout import collect, iter_episodes
 
     cfg.validate()
     schedule = cfg.schedule()
@@ -408,7 +482,10 @@ def train(
         )
         learner = last.policy
 
-    all_seeds = training_seeds(seed, cfg.rounds * cfg.episodes_per_round, used)
+    selective = cfg.queries == "lane_changes"
+    later = cfg.max_episodes_per_round if selective else cfg.episodes_per_round
+    all_seeds = training_seeds(seed, cfg.episodes_per_round + (cfg.rounds - 1) * later, used)
+    next_seed = 0
     records: list[dict[str, Any]] = []
     rounds: Any = range(cfg.rounds)
     if progress:
@@ -417,26 +494,49 @@ def train(
         rounds = tqdm(rounds, desc=f"dagger {expert.name}", unit="round", leave=False)
     for r in rounds:
         t0 = time.perf_counter()
-        beta = float(schedule(r)) if learner is not None else 1.0
-        seeds = all_seeds[r * cfg.episodes_per_round : (r + 1) * cfg.episodes_per_round]
-        mixture = MixturePolicy(driver, learner, beta, name=f"{name}-mixture-r{r}")
-        eps = collect(
-            mixture,
-            cfg.preset,
-            seeds,
-            obs_type=cfg.obs_type,
-            workers=workers,
-            labeler=cache,
-            progress=progress,
-            desc=f"round {r} (beta={beta:.2f})",
-        )
-        kept = [e for e in eps if len(e.trajectory) and e.labels is not None]
-        new_obs = [e.trajectory.obs[:-1] for e in kept]
+        if selective and learner is not None:
+            beta = 0.0
+            budget = cfg.episodes_per_round * episode_steps(cfg.preset)
+            selector = SelectiveLabeler(cache, learner, cfg.query_share, budget, salt=seed + r)
+            eps = []
+            for e in iter_episodes(
+                learner,
+                cfg.preset,
+                all_seeds[next_seed : next_seed + cfg.max_episodes_per_round],
+                obs_type=cfg.obs_type,
+                labeler=selector,
+            ):
+                eps.append(e)
+                if selector.remaining == 0:
+                    break
+        else:
+            beta = float(schedule(r)) if learner is not None else 1.0
+            mixture = MixturePolicy(driver, learner, beta, name=f"{name}-mixture-r{r}")
+            eps = collect(
+                mixture,
+                cfg.preset,
+                all_seeds[next_seed : next_seed + cfg.episodes_per_round],
+                obs_type=cfg.obs_type,
+                workers=workers,
+                labeler=cache,
+                progress=progress,
+                desc=f"round {r} (beta={beta:.2f})",
+            )
+        next_seed += len(eps)
+        # (observations, labels) of the labeled states, episode by episode
+        parts = [
+            (e.trajectory.obs[:-1][m], e.labels[m])
+            for e in eps
+            if e.labels is not None
+            for m in [np.isfinite(e.labels).all(1)]
+            if m.any()
+        ]
+        new_obs = [o for o, _ in parts]
         steps = int(sum(len(o) for o in new_obs))
         dis = reg = None
-        if kept:
+        if parts:
             obs_new = np.concatenate(new_obs).astype(np.float32)
-            dist_new = np.concatenate([e.labels for e in kept if e.labels is not None])
+            dist_new = np.concatenate([lab for _, lab in parts])
             lab_new = np.array([int(q_to_probs(p, 0.0).argmax()) for p in dist_new])
             if learner is not None:
                 dis = disagreement(learner, obs_new, dist_new)
@@ -469,9 +569,10 @@ def train(
             "round": r,
             "beta": beta,
             "episodes": len(eps),
-            "first_seed": seeds[0],
-            "last_seed": seeds[-1],
+            "first_seed": int(eps[0].trajectory.seed),
+            "last_seed": int(eps[-1].trajectory.seed),
             "steps": steps,
+            "states_visited": int(sum(len(e.trajectory) for e in eps)),
             "labels_cumulative": labels_total,
             "dataset_size": int(sum(len(x) for x in label_parts)),
             "disagreement": dis,
@@ -505,8 +606,11 @@ __all__ = [
     "ExpertCache",
     "Greedy",
     "MixturePolicy",
+    "QUERY_MODES",
+    "SelectiveLabeler",
     "disagreement",
     "disagrees",
+    "episode_steps",
     "expert_regret",
     "exponential_beta",
     "linear_beta",
@@ -514,4 +618,5 @@ __all__ = [
     "tie_labeler",
     "train",
     "training_seeds",
+    "uniform_draw",
 ]

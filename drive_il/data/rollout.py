@@ -12,13 +12,20 @@ import dataclasses
 import multiprocessing as mp
 import sys
 from collections.abc import Callable, Iterator, Sequence
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from drive_il.envs import DriveILError, EnvPreset, get_preset, make_env
 from drive_il.features import N_ACTIONS, N_FEATURES, reward_features
 from drive_il.types import Policy, Trajectory
+
+
+class Labeler(Protocol):
+    """What labels the visited states of a rollout: a policy's ``action_probs``, or None where it
+    declines to label a state (DAgger's selective queries)."""
+
+    def action_probs(self, obs: Any, env: Any) -> np.ndarray | None: ...
 
 
 @dataclasses.dataclass(frozen=True)
@@ -28,7 +35,8 @@ class Episode:
     trajectory: Trajectory
     stats: dict[str, Any]
     labels: np.ndarray | None = None
-    """(T, N_ACTIONS) action distributions of the labeling policy at each visited state."""
+    """(T, N_ACTIONS) action distributions of the labeling policy at each visited state; a row of
+    NaN where the labeler declined to label the state (its ``action_probs`` returned None)."""
 
 
 def validate_probs(p: np.ndarray, where: str) -> np.ndarray:
@@ -45,7 +53,7 @@ def run_episode(
     env: Any,
     seed: int,
     *,
-    labeler: Policy | None = None,
+    labeler: Labeler | None = None,
     max_steps: int | None = None,
 ) -> Episode:
     """Roll ``policy`` out for one episode from ``env.reset(seed=seed)``."""
@@ -65,7 +73,12 @@ def run_episode(
             truncated = True
             break
         if labeler is not None:
-            labels.append(validate_probs(labeler.action_probs(obs, env), f"seed {seed} labeler"))
+            lab = labeler.action_probs(obs, env)
+            labels.append(
+                np.full(N_ACTIONS, np.nan)
+                if lab is None
+                else validate_probs(lab, f"seed {seed} labeler")
+            )
         p = validate_probs(policy.action_probs(obs, env), f"{policy.name} at seed {seed}")
         a = int(p.argmax()) if p.max() >= 1.0 - 1e-12 else int(rng.choice(N_ACTIONS, p=p))
         prev_lane = int(u.vehicle.target_lane_index[2])
@@ -137,7 +150,7 @@ def _init_worker(preset: EnvPreset, obs_type: str) -> None:
     _WORKER["env"] = make_env(preset, obs_type=obs_type)
 
 
-def _work(job: tuple[Policy, int, Policy | None, int | None]) -> Episode:
+def _work(job: tuple[Policy, int, Labeler | None, int | None]) -> Episode:
     policy, seed, labeler, max_steps = job
     return run_episode(policy, _WORKER["env"], seed, labeler=labeler, max_steps=max_steps)
 
@@ -149,7 +162,7 @@ def iter_episodes(
     *,
     obs_type: str = "features",
     workers: int = 1,
-    labeler: Policy | None = None,
+    labeler: Labeler | None = None,
     max_steps: int | None = None,
 ) -> Iterator[Episode]:
     """Yield one :class:`Episode` per seed, in seed order, from ``workers`` processes."""
@@ -177,7 +190,7 @@ def collect(
     *,
     obs_type: str = "features",
     workers: int = 1,
-    labeler: Policy | None = None,
+    labeler: Labeler | None = None,
     max_steps: int | None = None,
     progress: bool = False,
     desc: str | None = None,

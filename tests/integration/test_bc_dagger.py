@@ -132,6 +132,36 @@ def test_dagger_two_rounds(expert) -> None:
     assert planner.records[1]["regret"] >= 0.0
 
 
+def test_dagger_selective_queries_spend_the_label_budget_on_more_episodes(expert) -> None:
+    """queries="lane_changes": after the expert's round 0 the learner drives alone, the expert is
+    queried only where the labeler asks (every query is a label), each round spends exactly its
+    budget unless the episode cap comes first, and the same seed gives the same records."""
+    counting = CountingPolicy(expert)  # no planner: hard labels, and it counts the queries
+    cfg = dataclasses.replace(
+        dagger.DAggerConfig.fast(),
+        queries="lane_changes",
+        query_share=0.3,
+        label_temperature=0.0,
+        rounds=3,
+        eval_episodes=0,
+    )
+    res = dagger.train(cfg, expert=counting, seed=0)
+    recs = res.records
+    budget = cfg.episodes_per_round * dagger.episode_steps(PRESET)
+    assert [r["beta"] for r in recs] == [1.0, 0.0, 0.0]
+    assert recs[0]["steps"] == recs[0]["states_visited"]  # the expert's round: every state
+    for r in recs[1:]:
+        assert r["steps"] <= min(budget, r["states_visited"])
+        assert r["steps"] == budget or r["episodes"] == cfg.max_episodes_per_round
+    assert counting.calls == recs[-1]["labels_cumulative"] == sum(r["steps"] for r in recs)
+    seeds = [(r["first_seed"], r["last_seed"]) for r in recs]
+    assert all(b[0] == a[1] + 1 for a, b in zip(seeds, seeds[1:]))  # fresh seeds each round
+    again = dagger.train(cfg, expert=CountingPolicy(expert), seed=0)
+    assert _strip_times(again.records) == _strip_times(recs)
+    default = dataclasses.replace(cfg, queries="all")
+    assert dagger.train(default, expert=CountingPolicy(expert), seed=0).records[1]["beta"] == 0.5
+
+
 def test_dagger_soft_labels(expert) -> None:
     """With a label temperature the learner fits softmax(Q / T), while the rollouts' expert part
     stays greedy: the pure-expert round 0 drives exactly as with hard labels."""
@@ -224,6 +254,7 @@ def test_dagger_with_initial_demos(expert, demos, tmp_path) -> None:
         rounds=1,
         episodes_per_round=2,
         beta="exponential",
+        queries="all",  # the beta mixture drives: with demos, even round 0 has a learner
         bc=bc.BCConfig.fast(),
         warm_start=True,
         eval_episodes=0,

@@ -523,3 +523,39 @@ def test_cli_fields_match_the_dataclasses() -> None:
                 assert type(value).__name__ == nested_cls
                 for k, v in overrides.items():
                     assert getattr(value, k) == v
+
+
+def test_selective_labeler_queries_lane_changes_and_a_share_within_its_budget() -> None:
+    expert = FixedPolicy([0.1, 0.6, 0.1, 0.1, 0.1], name="expert")
+    changer = FixedPolicy([0.0, 0.0, 1.0, 0.0, 0.0])  # always LANE_RIGHT
+    obs = [np.full(3, float(i), dtype=np.float32) for i in range(10)]
+    lab = dagger.SelectiveLabeler(expert, changer, share=0.0, budget=3, salt=0)
+    answers = [lab.action_probs(o, None) for o in obs]
+    assert [a is not None for a in answers] == [True] * 3 + [False] * 7  # the budget runs out
+    np.testing.assert_array_equal(answers[0], expert.p)
+    assert expert.calls == 3 and lab.remaining == 0
+    idle = FixedPolicy([0.0, 1.0, 0.0, 0.0, 0.0])
+    never = dagger.SelectiveLabeler(expert, idle, share=0.0, budget=100, salt=0)
+    always = dagger.SelectiveLabeler(expert, idle, share=1.0, budget=100, salt=0)
+    assert all(never.action_probs(o, None) is None for o in obs)
+    assert all(always.action_probs(o, None) is not None for o in obs)
+    draws = [dagger.uniform_draw(o, 7) for o in obs]
+    assert draws == [dagger.uniform_draw(o, 7) for o in obs]  # a function of obs and salt
+    assert all(0.0 <= d < 1.0 for d in draws) and len(set(draws)) == len(draws)
+    assert draws != [dagger.uniform_draw(o, 8) for o in obs]
+    half = dagger.SelectiveLabeler(expert, idle, share=0.5, budget=100, salt=7)
+    picked = [half.action_probs(o, None) is not None for o in obs]
+    assert picked == [d < 0.5 for d in draws]
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        ({"queries": "some"}, "unknown queries 'some'"),
+        ({"query_share": 1.5}, "query_share must lie in"),
+        ({"max_episodes_per_round": 1}, "max_episodes_per_round must be >= episodes_per_round"),
+    ],
+)
+def test_dagger_query_settings_are_checked(change: dict, match: str) -> None:
+    with pytest.raises(DriveILError, match=match):
+        dataclasses.replace(dagger.DAggerConfig.fast(), **change).validate()
