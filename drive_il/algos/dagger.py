@@ -125,7 +125,9 @@ class DAggerConfig:
     decision as the trigger. On validation seeds 200000-200099 (5 rounds x 4 episodes' worth,
     training seeds 0-2), return / crash rate: cautious expert ``all`` 21.77 / 8.7 %,
     ``lane_changes`` 22.28 / 4.3 % (per seed 6 / 0 / 7 %); the learner driving alone with every
-    state labeled (seed 0 only) 20.63 / 13 %, so the gain is the selection."""
+    state labeled (seed 0 only) 20.63 / 13 %, so the gain is the selection. These were measured
+    with a prototype of the rule whose random share came from a generator, not from the
+    observation; ``reports/dagger-selective-20`` measures this code on the evaluation seeds."""
     query_share: float = 0.2
     """With ``queries="lane_changes"``: the share of the learner's other states labeled too."""
     max_episodes_per_round: int = 100
