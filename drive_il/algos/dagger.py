@@ -118,7 +118,9 @@ class DAggerConfig:
     expert labels only the states where the learner changes lanes plus a random
     ``query_share`` of the others, until the round has spent its label budget
     (``episodes_per_round`` episodes' worth of steps); the learner then drives on to the end of
-    the episode without labels, and more episodes follow. The same number of labels thus covers
+    the episode without labels, and more episodes follow (in one process: the budget is shared
+    across the round's episodes, so ``workers`` parallelizes only the other rounds and the
+    evaluations). The same number of labels thus covers
     more of the learner's own states, and above all its lane changes, where its crashes start
     (``reports/crashes-dagger``: 98 of 111 crashes follow a lane change). Selective queries as in
     SafeDAgger (Zhang & Cho 2017) and ThriftyDAgger (Hoque et al. 2021), with the learner's own
