@@ -487,8 +487,8 @@ def train(
         learner = last.policy
 
     selective = cfg.queries == "lane_changes"
-    later = cfg.max_episodes_per_round if selective else cfg.episodes_per_round
-    all_seeds = training_seeds(seed, cfg.episodes_per_round + (cfg.rounds - 1) * later, used)
+    per_round = cfg.max_episodes_per_round if selective else cfg.episodes_per_round
+    all_seeds = training_seeds(seed, cfg.rounds * per_round, used)  # consumed in order
     next_seed = 0
     records: list[dict[str, Any]] = []
     rounds: Any = range(cfg.rounds)
