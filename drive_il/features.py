@@ -72,7 +72,9 @@ SPEED_SCALE = 10.0
 
 N_GRID_TIMES = int(GRID_HORIZON / GRID_DT)
 N_SPEEDS = 3
-OBS_STATE_DIM = 11
+OBS_STATE_PHI: tuple[int, ...] = (*range(2, 10), 11, 12, 13)
+"""Indices into phi of the state part at the head of :func:`observation_features`."""
+OBS_STATE_DIM = len(OBS_STATE_PHI)
 """The state part of phi at the head of :func:`observation_features`."""
 OBS_LANE_FIELDS = 7
 """Fields per lane (current, left, right) after the state part."""
@@ -236,7 +238,7 @@ def observation_features(env: Any) -> np.ndarray:
     lane = int(v.target_lane_index[2])
     phi = reward_features(env, action=1, prev_target_lane=lane)
     out = np.zeros(OBS_DIM, dtype=np.float32)
-    out[0:OBS_STATE_DIM] = np.concatenate([phi[2:10], phi[11:14]])
+    out[0:OBS_STATE_DIM] = phi[list(OBS_STATE_PHI)]
     i = OBS_STATE_DIM
     for d in (0, -1, 1):
         j = lane + d

@@ -49,6 +49,7 @@ from drive_il.features import (
     OBS_DIM,
     OBS_LANE_FIELDS,
     OBS_STATE_DIM,
+    OBS_STATE_PHI,
 )
 from drive_il.planners.ttc_vi import TTCPlanner
 from drive_il.policies import load_policy
@@ -56,7 +57,6 @@ from drive_il.types import Trajectory
 
 _SIDE = {0: 1, 2: 2}  # lane-change action -> block of observation_features (current, left, right)
 _RISK = {0: "ttc_risk_left", 2: "ttc_risk_right"}
-_STATE_PHI = (*range(2, 10), 11, 12, 13)  # phi indices of the observation's state part
 CLOSE_GAP = 5.0
 """[m] a leader or follower gap below this (a car length) counts as a vehicle alongside."""
 
@@ -75,7 +75,7 @@ def target_lane_view(obs: np.ndarray, action: int) -> dict[str, Any]:
     alongside = exists and (
         (lane[1] > 0.5 and lane[2] < close) or (lane[4] > 0.5 and lane[5] < close)
     )
-    risk_index = _STATE_PHI.index(FEATURE_INDEX[_RISK[action]])
+    risk_index = OBS_STATE_PHI.index(FEATURE_INDEX[_RISK[action]])
     return {
         "target_lane_exists": exists,
         "alongside_in_view": bool(alongside),

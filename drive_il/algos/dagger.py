@@ -488,6 +488,7 @@ def train(
 
     selective = cfg.queries == "lane_changes"
     per_round = cfg.max_episodes_per_round if selective else cfg.episodes_per_round
+    budget = cfg.episodes_per_round * episode_steps(cfg.preset) if selective else 0
     all_seeds = training_seeds(seed, cfg.rounds * per_round, used)  # consumed in order
     next_seed = 0
     records: list[dict[str, Any]] = []
@@ -500,7 +501,6 @@ def train(
         t0 = time.perf_counter()
         if selective and learner is not None:
             beta = 0.0
-            budget = cfg.episodes_per_round * episode_steps(cfg.preset)
             selector = SelectiveLabeler(cache, learner, cfg.query_share, budget, salt=seed + r)
             eps = []
             for e in iter_episodes(
@@ -541,7 +541,7 @@ def train(
         if parts:
             obs_new = np.concatenate(new_obs).astype(np.float32)
             dist_new = np.concatenate([lab for _, lab in parts])
-            lab_new = np.array([int(q_to_probs(p, 0.0).argmax()) for p in dist_new])
+            lab_new = q_to_probs(dist_new, 0.0).argmax(1)
             if learner is not None:
                 dis = disagreement(learner, obs_new, dist_new)
                 if label_t is not None:
