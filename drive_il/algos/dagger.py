@@ -129,7 +129,14 @@ class DAggerConfig:
     ``lane_changes`` 22.28 / 4.3 % (per seed 6 / 0 / 7 %); the learner driving alone with every
     state labeled (seed 0 only) 20.63 / 13 %, so the gain is the selection. These were measured
     with a prototype of the rule whose random share came from a generator, not from the
-    observation; ``reports/dagger-selective-20`` measures this code on the evaluation seeds."""
+    observation; ``reports/dagger-selective-20`` measures this code on the evaluation seeds.
+    This code on the same validation seeds: 22.12 / 6.3 % (per seed 3 / 6 / 10 %). Tried
+    beside it, none beyond the seeds' spread: the trigger "the learner's softmax lane-change
+    probability >= 0.25" 22.12 / 4.7 %, ">= 0.1" 21.91 / 5.0 % (both spend the 600 labels
+    within about 700 visited states, against 1200-1630), "or the observation shows a vehicle
+    alongside in a neighbouring lane" 21.80 / 7.3 %, 10 rounds x 2 episodes' worth
+    21.90 / 5.0 %, and ``query_share`` 0.05 21.99 / 7.0 % or 0.5 21.91 / 7.0 %. With 600 labels
+    the crash rate stays near 5 % whichever states they go to."""
     query_share: float = 0.2
     """With ``queries="lane_changes"``: the share of the learner's other states labeled too."""
     max_episodes_per_round: int = 100
