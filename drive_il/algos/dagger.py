@@ -136,7 +136,7 @@ class DAggerConfig:
     within about 700 visited states, against 1200-1630), "or the observation shows a vehicle
     alongside in a neighbouring lane" 21.80 / 7.3 %, 10 rounds x 2 episodes' worth
     21.90 / 5.0 %, and ``query_share`` 0.05 21.99 / 7.0 % or 0.5 21.91 / 7.0 %. With 600 labels
-    the crash rate stays near 5 % whichever states they go to."""
+    the crash rate stays at 5-7 % whichever states they go to."""
     query_share: float = 0.2
     """With ``queries="lane_changes"``: the share of the learner's other states labeled too."""
     max_episodes_per_round: int = 100
