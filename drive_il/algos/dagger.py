@@ -135,7 +135,9 @@ class DAggerConfig:
     probability >= 0.25" 22.12 / 4.7 %, ">= 0.1" 21.91 / 5.0 % (both spend the 600 labels
     within about 700 visited states, against 1200-1630), "or the observation shows a vehicle
     alongside in a neighbouring lane" 21.80 / 7.3 %, 10 rounds x 2 episodes' worth
-    21.90 / 5.0 %, and ``query_share`` 0.05 21.99 / 7.0 % or 0.5 21.91 / 7.0 %. With 600 labels
+    21.90 / 5.0 %, ``query_share`` 0.05 21.99 / 7.0 % or 0.5 21.91 / 7.0 %, and labeling also
+    the last 3 states before each crash of a training rollout (found by replaying it; 4-13
+    labels a run: the learner seldom crashes in training) 21.93 / 5.7 %. With 600 labels
     the crash rate stays at 5-7 % whichever states they go to."""
     query_share: float = 0.2
     """With ``queries="lane_changes"``: the share of the learner's other states labeled too."""
