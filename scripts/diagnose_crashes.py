@@ -41,22 +41,11 @@ from drive_il.data.rollout import collect, replay
 from drive_il.envs import DriveILError, get_preset, make_env
 from drive_il.eval import EVAL_SEED_BASE
 from drive_il.experts import load_expert
-from drive_il.features import (
-    ACTIONS,
-    FEATURE_INDEX,
-    GAP_SCALE,
-    LANE_CHANGE_ACTIONS,
-    OBS_DIM,
-    OBS_LANE_FIELDS,
-    OBS_STATE_DIM,
-    OBS_STATE_PHI,
-)
+from drive_il.features import ACTIONS, GAP_SCALE, LANE_CHANGE_ACTIONS, OBS_DIM, action_features
 from drive_il.planners.ttc_vi import TTCPlanner
 from drive_il.policies import load_policy
 from drive_il.types import Trajectory
 
-_SIDE = {0: 1, 2: 2}  # lane-change action -> block of observation_features (current, left, right)
-_RISK = {0: "ttc_risk_left", 2: "ttc_risk_right"}
 CLOSE_GAP = 5.0
 """[m] a leader or follower gap below this (a car length) counts as a vehicle alongside."""
 
@@ -64,22 +53,18 @@ CLOSE_GAP = 5.0
 def target_lane_view(obs: np.ndarray, action: int) -> dict[str, Any]:
     """What a ``features`` observation shows of the lane ``action`` leads into: whether it
     exists, a vehicle alongside there (a leader or follower gap below ``CLOSE_GAP``), and its
-    TTC risk. Only for
-    lane changes; other actions stay in the current lane (None)."""
+    TTC risk, read off :func:`~drive_il.features.action_features`. Only for lane changes; other
+    actions stay in the current lane (None)."""
     if action not in LANE_CHANGE_ACTIONS or obs.shape != (OBS_DIM,):
         return {"target_lane_exists": None, "alongside_in_view": None, "target_ttc_risk": None}
-    i = OBS_STATE_DIM + OBS_LANE_FIELDS * _SIDE[action]
-    lane = obs[i : i + OBS_LANE_FIELDS]
-    exists = bool(lane[0] > 0.5)
+    f = action_features(obs[None])[0, action]  # exists, risk, leader (3), follower (3), ...
+    exists = bool(f[0] > 0.5)
     close = CLOSE_GAP / GAP_SCALE
-    alongside = exists and (
-        (lane[1] > 0.5 and lane[2] < close) or (lane[4] > 0.5 and lane[5] < close)
-    )
-    risk_index = OBS_STATE_PHI.index(FEATURE_INDEX[_RISK[action]])
+    alongside = exists and ((f[2] > 0.5 and f[3] < close) or (f[5] > 0.5 and f[6] < close))
     return {
         "target_lane_exists": exists,
         "alongside_in_view": bool(alongside),
-        "target_ttc_risk": float(obs[risk_index]) if exists else None,
+        "target_ttc_risk": float(f[1]) if exists else None,
     }
 
 
