@@ -14,7 +14,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from drive_il.envs import OBS_TYPES, PRESETS, DriveILError
+from drive_il.envs import OBS_TYPES, PRESETS
+from drive_il.errors import DriveILError
 
 EXIT_USAGE = 2
 
@@ -57,8 +58,8 @@ def cmd_collect(args: argparse.Namespace) -> dict[str, Any]:
     from drive_il.data import save_dataset
     from drive_il.data.rollout import collect
     from drive_il.envs import get_preset
-    from drive_il.eval import EVAL_SEED_BASE
     from drive_il.experts import load_expert
+    from drive_il.seeds import EVAL_SEED_BASE
 
     _positive("--episodes", args.episodes)
     get_preset(args.preset)
@@ -217,7 +218,7 @@ Command = Callable[[argparse.Namespace], dict[str, Any]]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from drive_il.eval import EVAL_SEED_BASE
+    from drive_il.seeds import EVAL_SEED_BASE
 
     parser = argparse.ArgumentParser(
         prog="drive-il", description="Autonomous-driving imitation benchmark on highway-env."

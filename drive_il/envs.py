@@ -21,19 +21,18 @@ set, since highway-env then draws black frames.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import warnings
 from collections.abc import Mapping
 from types import MappingProxyType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import gymnasium as gym
-import numpy as np
+from drive_il.errors import DriveILError
+
+if TYPE_CHECKING:
+    import gymnasium as gym
 
 OBS_TYPES = ("kinematics", "ttc", "features")
-
-
-class DriveILError(ValueError):
-    """A user-facing error: bad input, reported by the CLI as one line with exit code 2."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,19 +83,26 @@ def get_preset(preset: str | EnvPreset) -> EnvPreset:
         raise DriveILError(f"unknown preset {preset!r}; choose from {', '.join(PRESETS)}") from None
 
 
-class FeatureObservation(gym.ObservationWrapper):
-    """Replace the native observation by :func:`drive_il.features.observation_features`."""
+@functools.cache
+def _feature_observation() -> type:
+    """The wrapper class that replaces the native observation by
+    :func:`drive_il.features.observation_features` (built on first use: gymnasium is imported
+    only when an environment is made)."""
+    import gymnasium as gym
+    import numpy as np
 
-    def __init__(self, env: gym.Env) -> None:
-        super().__init__(env)
-        from drive_il.features import OBS_DIM
+    from drive_il.features import observation_features
+    from drive_il.spaces import OBS_DIM
 
-        self.observation_space = gym.spaces.Box(-1.0, 1.0, shape=(OBS_DIM,), dtype=np.float32)
+    class FeatureObservation(gym.ObservationWrapper):
+        def __init__(self, env: gym.Env) -> None:
+            super().__init__(env)
+            self.observation_space = gym.spaces.Box(-1.0, 1.0, shape=(OBS_DIM,), dtype=np.float32)
 
-    def observation(self, observation: Any) -> np.ndarray:
-        from drive_il.features import observation_features
+        def observation(self, observation: Any) -> Any:
+            return observation_features(self.env.unwrapped)
 
-        return observation_features(self.env.unwrapped)
+    return FeatureObservation
 
 
 def make_env(
@@ -107,6 +113,7 @@ def make_env(
     ``render=True`` gives ``render_mode="rgb_array"`` with off-screen rendering.
     """
     p = get_preset(preset)
+    import gymnasium as gym
     import highway_env  # noqa: F401  (registers the environments)
 
     with warnings.catch_warnings():
@@ -117,7 +124,7 @@ def make_env(
             render_mode="rgb_array" if render else None,
         )
     if obs_type == "features":
-        env = FeatureObservation(env)
+        env = _feature_observation()(env)
     env.drive_il_obs_type = obs_type  # type: ignore[attr-defined]  # labels trajectories
     env.drive_il_preset = p.name  # type: ignore[attr-defined]
     return env

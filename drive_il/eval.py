@@ -1,8 +1,7 @@
 """Evaluation: one row per episode, summaries with bootstrap intervals, normalized scores.
 
-Seed ranges (never overlap): training and demonstrations use seeds below ``EVAL_SEED_BASE``;
-evaluation uses ``EVAL_SEED_BASE`` and above; the expert's acceptance measurement uses
-``TEST_SEED_BASE`` and above (never used in development).
+Evaluation seeds lie in the validation, evaluation or holdout band (:mod:`drive_il.seeds`), never
+among the training seeds.
 """
 
 from __future__ import annotations
@@ -15,11 +14,8 @@ import pandas as pd
 
 from drive_il.data.rollout import collect
 from drive_il.envs import EnvPreset
+from drive_il.seeds import EVAL_SEED_BASE, eval_seeds
 from drive_il.types import Policy
-
-TRAIN_SEED_BASE = 0
-EVAL_SEED_BASE = 1_000_000
-TEST_SEED_BASE = 9_000_000
 
 METRICS = (
     "return",
@@ -30,15 +26,6 @@ METRICS = (
     "right_lane_share",
     "distance",
 )
-
-
-def eval_seeds(episodes: int, seed: int = EVAL_SEED_BASE) -> list[int]:
-    """``episodes`` consecutive seeds from ``seed``, which must lie in the evaluation range."""
-    if seed < EVAL_SEED_BASE:
-        raise ValueError(
-            f"evaluation seed {seed} lies in the training range; use seeds >= {EVAL_SEED_BASE}"
-        )
-    return list(range(seed, seed + episodes))
 
 
 def evaluate(

@@ -28,7 +28,7 @@ from typing import Any
 
 import tomllib
 
-from drive_il.envs import DriveILError
+from drive_il.errors import DriveILError
 from drive_il.planners.ttc_vi import LinearReward, PlannerConfig, TTCPlanner
 
 DEFAULT_EXPERT = "fast"
@@ -56,7 +56,7 @@ class ExpertSpec:
     source: str
 
     def weights(self) -> dict[str, float]:
-        from drive_il.features import REWARD_FEATURES
+        from drive_il.spaces import REWARD_FEATURES
 
         return dict(zip(REWARD_FEATURES, self.reward.weights))
 

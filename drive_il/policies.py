@@ -13,7 +13,7 @@ import importlib
 from pathlib import Path
 from typing import Any
 
-from drive_il.envs import DriveILError
+from drive_il.errors import DriveILError
 from drive_il.types import Policy, ProbsPolicy, RandomPolicy
 
 MODEL_FORMAT = 1

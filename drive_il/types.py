@@ -7,8 +7,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from drive_il.envs import DriveILError
-from drive_il.features import N_ACTIONS, N_FEATURES
+from drive_il.errors import DriveILError
+from drive_il.spaces import N_ACTIONS, N_FEATURES
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -35,8 +35,9 @@ from typing import Any
 import cv2
 import numpy as np
 
-from drive_il.envs import DriveILError, get_preset, make_env
-from drive_il.features import ACTIONS
+from drive_il.envs import get_preset, make_env
+from drive_il.errors import DriveILError
+from drive_il.spaces import ACTIONS
 
 DEFAULT_FPS = 4
 """Frames per second of written videos: one frame is one policy step (1 s simulated)."""

@@ -45,10 +45,11 @@ from drive_il.algos.apprenticeship import (
 from drive_il.cli import comma_names, exit_code
 from drive_il.data.io import git_commit, package_versions
 from drive_il.data.rollout import Episode, collect
-from drive_il.envs import DriveILError, get_preset
-from drive_il.eval import EVAL_SEED_BASE, eval_seeds
+from drive_il.envs import get_preset
+from drive_il.errors import DriveILError
 from drive_il.experts import available_experts, load_expert, load_spec
-from drive_il.features import FEATURE_INDEX
+from drive_il.seeds import EVAL_SEED_BASE, eval_seeds
+from drive_il.spaces import FEATURE_INDEX
 
 LANES = ("lane_leftmost", "lane_middle", "lane_rightmost")
 KINDS = ("mixture", "episode-mixture", "best")

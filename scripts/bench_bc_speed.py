@@ -28,7 +28,7 @@ from typing import Any
 import pandas as pd
 
 from drive_il.cli import comma_ints, comma_names, exit_code
-from drive_il.envs import DriveILError
+from drive_il.errors import DriveILError
 from drive_il.types import Trajectory
 
 

@@ -37,9 +37,10 @@ from drive_il.algos import maxent_irl as M
 from drive_il.cli import exit_code
 from drive_il.data.io import git_commit, package_versions
 from drive_il.data.rollout import collect
-from drive_il.eval import EVAL_SEED_BASE, evaluate, summarize
+from drive_il.eval import evaluate, summarize
 from drive_il.experts import load_expert, load_spec
-from drive_il.features import N_ACTIONS
+from drive_il.seeds import EVAL_SEED_BASE
+from drive_il.spaces import N_ACTIONS
 from drive_il.types import Policy, RandomPolicy
 
 GRADED_SEED_BASE = 500_000

@@ -50,7 +50,7 @@ import pandas as pd  # noqa: E402
 from scipy import stats  # noqa: E402
 
 from drive_il.cli import exit_code  # noqa: E402
-from drive_il.envs import DriveILError  # noqa: E402
+from drive_il.errors import DriveILError  # noqa: E402
 from drive_il.ope import ESTIMATORS, estimate  # noqa: E402
 from drive_il.ope import tabular as tb  # noqa: E402
 from drive_il.ope.offline import (  # noqa: E402
@@ -330,7 +330,8 @@ def on_policy_truth(
     args: argparse.Namespace, out: Path, specs: list[str], policies: list[Any]
 ) -> pd.DataFrame:
     """On-policy Monte Carlo value of every target on the evaluation seeds (cached, resumable)."""
-    from drive_il.eval import EVAL_SEED_BASE, evaluate
+    from drive_il.eval import evaluate
+    from drive_il.seeds import EVAL_SEED_BASE
 
     truth_rows = []
     (out / "data").mkdir(parents=True, exist_ok=True)
@@ -406,8 +407,8 @@ def estimate_rows(
 
 
 def run_driving(args: argparse.Namespace, out: Path) -> dict[str, Any]:
-    from drive_il.eval import EVAL_SEED_BASE
     from drive_il.ope.offline import behavior_spec, load_target
+    from drive_il.seeds import EVAL_SEED_BASE
 
     timings = {"log_s": 0.0, "target_probs_s": 0.0, "truth_s": 0.0, "estimate_s": 0.0}
     specs = [s.strip() for s in args.targets.format(e=args.expert).split(",") if s.strip()]

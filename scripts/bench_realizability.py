@@ -54,7 +54,8 @@ from drive_il.algos import bc
 from drive_il.cli import exit_code
 from drive_il.data.io import git_commit, package_versions
 from drive_il.data.rollout import collect, replay
-from drive_il.envs import DriveILError, make_env
+from drive_il.envs import make_env
+from drive_il.errors import DriveILError
 from drive_il.experts import load_expert
 from drive_il.types import Trajectory
 

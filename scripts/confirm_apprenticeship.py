@@ -35,9 +35,9 @@ from drive_il.algos.apprenticeship import (  # noqa: E402
 )
 from drive_il.cli import exit_code  # noqa: E402
 from drive_il.data.rollout import collect  # noqa: E402
-from drive_il.envs import DriveILError  # noqa: E402
-from drive_il.eval import EVAL_SEED_BASE  # noqa: E402
+from drive_il.errors import DriveILError  # noqa: E402
 from drive_il.experts import load_expert  # noqa: E402
+from drive_il.seeds import EVAL_SEED_BASE  # noqa: E402
 
 
 def run_config(manifest: dict[str, Any], style: str, variant: str) -> ApprenticeshipConfig:

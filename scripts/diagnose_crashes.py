@@ -38,12 +38,14 @@ import pandas as pd
 from drive_il.cli import POLICY_HELP, exit_code
 from drive_il.data.io import git_commit, package_versions
 from drive_il.data.rollout import collect, replay
-from drive_il.envs import DriveILError, get_preset, make_env
-from drive_il.eval import EVAL_SEED_BASE
+from drive_il.envs import get_preset, make_env
+from drive_il.errors import DriveILError
 from drive_il.experts import load_expert
-from drive_il.features import ACTIONS, GAP_SCALE, LANE_CHANGE_ACTIONS, OBS_DIM, action_features
+from drive_il.features import action_features
 from drive_il.planners.ttc_vi import TTCPlanner
 from drive_il.policies import load_policy
+from drive_il.seeds import EVAL_SEED_BASE
+from drive_il.spaces import ACTIONS, GAP_SCALE, LANE_CHANGE_ACTIONS, OBS_DIM
 from drive_il.types import Trajectory
 
 CLOSE_GAP = 5.0

@@ -45,7 +45,7 @@ def rng() -> np.random.Generator:
 
 
 def _trajectory(obs: np.ndarray, **fields: object):
-    from drive_il.features import N_ACTIONS, N_FEATURES
+    from drive_il.spaces import N_ACTIONS, N_FEATURES
     from drive_il.types import Trajectory
 
     t = len(obs) - 1

@@ -68,8 +68,9 @@ from typing import Any
 import numpy as np
 from scipy import optimize
 
-from drive_il.envs import DriveILError, get_preset
-from drive_il.features import FEATURE_INDEX, N_ACTIONS, N_FEATURES, REWARD_FEATURES, ttc_grid
+from drive_il.envs import get_preset
+from drive_il.errors import DriveILError
+from drive_il.features import ttc_grid
 from drive_il.planners.ttc_vi import (
     LinearReward,
     PlannerConfig,
@@ -82,6 +83,8 @@ from drive_il.planners.ttc_vi import (
     value_iteration,
 )
 from drive_il.policies import plain
+from drive_il.seeds import EVAL_SEED_BASE
+from drive_il.spaces import FEATURE_INDEX, N_ACTIONS, N_FEATURES, REWARD_FEATURES
 from drive_il.types import ProbsPolicy, Trajectory
 
 KIND = "apprenticeship"
@@ -93,7 +96,6 @@ DEFAULT_FEATURES: tuple[str, ...] = tuple(
 on-road (always 1 on a highway) and the adjacent lanes' TTC risks."""
 MIN_LAMBDA = 1e-6
 """Mixture components with a smaller weight are dropped from :class:`MixturePolicy`."""
-_EVAL_SEED_BASE = 1_000_000  # drive_il.eval.EVAL_SEED_BASE (not imported: pulls in pandas)
 
 
 # -- configuration -------------------------------------------------------------------------------
@@ -164,8 +166,8 @@ class ApprenticeshipConfig:
             raise DriveILError(f"feature_scales for features not in use: {sorted(unknown)}")
         if any(not (s > 0 and math.isfinite(s)) for s in scales.values()):
             raise DriveILError("feature scales must be positive numbers")
-        if not 0 <= self.seed_base < _EVAL_SEED_BASE:
-            raise DriveILError(f"seed_base must lie in [0, {_EVAL_SEED_BASE}) (training range)")
+        if not 0 <= self.seed_base < EVAL_SEED_BASE:
+            raise DriveILError(f"seed_base must lie in [0, {EVAL_SEED_BASE}) (training range)")
 
     def scales(self) -> np.ndarray:
         """Per-feature multipliers, aligned with :attr:`features`."""
@@ -709,9 +711,9 @@ def rollout_seeds(cfg: ApprenticeshipConfig, demos: Sequence[Trajectory], seed: 
     if cfg.paired_seeds:
         for tr in demos:
             s = int(tr.seed)
-            if s >= _EVAL_SEED_BASE:
+            if s >= EVAL_SEED_BASE:
                 raise DriveILError(
-                    f"demonstration seed {s} lies in the evaluation range (>= {_EVAL_SEED_BASE})"
+                    f"demonstration seed {s} lies in the evaluation range (>= {EVAL_SEED_BASE})"
                 )
             if s not in seeds:
                 seeds.append(s)
@@ -722,8 +724,8 @@ def rollout_seeds(cfg: ApprenticeshipConfig, demos: Sequence[Trajectory], seed: 
         if base + j not in seeds:
             seeds.append(base + j)
         j += 1
-    if max(seeds) >= _EVAL_SEED_BASE:
-        raise DriveILError(f"rollout seeds must stay below {_EVAL_SEED_BASE}")
+    if max(seeds) >= EVAL_SEED_BASE:
+        raise DriveILError(f"rollout seeds must stay below {EVAL_SEED_BASE}")
     return seeds
 
 
@@ -969,8 +971,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         from drive_il.experts import load_expert
 
         seeds = list(range(args.seed, args.seed + args.episodes))
-        if seeds[0] < 0 or seeds[-1] >= _EVAL_SEED_BASE:
-            raise DriveILError(f"demonstration seeds must lie in [0, {_EVAL_SEED_BASE})")
+        if seeds[0] < 0 or seeds[-1] >= EVAL_SEED_BASE:
+            raise DriveILError(f"demonstration seeds must lie in [0, {EVAL_SEED_BASE})")
         expert = load_expert(args.expert)
         demos = [
             e.trajectory

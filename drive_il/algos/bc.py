@@ -31,10 +31,11 @@ import torch
 from torch import nn
 from torch.optim.adam import adam as functional_adam
 
-from drive_il.envs import OBS_TYPES, DriveILError
-from drive_il.features import N_ACTIONS, OBS_DIM
+from drive_il.envs import OBS_TYPES
+from drive_il.errors import DriveILError
 from drive_il.planners.ttc_vi import q_to_probs
 from drive_il.policies import plain
+from drive_il.spaces import N_ACTIONS, OBS_DIM
 from drive_il.types import ProbsPolicy, Trajectory
 
 OBS_SHAPES: dict[str, tuple[int, ...]] = {

@@ -38,10 +38,11 @@ from drive_il.algos.bc import (
     label_costs,
     train_on_arrays,
 )
-from drive_il.envs import OBS_TYPES, DriveILError, get_preset
-from drive_il.features import LANE_CHANGE_ACTIONS, N_ACTIONS
+from drive_il.envs import OBS_TYPES, get_preset
+from drive_il.errors import DriveILError
 from drive_il.planners.ttc_vi import TTCPlanner, q_to_probs
 from drive_il.policies import Greedy, observation_probs
+from drive_il.spaces import LANE_CHANGE_ACTIONS, N_ACTIONS
 from drive_il.types import Policy, ProbsPolicy, Trajectory
 
 BetaSchedule = Callable[[int], float]
@@ -364,7 +365,7 @@ def expert_regret(
 
 def training_seeds(first: int, count: int, exclude: set[int]) -> list[int]:
     """``count`` seeds from ``first`` upward, skipping ``exclude``; all in the training range."""
-    from drive_il.eval import EVAL_SEED_BASE
+    from drive_il.seeds import EVAL_SEED_BASE
 
     if first < 0:
         raise DriveILError(f"training seeds must be >= 0, got {first}")
@@ -414,7 +415,8 @@ class DAggerResult:
 def _eval(policy: Policy, cfg: DAggerConfig, workers: int) -> tuple[Any, Any, float]:
     if cfg.eval_episodes == 0:
         return None, None, 0.0
-    from drive_il.eval import EVAL_SEED_BASE, evaluate
+    from drive_il.eval import evaluate
+    from drive_il.seeds import EVAL_SEED_BASE
 
     t0 = time.perf_counter()
     df = evaluate(

@@ -87,8 +87,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from drive_il.envs import DriveILError, get_preset, make_env
-from drive_il.features import N_ACTIONS, N_FEATURES, REWARD_FEATURES, grid_features, ttc_grid
+from drive_il.envs import get_preset, make_env
+from drive_il.errors import DriveILError
+from drive_il.features import grid_features, ttc_grid
 from drive_il.planners.ttc_vi import (
     PlannerConfig,
     TTCPlanner,
@@ -97,6 +98,7 @@ from drive_il.planners.ttc_vi import (
     lookahead_rollouts,
 )
 from drive_il.policies import plain
+from drive_il.spaces import N_ACTIONS, N_FEATURES, REWARD_FEATURES
 from drive_il.types import Trajectory
 
 KIND = "maxent"
@@ -1127,7 +1129,7 @@ def model_overrides(args: argparse.Namespace) -> dict[str, Any]:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     """``drive-il train maxent``: collect (or load) demonstrations, train, save; returns the
     summary dict."""
-    from drive_il.eval import EVAL_SEED_BASE
+    from drive_il.seeds import EVAL_SEED_BASE
 
     quiet = bool(getattr(args, "quiet", False))
     meta: dict[str, Any] = {}

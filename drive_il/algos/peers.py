@@ -57,10 +57,11 @@ from drive_il.algos.dagger import (
     tie_labeler,
     training_seeds,
 )
-from drive_il.envs import OBS_TYPES, DriveILError, get_preset
-from drive_il.features import N_ACTIONS
+from drive_il.envs import OBS_TYPES, get_preset
+from drive_il.errors import DriveILError
 from drive_il.planners.ttc_vi import q_to_probs
 from drive_il.policies import plain
+from drive_il.spaces import N_ACTIONS
 from drive_il.types import Policy, ProbsPolicy, Trajectory
 
 ARCH_FAMILY = "sb3-actor-critic"
@@ -567,7 +568,8 @@ def train_dagger(
 
     from imitation.algorithms import dagger as imitation_dagger
 
-    from drive_il.eval import EVAL_SEED_BASE, evaluate
+    from drive_il.eval import evaluate
+    from drive_il.seeds import EVAL_SEED_BASE
 
     cfg.validate()
     t_start = time.perf_counter()
@@ -766,7 +768,7 @@ def train_gail(
     from drive_il.algos.bc import OBS_SHAPES
     from drive_il.data import to_imitation
     from drive_il.envs import make_env
-    from drive_il.eval import EVAL_SEED_BASE
+    from drive_il.seeds import EVAL_SEED_BASE
 
     cfg.validate()
     obs, _, _, kind = demos_to_arrays(demos, obs_type=cfg.obs_type)

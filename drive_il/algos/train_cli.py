@@ -24,7 +24,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from drive_il.envs import OBS_TYPES, PRESETS, DriveILError
+from drive_il.envs import OBS_TYPES, PRESETS
+from drive_il.errors import DriveILError
 
 _CHOICES: dict[str, tuple[str, ...]] = {
     "obs_type": OBS_TYPES,
@@ -204,7 +205,7 @@ def _fmt(x: Any, spec: str = ".3f") -> str:
 
 def _demos(args: argparse.Namespace) -> tuple[list[Any], dict[str, Any]]:
     """Demonstrations from ``--demos`` or collected from ``--expert`` (+ provenance)."""
-    from drive_il.eval import EVAL_SEED_BASE
+    from drive_il.seeds import EVAL_SEED_BASE
 
     if args.demos is not None:
         if args.episodes is not None:
@@ -436,7 +437,7 @@ def cmd_imitation_dagger(args: argparse.Namespace) -> dict[str, Any]:
 # -- parser --------------------------------------------------------------------------------------
 def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``train {bc, dagger, imitation-bc, imitation-dagger, apprenticeship, ...}``."""
-    from drive_il.eval import EVAL_SEED_BASE
+    from drive_il.seeds import EVAL_SEED_BASE
 
     train = subparsers.add_parser("train", help="train an imitation learner")
     sub = train.add_subparsers(dest="algo", required=True, metavar="ALGO")

@@ -16,8 +16,9 @@ from typing import Any, Literal
 import numpy as np
 
 from drive_il.bench.runner import RunContext, RunSpec
-from drive_il.envs import DriveILError
-from drive_il.eval import EVAL_SEED_BASE, evaluate
+from drive_il.errors import DriveILError
+from drive_il.eval import evaluate
+from drive_il.seeds import EVAL_SEED_BASE
 from drive_il.types import Policy, RandomPolicy, Trajectory
 
 AlgoFn = Callable[[RunSpec, RunContext], dict[str, Any]]

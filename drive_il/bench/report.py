@@ -87,7 +87,7 @@ def runs_frame(rows: list[dict[str, Any]]) -> pd.DataFrame:
 def reference_expert(rows: list[dict[str, Any]]) -> str:
     """The sweep's demonstrator: the expert its ``demos`` runs collect from (the default expert
     when there are none). Rows of several demonstrators cannot share one normalized score."""
-    from drive_il.envs import DriveILError
+    from drive_il.errors import DriveILError
     from drive_il.experts import DEFAULT_EXPERT
 
     names = {
@@ -316,7 +316,7 @@ def write_report(
 ) -> dict[str, Any]:
     """Write results.{parquet,csv}, runs.csv, manifest.json, plots/, videos/, summary.md and
     report.html under ``out``; return a small summary."""
-    from drive_il.eval import EVAL_SEED_BASE
+    from drive_il.seeds import EVAL_SEED_BASE
 
     out = Path(out)
     (out / "plots").mkdir(parents=True, exist_ok=True)

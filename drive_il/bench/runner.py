@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from drive_il import __version__
-from drive_il.envs import DriveILError
+from drive_il.errors import DriveILError
 
 BENCH_FORMAT = 1
 BACKENDS = ("local", "ray")

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from drive_il.bench.runner import RunSpec, make_spec
-from drive_il.envs import DriveILError
+from drive_il.errors import DriveILError
 
 PLANNER_LEARNERS = ("apprenticeship", "maxent", "maxent-linear")
 REFERENCE_ALGOS = ("expert", "random", "demos", "ope")

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from drive_il.envs import DriveILError
+from drive_il.errors import DriveILError
 from drive_il.types import Trajectory
 
 EPISODE_INFO_KEY = "drive_il_episode"

@@ -75,8 +75,8 @@ from typing import Any
 
 import numpy as np
 
-from drive_il.envs import DriveILError
-from drive_il.features import N_ACTIONS
+from drive_il.errors import DriveILError
+from drive_il.spaces import N_ACTIONS
 from drive_il.types import Trajectory
 
 FORMAT_NAME = "drive-il-minari"

@@ -16,8 +16,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from drive_il.envs import DriveILError, EnvPreset, get_preset, make_env
-from drive_il.features import N_ACTIONS, N_FEATURES, reward_features
+from drive_il.envs import EnvPreset, get_preset, make_env
+from drive_il.errors import DriveILError
+from drive_il.features import reward_features
+from drive_il.spaces import N_ACTIONS, N_FEATURES
 from drive_il.types import Policy, Trajectory
 
 

@@ -26,7 +26,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from drive_il.envs import OBS_TYPES, PRESETS, DriveILError
+from drive_il.envs import OBS_TYPES, PRESETS
+from drive_il.errors import DriveILError
 from drive_il.ope.estimators import ESTIMATORS, OPEInputError
 from drive_il.ope.offline import FQE_FEATURES, LOG_SEED_BASE, LOG_SEED_END
 

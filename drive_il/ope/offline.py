@@ -58,8 +58,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from drive_il.envs import DriveILError, get_preset, make_env
-from drive_il.features import ACTIONS, N_ACTIONS, OBS_DIM, OBS_STATE_DIM, action_features
+from drive_il.envs import get_preset, make_env
+from drive_il.errors import DriveILError
+from drive_il.features import action_features
 from drive_il.ope.estimators import (
     ESTIMATORS,
     SUM_TOL,
@@ -70,12 +71,9 @@ from drive_il.ope.estimators import (
 from drive_il.ope.fqe import fit_fqe
 from drive_il.planners.ttc_vi import TTCPlanner, q_to_probs
 from drive_il.policies import observation_probs
+from drive_il.seeds import LOG_SEED_BASE, LOG_SEED_END, log_seeds
+from drive_il.spaces import ACTIONS, N_ACTIONS, OBS_DIM, OBS_STATE_DIM
 from drive_il.types import Policy, ProbsPolicy, RandomPolicy, Trajectory
-
-LOG_SEED_BASE = 5_000_000
-"""First seed of the range reserved for logged behavior data (see the module doc)."""
-LOG_SEED_END = 6_000_000
-"""End (exclusive) of the logging seed range."""
 
 OBS_ATOL = 1e-5
 """Largest |obs difference| accepted between re-simulated and logged observations."""
@@ -204,18 +202,6 @@ def load_target(spec: str) -> Policy:
     except ValueError:
         raise DriveILError(f"bad epsilon or temperature in policy {spec!r}") from None
     return behavior_policy(name, temperature=temperature, epsilon=epsilon)
-
-
-def log_seeds(episodes: int, seed: int = LOG_SEED_BASE) -> list[int]:
-    """``episodes`` consecutive seeds from ``seed``, all inside the logging range."""
-    if episodes < 1:
-        raise DriveILError(f"episodes must be >= 1, got {episodes}")
-    if seed < LOG_SEED_BASE or seed + episodes > LOG_SEED_END:
-        raise DriveILError(
-            f"logged behavior seeds must lie in [{LOG_SEED_BASE}, {LOG_SEED_END}) (neither "
-            f"training nor evaluation seeds); got {seed} .. {seed + episodes - 1}"
-        )
-    return list(range(seed, seed + episodes))
 
 
 def check_behavior(trajectories: Sequence[Trajectory]) -> None:

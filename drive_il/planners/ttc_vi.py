@@ -37,7 +37,6 @@ from highway_env.envs.common.finite_mdp import transition_model
 from highway_env.road.lane import StraightLane
 from highway_env.road.road import Road
 
-from drive_il.envs import DriveILError
 from drive_il.features import (
     ACTIONS,
     N_ACTIONS,
@@ -46,48 +45,15 @@ from drive_il.features import (
     reward_features,
     ttc_grid,
 )
+from drive_il.planners.config import (  # noqa: F401  (re-exported)
+    LinearReward,
+    PlannerConfig,
+    q_to_probs,
+)
+from drive_il.spaces import IDLE
 
 RewardFn = Callable[[np.ndarray], np.ndarray]
 """Maps features (..., N_FEATURES) to rewards (...)."""
-
-IDLE = 1
-
-
-@dataclasses.dataclass(frozen=True)
-class LinearReward:
-    """``r(phi) = w . phi`` with ``w`` given by feature name (missing names weigh 0)."""
-
-    weights: tuple[float, ...]
-
-    @classmethod
-    def from_dict(cls, weights: dict[str, float]) -> LinearReward:
-        unknown = set(weights) - set(REWARD_FEATURES)
-        if unknown:
-            raise DriveILError(
-                f"unknown reward feature(s) {sorted(unknown)}; known: {', '.join(REWARD_FEATURES)}"
-            )
-        return cls(tuple(float(weights.get(n, 0.0)) for n in REWARD_FEATURES))
-
-    @property
-    def w(self) -> np.ndarray:
-        return np.asarray(self.weights)
-
-    def __call__(self, phi: np.ndarray) -> np.ndarray:
-        return phi @ self.w
-
-
-@dataclasses.dataclass(frozen=True)
-class PlannerConfig:
-    gamma: float = 0.9
-    """Discount of the value iteration and the lookahead."""
-    lookahead_steps: int = 3
-    """Policy steps simulated per candidate action (0: value iteration alone)."""
-    lookahead_radius: float = 80.0
-    """[m] only vehicles within this longitudinal distance of the ego are simulated."""
-    temperature: float = 0.0
-    """0: greedy one-hot; > 0: softmax(Q / temperature) action probabilities."""
-    soft_vi: float = 0.0
-    """0: hard value iteration; > 0: soft (Boltzmann) value iteration with this temperature."""
 
 
 @functools.lru_cache(maxsize=16)
@@ -299,11 +265,9 @@ class PlanTimings:
 class TTCPlanner:
     """Value iteration on the TTC grid plus lookahead, for any reward; see the module doc."""
 
-    def __init__(
-        self, reward: RewardFn, cfg: PlannerConfig = PlannerConfig(), name: str = "planner"
-    ):
+    def __init__(self, reward: RewardFn, cfg: PlannerConfig | None = None, name: str = "planner"):
         self.reward = reward
-        self.cfg = cfg
+        self.cfg = cfg if cfg is not None else PlannerConfig()
         self.name = name
         self.timings = PlanTimings()
 
@@ -370,23 +334,3 @@ class TTCPlanner:
         if self.cfg.temperature <= 0:
             return int(p.argmax())
         return int(rng.choice(N_ACTIONS, p=p))
-
-
-def q_to_probs(q: np.ndarray, temperature: float) -> np.ndarray:
-    """One-hot argmax if ``temperature <= 0``, else ``softmax(q / temperature)``, over the last
-    axis (one vector of action values, or a batch of them as rows).
-
-    Ties in the argmax go to IDLE when it is among the maximizers (equivalent actions, e.g.
-    LANE_LEFT in the leftmost lane, have exactly IDLE's value), else to the first maximizer, so the
-    greedy expert labels a no-op consistently as IDLE.
-    """
-    q = np.asarray(q)
-    if temperature <= 0:
-        best = q >= q.max(axis=-1, keepdims=True)
-        pick = np.where(best[..., IDLE], IDLE, best.argmax(axis=-1))
-        p = np.zeros(q.shape, dtype=float)
-        np.put_along_axis(p, np.expand_dims(pick, -1), 1.0, axis=-1)
-        return p
-    z = (q - q.max(axis=-1, keepdims=True)) / temperature
-    e = np.exp(z)
-    return e / e.sum(axis=-1, keepdims=True)

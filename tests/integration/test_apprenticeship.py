@@ -21,8 +21,8 @@ from drive_il.algos.apprenticeship import (
     train,
 )
 from drive_il.envs import make_env
-from drive_il.features import N_FEATURES
 from drive_il.planners.ttc_vi import PlannerConfig
+from drive_il.spaces import N_FEATURES
 
 
 @pytest.fixture(scope="module")

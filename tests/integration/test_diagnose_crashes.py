@@ -10,7 +10,8 @@ import pandas as pd
 import pytest
 
 from drive_il.data.rollout import collect, replay
-from drive_il.envs import DriveILError, make_env
+from drive_il.envs import make_env
+from drive_il.errors import DriveILError
 from drive_il.policies import load_policy
 
 
@@ -31,7 +32,7 @@ def test_random_drivers_crashes_are_replayed_and_judged(load_script, tmp_path):
     # the random policy's logged actions are the ones judged
     eps = collect(load_policy("random"), "tiny", [int(s) for s in df["seed"].unique()])
     last = df[df["k"] == 1].set_index("seed")["action"]
-    from drive_il.features import ACTIONS
+    from drive_il.spaces import ACTIONS
 
     assert [ACTIONS[int(e.trajectory.acts[-1])] for e in eps] == list(last)
     assert (out / "summary.md").read_text().count("crashes in 4 episodes") == 1

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from drive_il.algos import maxent_irl as M
-from drive_il.envs import DriveILError
+from drive_il.errors import DriveILError
 
 
 @pytest.fixture(scope="module")

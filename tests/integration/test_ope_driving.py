@@ -12,9 +12,9 @@ import pandas as pd
 import pytest
 
 from drive_il.data import load_dataset, save_dataset
-from drive_il.envs import DriveILError, make_env
+from drive_il.envs import make_env
+from drive_il.errors import DriveILError
 from drive_il.experts import load_expert
-from drive_il.features import N_ACTIONS
 from drive_il.ope import OPEInputError
 from drive_il.ope.cli import add_log_parser, add_ope_parser
 from drive_il.ope.offline import (
@@ -33,6 +33,7 @@ from drive_il.ope.offline import (
     target_probs_many,
 )
 from drive_il.planners.ttc_vi import q_to_probs
+from drive_il.spaces import N_ACTIONS
 from drive_il.types import ProbsPolicy, RandomPolicy
 
 T_B = 0.05

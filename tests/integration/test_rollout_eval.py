@@ -3,8 +3,9 @@ import pytest
 
 from drive_il.data import load_dataset, save_dataset, to_imitation
 from drive_il.data.rollout import collect
-from drive_il.eval import EVAL_SEED_BASE, eval_seeds, evaluate, normalized_score, summarize
-from drive_il.features import N_ACTIONS, OBS_DIM
+from drive_il.eval import evaluate, normalized_score, summarize
+from drive_il.seeds import EVAL_SEED_BASE, eval_seeds
+from drive_il.spaces import N_ACTIONS, OBS_DIM
 from drive_il.types import RandomPolicy
 
 

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from drive_il import video
-from drive_il.envs import DriveILError, get_preset
+from drive_il.envs import get_preset
+from drive_il.errors import DriveILError
 from drive_il.types import RandomPolicy
 
 MAX_STEPS = 4

@@ -25,9 +25,9 @@ from drive_il.algos.apprenticeship import (
     rollout_seeds,
     train,
 )
-from drive_il.envs import DriveILError
-from drive_il.features import FEATURE_INDEX, N_FEATURES
+from drive_il.errors import DriveILError
 from drive_il.planners.ttc_vi import TTCPlanner
+from drive_il.spaces import FEATURE_INDEX, N_FEATURES
 
 
 # -- projection ----------------------------------------------------------------------------------

@@ -10,8 +10,8 @@ import pytest
 import torch
 
 from drive_il.algos import bc, dagger
-from drive_il.envs import DriveILError
-from drive_il.features import N_ACTIONS, N_FEATURES
+from drive_il.errors import DriveILError
+from drive_il.spaces import N_ACTIONS, N_FEATURES
 from drive_il.types import Trajectory
 
 torch.set_num_threads(1)
@@ -468,7 +468,7 @@ def test_expert_cache_queries_once_per_state() -> None:
 
 
 def test_training_seeds_skip_and_stay_in_range() -> None:
-    from drive_il.eval import EVAL_SEED_BASE
+    from drive_il.seeds import EVAL_SEED_BASE
 
     assert dagger.training_seeds(0, 4, {1, 2}) == [0, 3, 4, 5]
     with pytest.raises(DriveILError, match="below"):

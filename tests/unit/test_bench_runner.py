@@ -6,7 +6,7 @@ import pytest
 from drive_il.bench import algos
 from drive_il.bench.runner import RowStore, make_spec, run_sweep
 from drive_il.bench.sweeps import build_sweep
-from drive_il.envs import DriveILError
+from drive_il.errors import DriveILError
 
 CALLS: list[str] = []
 
@@ -108,7 +108,7 @@ def test_run_ids_are_stable_and_distinct():
 
 def test_smoke_sweep_uses_disjoint_seed_ranges():
     from drive_il.bench.algos import demo_seeds
-    from drive_il.eval import EVAL_SEED_BASE
+    from drive_il.seeds import EVAL_SEED_BASE
 
     specs = build_sweep("smoke")
     assert {s.phase for s in specs} == {0, 1, 2}

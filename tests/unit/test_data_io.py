@@ -21,8 +21,8 @@ from drive_il.data import (
     to_imitation,
 )
 from drive_il.data import io as data_io
-from drive_il.envs import DriveILError
-from drive_il.features import N_ACTIONS, N_FEATURES
+from drive_il.errors import DriveILError
+from drive_il.spaces import N_ACTIONS, N_FEATURES
 from drive_il.types import Trajectory
 
 OBS_DIM = 125

@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from drive_il.envs import DriveILError, get_preset, make_env, obs_shape
+from drive_il.envs import get_preset, make_env, obs_shape
+from drive_il.errors import DriveILError
 from drive_il.features import (
     FEATURE_INDEX,
     N_ACTIONS,

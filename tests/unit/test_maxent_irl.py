@@ -11,9 +11,9 @@ import pytest
 import torch
 
 from drive_il.algos import maxent_irl as M
-from drive_il.envs import DriveILError
-from drive_il.features import N_ACTIONS, N_FEATURES
+from drive_il.errors import DriveILError
 from drive_il.planners.ttc_vi import grid_transitions, value_iteration
+from drive_il.spaces import N_ACTIONS, N_FEATURES
 
 SHAPE = (3, 3, 10)
 

@@ -551,9 +551,9 @@ def test_shared_fqe_rejects_state_action_rows_of_the_wrong_action_count() -> Non
 
 
 def test_fqe_feature_maps_by_name_and_their_input_checks(make_trajectory) -> None:
-    from drive_il.envs import DriveILError
-    from drive_il.features import N_ACTIONS, OBS_DIM
+    from drive_il.errors import DriveILError
     from drive_il.ope.offline import FQE_FEATURES, action_fqe_features, fqe_feature_map
+    from drive_il.spaces import N_ACTIONS, OBS_DIM
 
     def traj(obs_dim: int, t: int = 4):
         return make_trajectory(np.random.default_rng(0).uniform(-1, 1, (t + 1, obs_dim)))

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from highway_env.vehicle.kinematics import Vehicle
 
-from drive_il.envs import DriveILError, make_env
+from drive_il.envs import make_env
+from drive_il.errors import DriveILError
 from drive_il.experts import available_experts, load_expert, load_spec
 from drive_il.planners import LinearReward, PlannerConfig, TTCPlanner, q_to_probs, value_iteration
 from drive_il.planners.ttc_vi import light_copy, nearby_vehicles

@@ -25,7 +25,7 @@ def bench_apprenticeship(load_script):
 
 def _episode(make_trajectory, lane: int, steps: int, crashed: bool, speed: float):
     from drive_il.data.rollout import Episode
-    from drive_il.features import FEATURE_INDEX, N_FEATURES
+    from drive_il.spaces import FEATURE_INDEX, N_FEATURES
 
     f = np.zeros((steps, N_FEATURES))
     f[:, FEATURE_INDEX[("lane_leftmost", "lane_middle", "lane_rightmost")[lane]]] = 1.0
@@ -134,7 +134,7 @@ def test_truth_rank_ceiling_tracks_how_far_apart_the_targets_are(bench_ope):
 
 def test_exit_code_turns_bad_input_into_one_line_and_code_2(capsys):
     from drive_il.cli import exit_code
-    from drive_il.envs import DriveILError
+    from drive_il.errors import DriveILError
 
     def bad() -> int:
         raise DriveILError("unknown expert 'nope'")
@@ -180,7 +180,7 @@ def diagnose_crashes(load_script):
 
 
 def test_target_lane_view_reads_the_lane_an_action_leads_into(diagnose_crashes):
-    from drive_il.features import OBS_DIM, OBS_LANE_FIELDS, OBS_STATE_DIM
+    from drive_il.spaces import OBS_DIM, OBS_LANE_FIELDS, OBS_STATE_DIM
 
     obs = np.zeros(OBS_DIM)
     left = OBS_STATE_DIM + OBS_LANE_FIELDS  # the current lane's block comes first
