@@ -14,8 +14,10 @@ Observation types
 ``ttc``        highway-env TimeToCollision (3 speeds x 3 relative lanes x horizon).
 ``features``   drive-il's hand-crafted vector, :func:`drive_il.features.observation_features`.
 
-Rendering is always off-screen (``offscreen_rendering=True``); ``SDL_VIDEODRIVER=dummy`` is never
-set, since highway-env then draws black frames.
+Rendering is always off-screen (``offscreen_rendering=True``). SDL's ``offscreen`` video driver
+and ``dummy`` audio driver are the defaults (:func:`quiet_sdl`): no display or sound device is
+probed, so SDL prints no "XDG_RUNTIME_DIR is invalid" or ALSA errors. ``SDL_VIDEODRIVER=dummy`` is
+never set, since highway-env then draws black frames.
 """
 
 from __future__ import annotations
@@ -105,6 +107,15 @@ def _feature_observation() -> type:
     return FeatureObservation
 
 
+def quiet_sdl() -> None:
+    """Default SDL to drivers that need no display or sound card (the user's settings win)."""
+    import os
+
+    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+    os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
+    os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+
+
 def make_env(
     preset: str | EnvPreset = "fast", *, obs_type: str = "features", render: bool = False
 ) -> gym.Env:
@@ -113,6 +124,7 @@ def make_env(
     ``render=True`` gives ``render_mode="rgb_array"`` with off-screen rendering.
     """
     p = get_preset(preset)
+    quiet_sdl()
     import gymnasium as gym
     import highway_env  # noqa: F401  (registers the environments)
 

@@ -1,31 +1,38 @@
 """Resolve a POLICY argument to a :class:`~drive_il.types.Policy`.
 
-Forms: ``random``; ``expert:NAME`` (greedy) or ``expert:NAME@T`` (softmax with temperature T);
-the path of a saved model; ``greedy:POLICY``, any of these acting with its most likely action
-(e.g. a stochastic imitation peer evaluated as a deterministic policy). A saved model is a
-``torch.save`` dict loaded with ``weights_only=True`` (no arbitrary pickles) holding at least
-``{"kind": str, "format": 1}``; ``kind`` selects the loader in :data:`MODEL_LOADERS`.
+Forms (one grammar for ``eval``, ``video``, ``ope`` and the Python API)::
+
+    random                       uniform over the five meta-actions
+    expert:NAME                  the planner expert, greedy
+    expert:NAME@T                softmax(Q / T) over the planner's Q-values (T >= 0; 0: greedy)
+    expert:NAME+eps=E            epsilon-greedy: (1 - E) greedy + E uniform (0 <= E <= 1)
+    expert:NAME@T+eps=E          the softmax mixed with a uniform share E
+    PATH                         a model saved by any learner (``drive-il train ... --out PATH``)
+    greedy:POLICY                any of these acting with its most likely action
+
+A saved model loads with ``torch.load(weights_only=True)`` (no arbitrary pickles); its kind
+selects the learner that rebuilds it (:func:`drive_il.algos.registry.load_model`). Every part
+of a spec is checked before the policy is built: an unknown name, a NaN or negative
+temperature, an epsilon outside [0, 1] are one-line errors.
 """
 
 from __future__ import annotations
 
-import importlib
+import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from drive_il.errors import DriveILError
+from drive_il.planners.config import q_to_probs
+from drive_il.spaces import N_ACTIONS
 from drive_il.types import Policy, ProbsPolicy, RandomPolicy
 
-MODEL_FORMAT = 1
-MODEL_LOADERS: dict[str, str] = {
-    "bc": "drive_il.algos.bc:policy_from_checkpoint",
-    "dagger": "drive_il.algos.bc:policy_from_checkpoint",
-    "imitation-bc": "drive_il.algos.bc:policy_from_checkpoint",
-    "imitation-dagger": "drive_il.algos.bc:policy_from_checkpoint",
-    "imitation-gail": "drive_il.algos.bc:policy_from_checkpoint",
-    "apprenticeship": "drive_il.algos.apprenticeship:policy_from_checkpoint",
-    "maxent": "drive_il.algos.maxent_irl:policy_from_checkpoint",
-}
+if TYPE_CHECKING:
+    from drive_il.planners.ttc_vi import TTCPlanner
+
+SPEC_FORMS = "'random', 'expert:NAME[@T][+eps=E]', a saved model path or 'greedy:POLICY'"
 
 
 class Greedy(ProbsPolicy):
@@ -40,25 +47,151 @@ class Greedy(ProbsPolicy):
             self.obs_type = policy.obs_type
 
     def action_probs(self, obs: Any, env: Any) -> Any:
-        from drive_il.planners.ttc_vi import q_to_probs
-
         return q_to_probs(self.policy.action_probs(obs, env), 0.0)
 
     def batch_probs(self, obs: Any) -> Any:
         """One-hot rows for a batch of observations (observation-only policies)."""
-        from drive_il.planners.ttc_vi import q_to_probs
-
         inner = getattr(self.policy, "batch_probs", None)
         if inner is None:
             raise DriveILError(f"policy {self.name} needs the simulator, not only observations")
         return q_to_probs(inner(obs), 0.0)
 
 
+class EpsilonGreedyPolicy(ProbsPolicy):
+    """``(1 - epsilon) pi_T(a|s) + epsilon / N_ACTIONS`` around a planner's Q, where ``pi_T`` is
+    the greedy one-hot (``temperature`` 0: epsilon-greedy) or ``softmax(Q / T)`` (a softmax
+    expert with a uniform floor: every action keeps probability >= epsilon / N_ACTIONS)."""
+
+    def __init__(
+        self, base: TTCPlanner, epsilon: float, name: str | None = None, *, temperature: float = 0
+    ) -> None:
+        self.base = base
+        self.epsilon = check_epsilon(epsilon)
+        self.temperature = check_temperature(temperature)
+        at = f"@{self.temperature:g}" if self.temperature > 0 else ""
+        self.name = name or f"{base.name}{at}+eps={self.epsilon:g}"
+
+    def probs_from_q(self, q: np.ndarray) -> np.ndarray:
+        return (1.0 - self.epsilon) * q_to_probs(q, self.temperature) + self.epsilon / N_ACTIONS
+
+    def action_probs(self, obs: np.ndarray, env: Any) -> np.ndarray:
+        return self.probs_from_q(self.base.q_values(env))
+
+
+def check_temperature(temperature: float) -> float:
+    """A softmax temperature: finite and >= 0 (0: greedy)."""
+    from drive_il.experts import check_temperature as check
+
+    return check(temperature)
+
+
+def check_epsilon(epsilon: float) -> float:
+    """A uniform share: finite, in [0, 1]."""
+    if isinstance(epsilon, bool) or not isinstance(epsilon, (int, float)):
+        raise DriveILError(f"epsilon must be a number, got {epsilon!r}")
+    if not (math.isfinite(epsilon) and 0.0 <= epsilon <= 1.0):
+        raise DriveILError(f"epsilon must lie in [0, 1], got {epsilon}")
+    return float(epsilon)
+
+
+def behavior_spec(expert_name: str, *, temperature: float | None, epsilon: float | None) -> str:
+    """The spec of a noisy expert: ``expert:NAME@T`` (softmax), ``expert:NAME+eps=E``
+    (epsilon-greedy) or ``expert:NAME@T+eps=E`` (softmax mixed with a uniform share E)."""
+    if temperature is None and epsilon is None:
+        raise DriveILError(
+            "give a temperature (softmax), an epsilon (epsilon-greedy) or both (softmax mixed "
+            "with a uniform share epsilon)"
+        )
+    spec = f"expert:{expert_name}"
+    if temperature is not None:
+        spec += f"@{check_temperature(temperature):g}"
+    if epsilon is not None:
+        spec += f"+eps={check_epsilon(epsilon):g}"
+    return spec
+
+
+def behavior_policy(
+    expert_name: str, *, temperature: float | None = None, epsilon: float | None = None
+) -> Policy:
+    """The noisy expert named by :func:`behavior_spec`."""
+    from drive_il.experts import load_expert
+
+    spec = behavior_spec(expert_name, temperature=temperature, epsilon=epsilon)
+    if epsilon is None:
+        return load_expert(expert_name, temperature=float(temperature or 0.0))
+    return EpsilonGreedyPolicy(
+        load_expert(expert_name), epsilon, name=spec, temperature=float(temperature or 0.0)
+    )
+
+
+def _number(text: str, what: str, spec: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise DriveILError(f"bad {what} {text!r} in policy {spec!r}") from None
+
+
+def parse_expert_spec(spec: str) -> tuple[str, float | None, float | None]:
+    """``expert:NAME[@T][+eps=E]`` -> (NAME, T or None, E or None), checked."""
+    body = spec[len("expert:") :]
+    body, has_eps, eps_text = body.partition("+eps=")
+    name, has_t, t_text = body.partition("@")
+    if not name:
+        raise DriveILError(f"policy {spec!r} names no expert (expert:NAME)")
+    temperature = epsilon = None
+    try:
+        if has_t:
+            temperature = check_temperature(_number(t_text, "temperature", spec))
+        if has_eps:
+            epsilon = check_epsilon(_number(eps_text, "epsilon", spec))
+    except DriveILError as e:
+        raise DriveILError(f"policy {spec!r}: {e}") from None
+    return name, temperature, epsilon
+
+
+def check_policy_spec(spec: str) -> None:
+    """Cheap checks of a spec (names, numbers, file existence), before anything is loaded."""
+    if not isinstance(spec, str) or not spec.strip():
+        raise DriveILError(f"empty policy; use {SPEC_FORMS}")
+    if spec == "random":
+        return
+    if spec.startswith("greedy:"):
+        check_policy_spec(spec[len("greedy:") :])
+        return
+    if spec.startswith("expert:"):
+        from drive_il.experts import load_spec
+
+        name, _, _ = parse_expert_spec(spec)
+        load_spec(name)
+        return
+    path = Path(spec)
+    if not path.is_file():
+        what = "is a folder" if path.is_dir() else "is not a file"
+        raise DriveILError(f"unknown policy {spec!r} ({what}); use {SPEC_FORMS}")
+
+
+def load_policy(spec: str) -> Policy:
+    """A policy from its spec (see the module docstring)."""
+    check_policy_spec(spec)
+    if spec == "random":
+        return RandomPolicy()
+    if spec.startswith("greedy:"):
+        return Greedy(load_policy(spec[len("greedy:") :]), name=spec)
+    if spec.startswith("expert:"):
+        name, temperature, epsilon = parse_expert_spec(spec)
+        if epsilon is None:
+            from drive_il.experts import load_expert
+
+            return load_expert(name, temperature=temperature or 0.0)
+        return behavior_policy(name, temperature=temperature, epsilon=epsilon)
+    from drive_il.algos.registry import load_model
+
+    return load_model(spec)
+
+
 def observation_probs(policy: Policy, obs: Any) -> Any:
     """(N, N_ACTIONS) float64 distributions of an observation-only policy on a batch of
     observations: its ``batch_probs`` when it has one, else ``action_probs`` row by row."""
-    import numpy as np
-
     batch = getattr(policy, "batch_probs", None)
     if batch is not None:
         return np.asarray(batch(obs), dtype=np.float64)
@@ -66,91 +199,14 @@ def observation_probs(policy: Policy, obs: Any) -> Any:
 
 
 def plain(x: Any) -> Any:
-    """Numpy scalars/arrays, tuples and paths as plain Python, so a checkpoint loads with
-    ``torch.load(weights_only=True)`` (tensors pass through)."""
-    import numpy as np
+    """Kept for the modules not yet moved: :func:`drive_il.checkpoints.plain`."""
+    from drive_il.checkpoints import plain as _plain
 
-    if isinstance(x, dict):
-        return {str(k): plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [plain(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return plain(x.tolist())
-    if isinstance(x, np.bool_):
-        return bool(x)
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.floating):
-        return float(x)
-    if isinstance(x, Path):
-        return str(x)
-    return x
+    return _plain(x)
 
 
 def save_checkpoint(path: str | Path, kind: str, payload: dict[str, Any]) -> Path:
-    """Write a model checkpoint atomically (temp file, then rename)."""
-    import torch
+    """Kept for the modules not yet moved: :func:`drive_il.checkpoints.save_checkpoint`."""
+    from drive_il.checkpoints import save_checkpoint as _save
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save({"kind": kind, "format": MODEL_FORMAT, **payload}, tmp)
-    tmp.replace(path)
-    return path
-
-
-def load_checkpoint(path: str | Path) -> dict[str, Any]:
-    """Read a checkpoint with ``weights_only=True``; one-line errors for missing/corrupt files."""
-    import pickle
-    import zipfile
-
-    import torch
-
-    path = Path(path)
-    if not path.is_file():
-        raise DriveILError(f"model file not found: {path}")
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except (RuntimeError, pickle.UnpicklingError, zipfile.BadZipFile, EOFError, OSError) as e:
-        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise DriveILError(
-            f"cannot read model {path}: not a drive-il checkpoint ({first})"
-        ) from None
-    if not isinstance(ckpt, dict) or "kind" not in ckpt:
-        raise DriveILError(f"cannot read model {path}: not a drive-il checkpoint")
-    if ckpt.get("format") != MODEL_FORMAT:
-        raise DriveILError(f"model {path}: unsupported format {ckpt.get('format')!r}")
-    return ckpt
-
-
-def load_policy(spec: str) -> Policy:
-    """A policy from its command-line spec (see the module docstring)."""
-    if spec == "random":
-        return RandomPolicy()
-    if spec.startswith("greedy:"):
-        return Greedy(load_policy(spec[len("greedy:") :]), name=spec)
-    if spec.startswith("expert:"):
-        from drive_il.experts import load_expert
-
-        name, _, temp = spec[len("expert:") :].partition("@")
-        try:
-            t = float(temp) if temp else 0.0
-        except ValueError:
-            raise DriveILError(f"bad temperature in policy {spec!r}") from None
-        return load_expert(name, temperature=t)
-    path = Path(spec)
-    if not path.exists():
-        raise DriveILError(
-            f"unknown policy {spec!r}: use 'random', 'expert:NAME[@T]', a saved model path "
-            "or 'greedy:' before one of them"
-        )
-    ckpt = load_checkpoint(path)
-    kind = ckpt["kind"]
-    if kind not in MODEL_LOADERS:
-        raise DriveILError(f"model {path}: unknown kind {kind!r}")
-    module, _, fn = MODEL_LOADERS[kind].partition(":")
-    try:
-        loader = getattr(importlib.import_module(module), fn)
-    except (ImportError, AttributeError):
-        raise DriveILError(f"model {path}: no loader for kind {kind!r} in this version") from None
-    return loader(ckpt, name=path.stem)
+    return _save(path, kind, payload)

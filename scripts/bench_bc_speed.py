@@ -61,8 +61,8 @@ def time_runs(
 ) -> pd.DataFrame:
     import torch
 
-    from drive_il.bench.algos import load_demos
-    from drive_il.bench.runner import RunContext
+    from drive_il.bench.runs import load_demos
+    from drive_il.bench.store import RunContext
 
     torch.set_num_threads(1)
     ctx = RunContext(out=str(cache))

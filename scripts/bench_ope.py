@@ -821,7 +821,7 @@ def main(argv: list[str] | None = None) -> int:
         "script": "scripts/bench_ope.py",
         "argv": sys.argv,
         "args": vars(args),
-        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(),
+        "created": datetime.datetime.now(datetime.UTC).isoformat(),
         "git_commit": git_commit(),
         "package_versions": package_versions(),
         "wall_time_s": wall,

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from drive_il.cli import POLICY_HELP, exit_code
+from drive_il.cli.common import POLICY_HELP, exit_code
 from drive_il.data.io import git_commit, package_versions
 from drive_il.data.rollout import collect, replay
 from drive_il.envs import get_preset, make_env

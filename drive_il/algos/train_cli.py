@@ -435,29 +435,21 @@ def cmd_imitation_dagger(args: argparse.Namespace) -> dict[str, Any]:
 
 
 # -- parser --------------------------------------------------------------------------------------
-def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``train {bc, dagger, imitation-bc, imitation-dagger, apprenticeship, ...}``."""
+def add_legacy_parsers(sub: Any, skip: set[str]) -> None:
+    """Add the learners not yet on the contract to ``drive-il train`` (``sub``: its subparsers)."""
     from drive_il.seeds import EVAL_SEED_BASE
 
-    train = subparsers.add_parser("train", help="train an imitation learner")
-    sub = train.add_subparsers(dest="algo", required=True, metavar="ALGO")
-    seed_demo = "first demonstration seed (--expert) and training seed"
     seed_dagger = (
         f"first training episode seed (episodes use seed, seed + 1, ... < {EVAL_SEED_BASE}) "
         "and training seed"
     )
-
-    p = sub.add_parser("bc", help="behavioral cloning (drive-il MLP)")
-    _source_options(p)
-    _common_options(p, seed_demo)
-    add_config_options(p, "BCConfig", "bc_", title="behavioral cloning")
-    p.set_defaults(func=cmd_bc)
-
-    p = sub.add_parser("imitation-bc", help="imitation library's BC on the same data")
-    _source_options(p)
-    _common_options(p, seed_demo)
-    add_config_options(p, "ImitationBCConfig", "ibc_", title="imitation BC")
-    p.set_defaults(func=cmd_imitation_bc)
+    seed_demo = "first demonstration seed (--expert) and training seed"
+    if "imitation-bc" not in skip:
+        p = sub.add_parser("imitation-bc", help="imitation library's BC on the same data")
+        _source_options(p)
+        _common_options(p, seed_demo)
+        add_config_options(p, "ImitationBCConfig", "ibc_", title="imitation BC")
+        p.set_defaults(func=cmd_imitation_bc)
 
     for name, cls_name, bc_prefix, func, help_ in (
         ("dagger", "DAggerConfig", "bc_", cmd_dagger, "DAgger (drive-il)"),
@@ -469,6 +461,8 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
             "imitation library's DAgger with the planner expert",
         ),
     ):
+        if name in skip:
+            continue
         p = sub.add_parser(name, help=help_)
         p.add_argument("--expert", default="fast", help="expert name (experts/NAME.toml)")
         p.add_argument("--initial-demos", metavar="DIR", default=None, help="dataset to start from")
@@ -478,13 +472,13 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
         add_config_options(p, nested[0], bc_prefix, title="retraining", overrides=nested[1])
         p.set_defaults(func=func)
 
-    # Learners that bring their own options: module with add_arguments(parser) and run(args).
     for name, module, help_ in _PLUGGED:
+        if name in skip:
+            continue
         p = sub.add_parser(name, help=help_)
         mod = importlib.import_module(module)
         mod.add_arguments(p)
         p.set_defaults(func=_lazy_run(module))
-    return train
 
 
 _PLUGGED = (
@@ -507,7 +501,7 @@ def _lazy_run(module: str) -> Any:
 __all__ = [
     "FieldSpec",
     "add_config_options",
-    "add_train_parser",
+    "add_legacy_parsers",
     "config_fields",
     "config_from_args",
 ]

@@ -221,7 +221,7 @@ def manifest(rows: list[dict[str, Any]], sweep: str, wall: float) -> dict[str, A
 
     return {
         "sweep": sweep,
-        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(),
+        "created": datetime.datetime.now(datetime.UTC).isoformat(),
         "git_commit": git_commit(),
         "package_versions": package_versions(),
         "wall_time_s": wall,

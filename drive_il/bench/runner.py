@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import dataclasses
-import hashlib
-import json
 import multiprocessing as mp
 import os
 import time
@@ -25,10 +23,9 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from drive_il import __version__
+from drive_il.bench.store import RowStore, RunContext, RunSpec
 from drive_il.errors import DriveILError
 
-BENCH_FORMAT = 1
 BACKENDS = ("local", "ray")
 COST_HINT = {
     "ope": 9,
@@ -43,84 +40,9 @@ COST_HINT = {
 """Relative run cost for ordering within a phase (unlisted algorithms: 1)."""
 
 
-@dataclasses.dataclass(frozen=True)
-class RunSpec:
-    """One run of a sweep."""
-
-    algo: str
-    """Registered algorithm name (see :data:`drive_il.bench.algos.ALGOS`)."""
-    seed: int
-    """Training seed; also selects the demonstration seeds."""
-    budget: int
-    """Expert demonstration episodes (0 where none are used)."""
-    preset: str
-    """Training preset."""
-    eval_preset: str
-    """Evaluation preset."""
-    eval_episodes: int
-    """Evaluation episodes (on seeds from EVAL_SEED_BASE)."""
-    phase: int = 1
-    """0: data and references, 1: learners, 2: evaluation of learned policies (OPE)."""
-    options: tuple[tuple[str, Any], ...] = ()
-    """Algorithm options as sorted (key, value) pairs (hashable)."""
-
-    @property
-    def opts(self) -> dict[str, Any]:
-        return dict(self.options)
-
-    @property
-    def run_id(self) -> str:
-        """Stable name of what the run computes (the phase is scheduling, not identity)."""
-        ident = {k: v for k, v in dataclasses.asdict(self).items() if k != "phase"}
-        payload = json.dumps(ident, sort_keys=True, default=str)
-        digest = hashlib.sha1(payload.encode()).hexdigest()[:8]
-        label = self.opts.get("label")
-        name = f"{self.algo}-{label}" if label else self.algo
-        return f"{name}-b{self.budget}-s{self.seed}-{digest}"
-
-
-def make_spec(algo: str, *, phase: int = 1, **kw: Any) -> RunSpec:
-    options = kw.pop("options", {})
-    return RunSpec(algo=algo, phase=phase, options=tuple(sorted(options.items())), **kw)
-
-
-@dataclasses.dataclass(frozen=True)
-class RunContext:
-    """What a run may touch: its output folder (for caches, models, artifacts)."""
-
-    out: str
-    workers: int = 1
-    """Worker processes a run may use itself (the sweep's count for a run alone in its phase,
-    else 1: the pool already runs several at once)."""
-
-    @property
-    def root(self) -> Path:
-        return Path(self.out)
-
-    def model_path(self, run_id: str) -> Path:
-        return self.root / "models" / f"{run_id}.pt"
-
-
-def atomic_write_json(path: Path, obj: Any) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(obj, indent=1, default=_json_default))
-    tmp.replace(path)
-
-
-def _json_default(x: Any) -> Any:
-    import numpy as np
-
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    return str(x)
-
-
 def execute(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
     """Run one spec: ``{"run_id", "spec", "status", "wall_time_s", ...algorithm row}``."""
-    from drive_il.bench.algos import ALGOS
+    from drive_il.bench.runs import RUNS
 
     try:
         import torch
@@ -131,7 +53,7 @@ def execute(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
     t0 = time.perf_counter()
     row: dict[str, Any] = {"run_id": spec.run_id, "spec": dataclasses.asdict(spec)}
     try:
-        fn = ALGOS[spec.algo]
+        fn = RUNS[spec.algo]
         row.update(fn(spec, ctx))
         row["status"] = "ok"
     except Exception as e:  # a failed run is recorded, never fatal to the sweep
@@ -140,66 +62,6 @@ def execute(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
         row["traceback"] = traceback.format_exc(limit=8)
     row["wall_time_s"] = time.perf_counter() - t0
     return row
-
-
-class RowStore:
-    """Finished rows under ``OUT/runs/``; the folder's manifest pins the drive-il version."""
-
-    def __init__(self, out: Path) -> None:
-        self.out = Path(out)
-        self.runs = self.out / "runs"
-
-    def check_version(self) -> None:
-        """Finished runs are reused only by the code that computed them: the same bench format,
-        drive-il version and git commit (a run's id names its spec, not the code's defaults, so
-        rows of another commit could silently be stale). Unknown commits are not compared."""
-        from drive_il.data.io import git_commit
-
-        stamp = self.out / "bench.json"
-        commit = git_commit()
-        if stamp.exists():
-            try:
-                info = json.loads(stamp.read_text())
-            except (OSError, json.JSONDecodeError):
-                raise DriveILError(f"{stamp} is corrupt; use a new --out folder") from None
-            if info.get("format") != BENCH_FORMAT or info.get("drive_il") != __version__:
-                raise DriveILError(
-                    f"{self.out} holds results of drive-il {info.get('drive_il')} (bench format "
-                    f"{info.get('format')}); this is {__version__} (format {BENCH_FORMAT}): "
-                    "use a new --out folder"
-                )
-            theirs = info.get("git_commit", "unknown")
-            if "unknown" not in (theirs, commit) and theirs != commit:
-                raise DriveILError(
-                    f"{self.out} holds results of commit {theirs}; this is {commit}: use a new "
-                    "--out folder (finished runs are reused only by the code that computed them)"
-                )
-        else:
-            atomic_write_json(
-                stamp, {"format": BENCH_FORMAT, "drive_il": __version__, "git_commit": commit}
-            )
-
-    def done(self, spec: RunSpec) -> dict[str, Any] | None:
-        p = self.runs / f"{spec.run_id}.json"
-        if not p.exists():
-            return None
-        try:
-            row = json.loads(p.read_text())
-        except (OSError, json.JSONDecodeError):
-            return None
-        return row if row.get("status") == "ok" else None
-
-    def put(self, row: dict[str, Any]) -> None:
-        atomic_write_json(self.runs / f"{row['run_id']}.json", row)
-
-    def all_rows(self) -> list[dict[str, Any]]:
-        rows = []
-        for p in sorted(self.runs.glob("*.json")):
-            try:
-                rows.append(json.loads(p.read_text()))
-            except (OSError, json.JSONDecodeError):
-                continue
-        return rows
 
 
 def _local_map(specs: Sequence[RunSpec], ctx: RunContext, workers: int) -> Iterable[dict[str, Any]]:

@@ -1,6 +1,6 @@
 """Sweep presets: ``smoke`` (CI, < 3 min on 2 cores), ``quick`` (< 20 min), ``full`` (a cluster).
 
-A sweep is built from the algorithms registered in :data:`drive_il.bench.algos.ALGOS`; learners
+A sweep is built from the algorithms registered in :data:`drive_il.bench.runs.RUNS`; learners
 that are not registered (not yet part of this version) are left out, never faked.
 """
 
@@ -10,7 +10,7 @@ import dataclasses
 from collections.abc import Sequence
 from typing import Any
 
-from drive_il.bench.runner import RunSpec, make_spec
+from drive_il.bench.store import RunSpec, make_spec
 from drive_il.errors import DriveILError
 
 PLANNER_LEARNERS = ("apprenticeship", "maxent", "maxent-linear")
@@ -131,7 +131,7 @@ def sweep_preset(name: str, overrides: dict[str, Any] | None = None) -> SweepPre
     """The sweep preset ``name`` with ``overrides`` (fields of :data:`OVERRIDABLE`) applied and
     checked: known learners, styles and demonstrator, positive budgets and episode counts, seeds
     >= 0. The demonstrator stays among the styles: the normalized score needs it."""
-    from drive_il.bench.algos import ALGOS
+    from drive_il.bench.runs import RUNS as ALGOS
     from drive_il.experts import DEFAULT_EXPERT, available_experts
 
     if name not in SWEEPS:
@@ -176,7 +176,7 @@ def build_sweep(name: str, overrides: dict[str, Any] | None = None) -> list[RunS
 
 def sweep_runs(sw: SweepPreset) -> list[RunSpec]:
     """The runs of a checked sweep (from :func:`sweep_preset`), phase by phase."""
-    from drive_il.bench.algos import ALGOS
+    from drive_il.bench.runs import RUNS as ALGOS
 
     specs: list[RunSpec] = []
     main_eval = sw.eval_presets[0]
@@ -262,6 +262,6 @@ def sweep_runs(sw: SweepPreset) -> list[RunSpec]:
 
 def skipped_learners(sw: SweepPreset) -> Sequence[str]:
     """Learners a sweep asks for that this version does not provide."""
-    from drive_il.bench.algos import ALGOS
+    from drive_il.bench.runs import RUNS as ALGOS
 
     return [a for a in sw.learners if a not in ALGOS]

@@ -213,7 +213,7 @@ def _check_trajectories(trajs: list[Trajectory]) -> None:
 
 def _complete_metadata(trajs: list[Trajectory], meta: dict[str, Any]) -> dict[str, Any]:
     versions = package_versions()
-    meta.setdefault("created", datetime.datetime.now(datetime.timezone.utc).isoformat())
+    meta.setdefault("created", datetime.datetime.now(datetime.UTC).isoformat())
     meta.setdefault("drive_il_version", versions["drive-il"])
     meta.setdefault("package_versions", versions)
     meta.setdefault("n_episodes", len(trajs))
@@ -428,6 +428,21 @@ def _read_header(data_dir: Path, path: Path) -> tuple[dict[str, Any], dict[str, 
     if not isinstance(meta, dict):
         raise DriveILError(f"{path}: corrupt dataset metadata (drive_il.metadata missing)")
     return meta, raw
+
+
+def dataset_header(path: str | os.PathLike[str]) -> tuple[dict[str, Any], int]:
+    """(metadata, number of episodes) of a saved dataset, checked, without reading episodes."""
+    path = Path(path)
+    data_dir = _data_dir(path)
+    meta, raw = _read_header(data_dir, path)
+    if not (data_dir / MAIN_FILE).is_file():
+        raise DriveILError(f"{path}: corrupt dataset ({DATA_DIR}/{MAIN_FILE} is missing)")
+    n = raw.get("total_episodes")
+    if not isinstance(n, int) or isinstance(n, bool) or n < 0:
+        raise DriveILError(f"{path}: corrupt dataset metadata (total_episodes={n!r})")
+    if n == 0:
+        raise DriveILError(f"{path}: empty dataset (0 episodes)")
+    return meta, n
 
 
 def load_dataset(path: str | os.PathLike[str]) -> tuple[list[Trajectory], dict[str, Any]]:

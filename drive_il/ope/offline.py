@@ -70,10 +70,15 @@ from drive_il.ope.estimators import (
 )
 from drive_il.ope.fqe import fit_fqe
 from drive_il.planners.ttc_vi import TTCPlanner, q_to_probs
-from drive_il.policies import observation_probs
+from drive_il.policies import (
+    EpsilonGreedyPolicy,
+    behavior_policy,
+    behavior_spec,
+    observation_probs,
+)
 from drive_il.seeds import LOG_SEED_BASE, LOG_SEED_END, log_seeds
 from drive_il.spaces import ACTIONS, N_ACTIONS, OBS_DIM, OBS_STATE_DIM
-from drive_il.types import Policy, ProbsPolicy, RandomPolicy, Trajectory
+from drive_il.types import Policy, RandomPolicy, Trajectory
 
 OBS_ATOL = 1e-5
 """Largest |obs difference| accepted between re-simulated and logged observations."""
@@ -108,62 +113,6 @@ class ResimulationError(DriveILError):
 
 
 # -------------------------------------------------------------------------------- behaviors
-def _check_temperature(temperature: float) -> float:
-    if not (np.isfinite(temperature) and temperature >= 0):
-        raise DriveILError(f"temperature must be >= 0, got {temperature!r}")
-    return float(temperature)
-
-
-def _check_epsilon(epsilon: float) -> float:
-    if not (np.isfinite(epsilon) and 0.0 <= epsilon <= 1.0):
-        raise DriveILError(f"epsilon must be in [0, 1], got {epsilon!r}")
-    return float(epsilon)
-
-
-class EpsilonGreedyPolicy(ProbsPolicy):
-    """``(1 - epsilon) pi_T(a|s) + epsilon / N_ACTIONS`` around a planner's Q, where ``pi_T`` is
-    the greedy one-hot (``temperature`` 0: epsilon-greedy) or ``softmax(Q / T)`` (a softmax
-    expert with a uniform floor: every action keeps probability >= epsilon / N_ACTIONS)."""
-
-    def __init__(
-        self,
-        base: TTCPlanner,
-        epsilon: float,
-        name: str | None = None,
-        *,
-        temperature: float = 0.0,
-    ) -> None:
-        _check_epsilon(epsilon)
-        _check_temperature(temperature)
-        self.base = base
-        self.epsilon = float(epsilon)
-        self.temperature = float(temperature)
-        at = f"@{self.temperature:g}" if self.temperature > 0 else ""
-        self.name = name or f"{base.name}{at}+eps={self.epsilon:g}"
-
-    def probs_from_q(self, q: np.ndarray) -> np.ndarray:
-        return (1.0 - self.epsilon) * q_to_probs(q, self.temperature) + self.epsilon / N_ACTIONS
-
-    def action_probs(self, obs: np.ndarray, env: Any) -> np.ndarray:
-        return self.probs_from_q(self.base.q_values(env))
-
-
-def behavior_spec(expert_name: str, *, temperature: float | None, epsilon: float | None) -> str:
-    """The behavior's policy spec: ``expert:NAME@T`` (softmax), ``expert:NAME+eps=E``
-    (epsilon-greedy) or ``expert:NAME@T+eps=E`` (softmax mixed with a uniform share E)."""
-    if temperature is None and epsilon is None:
-        raise DriveILError(
-            "give a temperature (softmax), an epsilon (epsilon-greedy) or both (softmax mixed "
-            "with a uniform share epsilon)"
-        )
-    spec = f"expert:{expert_name}"
-    if temperature is not None:
-        spec += f"@{_check_temperature(temperature):g}"
-    if epsilon is not None:
-        spec += f"+eps={_check_epsilon(epsilon):g}"
-    return spec
-
-
 def behavior_kind(temperature: float | None, epsilon: float | None) -> str:
     """``softmax``, ``epsilon-greedy`` or ``softmax+uniform`` (for dataset metadata)."""
     if epsilon is None:
@@ -171,37 +120,11 @@ def behavior_kind(temperature: float | None, epsilon: float | None) -> str:
     return "softmax+uniform" if temperature else "epsilon-greedy"
 
 
-def behavior_policy(
-    expert_name: str, *, temperature: float | None = None, epsilon: float | None = None
-) -> Policy:
-    """The logging policy named by :func:`behavior_spec`."""
-    from drive_il.experts import load_expert
-
-    spec = behavior_spec(expert_name, temperature=temperature, epsilon=epsilon)
-    if epsilon is None:
-        return load_expert(expert_name, temperature=float(temperature or 0.0))
-    return EpsilonGreedyPolicy(
-        load_expert(expert_name), epsilon, name=spec, temperature=float(temperature or 0.0)
-    )
-
-
 def load_target(spec: str) -> Policy:
-    """A target policy from its spec: what :func:`drive_il.policies.load_policy` accepts, plus
-    ``expert:NAME+eps=E`` and ``expert:NAME@T+eps=E`` (as :func:`behavior_spec` names them)."""
+    """A target policy from its spec (:func:`drive_il.policies.load_policy`)."""
     from drive_il.policies import load_policy
 
-    base, sep, eps = spec.partition("+eps=")
-    if not sep:
-        return load_policy(spec)
-    if not base.startswith("expert:"):
-        raise DriveILError(f"{spec!r}: epsilon targets are 'expert:NAME[@T]+eps=E'")
-    name, at, temp = base[len("expert:") :].partition("@")
-    try:
-        epsilon = float(eps)
-        temperature = float(temp) if at else None
-    except ValueError:
-        raise DriveILError(f"bad epsilon or temperature in policy {spec!r}") from None
-    return behavior_policy(name, temperature=temperature, epsilon=epsilon)
+    return load_policy(spec)
 
 
 def check_behavior(trajectories: Sequence[Trajectory]) -> None:

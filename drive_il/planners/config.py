@@ -6,6 +6,7 @@ no simulator import, so configs and experts load fast (the planner itself is
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -26,6 +27,9 @@ class LinearReward:
             raise DriveILError(
                 f"unknown reward feature(s) {sorted(unknown)}; known: {', '.join(REWARD_FEATURES)}"
             )
+        bad = [k for k, v in weights.items() if not math.isfinite(float(v))]
+        if bad:
+            raise DriveILError(f"reward weight(s) {sorted(bad)} must be finite")
         return cls(tuple(float(weights.get(n, 0.0)) for n in REWARD_FEATURES))
 
     @property
@@ -48,6 +52,20 @@ class PlannerConfig:
     """0: greedy one-hot; > 0: softmax(Q / temperature) action probabilities."""
     soft_vi: float = 0.0
     """0: hard value iteration; > 0: soft (Boltzmann) value iteration with this temperature."""
+
+    def validate(self) -> None:
+        """One-line errors for values the planner cannot use."""
+        if not 0.0 < self.gamma < 1.0:
+            raise DriveILError(f"gamma must lie in (0, 1), got {self.gamma}")
+        steps = self.lookahead_steps
+        if isinstance(steps, bool) or not isinstance(steps, int) or not 0 <= steps <= 20:
+            raise DriveILError(f"lookahead_steps must be an integer in 0 .. 20, got {steps!r}")
+        if not (math.isfinite(self.lookahead_radius) and self.lookahead_radius > 0):
+            raise DriveILError(f"lookahead_radius must be > 0 (m), got {self.lookahead_radius}")
+        for name in ("temperature", "soft_vi"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise DriveILError(f"{name} must be finite and >= 0, got {v}")
 
 
 def q_to_probs(q: np.ndarray, temperature: float) -> np.ndarray:

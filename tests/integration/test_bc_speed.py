@@ -9,7 +9,7 @@ from drive_il.cli import exit_code
 
 
 def test_bench_bc_speed_times_both_learners_on_the_same_demos(load_script, tmp_path):
-    from drive_il.bench.algos import demo_seeds
+    from drive_il.seeds import demo_seeds
 
     speed = load_script("bench_bc_speed")
     out = tmp_path / "speed"

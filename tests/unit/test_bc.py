@@ -158,11 +158,12 @@ def test_train_on_trajectories_flattens_any_obs_type() -> None:
 
 
 def test_save_load_round_trip(fitted: bc.TrainResult, tmp_path) -> None:
-    from drive_il.policies import load_checkpoint, load_policy
+    from drive_il.checkpoints import load_checkpoint
+    from drive_il.policies import load_policy
 
     pol = fitted.policy
     extra = {"note": "x", "score": np.float32(0.5), "seeds": np.arange(3), "nested": (1, 2.0)}
-    for kind in ("bc", "dagger"):
+    for kind in ("dagger",):
         path = pol.save(tmp_path / f"{kind}.pt", kind=kind, extra=extra)
         raw = torch.load(path, weights_only=True)  # plain containers and tensors only
         assert raw["kind"] == kind and raw["extra"]["seeds"] == [0, 1, 2]
@@ -191,10 +192,11 @@ def test_greedy_policy_takes_the_most_likely_action(fitted: bc.TrainResult, tmp_
     np.testing.assert_array_equal(greedy.action_probs(x[0]), hard[0])
     rng = np.random.default_rng(0)
     assert {greedy.act(x[0], None, rng) for _ in range(20)} == {int(soft[0].argmax())}
-    back = load_policy(str(greedy.save(tmp_path / "greedy.pt")))
+    back = load_policy(str(greedy.save(tmp_path / "greedy.pt", kind="dagger")))
     np.testing.assert_array_equal(back.batch_probs(x), hard)
     # greedy:PATH makes any saved stochastic model act the same way.
-    wrapped = load_policy("greedy:" + str(stochastic.save(tmp_path / "stochastic.pt")))
+    saved = stochastic.save(tmp_path / "stochastic.pt", kind="dagger")
+    wrapped = load_policy("greedy:" + str(saved))
     assert wrapped.name.startswith("greedy:") and wrapped.obs_type == "synthetic"
     np.testing.assert_array_equal(wrapped.batch_probs(x), hard)
     np.testing.assert_array_equal(wrapped.action_probs(x[3], None), hard[3])

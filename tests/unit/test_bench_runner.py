@@ -3,8 +3,9 @@ import json
 import pandas as pd
 import pytest
 
-from drive_il.bench import algos
-from drive_il.bench.runner import RowStore, make_spec, run_sweep
+from drive_il.bench import runs as algos
+from drive_il.bench.runner import run_sweep
+from drive_il.bench.store import RowStore, make_spec
 from drive_il.bench.sweeps import build_sweep
 from drive_il.errors import DriveILError
 
@@ -20,7 +21,7 @@ def _fake(spec, ctx):
 
 @pytest.fixture
 def fake_algo(monkeypatch):
-    monkeypatch.setitem(algos.ALGOS, "fake", _fake)
+    monkeypatch.setitem(algos.RUNS, "fake", _fake)
     CALLS.clear()
     return "fake"
 
@@ -107,7 +108,7 @@ def test_run_ids_are_stable_and_distinct():
 
 
 def test_smoke_sweep_uses_disjoint_seed_ranges():
-    from drive_il.bench.algos import demo_seeds
+    from drive_il.seeds import demo_seeds
     from drive_il.seeds import EVAL_SEED_BASE
 
     specs = build_sweep("smoke")
@@ -222,7 +223,7 @@ def test_every_preset_learner_is_registered():
 def test_dagger_extra_records_labels_for_ours_and_the_peer():
     """Both DAgger learners report the expert labels they used and their per-round table; a
     curve needs per-round evaluations (the peer's bench runs have none)."""
-    from drive_il.bench.algos import _dagger_extra
+    from drive_il.bench.runs import _dagger_extra
 
     peer = [
         {"round": r, "beta": 1.0 - r / 2, "labels_cumulative": 30 * (r + 1), "steps": 30}

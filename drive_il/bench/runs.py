@@ -1,4 +1,9 @@
-"""The algorithms a sweep can run: name -> ``fn(spec, ctx) -> row``.
+"""What each run of a sweep does: name -> ``fn(spec, ctx) -> row`` (:data:`RUNS`).
+
+Every learner in :data:`drive_il.algos.registry.LEARNERS` runs through one function,
+:func:`run_learner` (demonstrations, config, train, save, evaluate); the other run kinds are the
+references (``expert``, ``random``), the demonstrations themselves (``demos``) and the
+off-policy evaluation of the learned policies (``ope``).
 
 Every row that evaluates a policy carries ``policy`` and ``episodes`` (one dict per evaluation
 episode, the columns of :func:`drive_il.eval.evaluate`). Learners save their model under
@@ -15,14 +20,13 @@ from typing import Any, Literal
 
 import numpy as np
 
-from drive_il.bench.runner import RunContext, RunSpec
+from drive_il.bench.store import RunContext, RunSpec
 from drive_il.errors import DriveILError
 from drive_il.eval import evaluate
-from drive_il.seeds import EVAL_SEED_BASE
+from drive_il.seeds import DEMO_SEED_STRIDE, EVAL_SEED_BASE, demo_seeds
 from drive_il.types import Policy, RandomPolicy, Trajectory
 
 AlgoFn = Callable[[RunSpec, RunContext], dict[str, Any]]
-DEMO_SEED_STRIDE = 10_000
 
 
 def expert_of(spec: RunSpec) -> str:
@@ -31,14 +35,6 @@ def expert_of(spec: RunSpec) -> str:
     from drive_il.experts import DEFAULT_EXPERT
 
     return str(spec.opts.get("expert", DEFAULT_EXPERT))
-
-
-def demo_seeds(seed: int, budget: int) -> list[int]:
-    """Demonstration seeds of training seed ``seed``: nested prefixes, below EVAL_SEED_BASE."""
-    first = seed * DEMO_SEED_STRIDE
-    if budget > DEMO_SEED_STRIDE or first + budget > EVAL_SEED_BASE:
-        raise DriveILError(f"training seed {seed} / budget {budget} reach the evaluation seeds")
-    return list(range(first, first + budget))
 
 
 def demos_path(ctx: RunContext, expert: str, preset: str, obs_type: str, seed: int) -> Path:
@@ -127,7 +123,7 @@ def run_random(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
     return eval_row(RandomPolicy(), spec)
 
 
-ALGOS: dict[str, AlgoFn] = {
+RUNS: dict[str, AlgoFn] = {
     "demos": run_demos,
     "expert": run_expert,
     "random": run_random,
@@ -207,17 +203,65 @@ def _evaluated(policy: Any, spec: RunSpec, model: Path, extra: dict) -> dict[str
     return row
 
 
-def run_bc(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
-    from drive_il.algos import bc
+SWEEP_OPTION_FIELDS = {"mu_episodes": "episodes", "round_eval": "eval_episodes"}
+"""Sweep options named otherwise than the config field they set."""
+RUN_OPTIONS = ("expert", "label", "compounding", "curves_budget", "transfer", "transfer_episodes")
+"""Sweep options that steer the run itself, not the learner's config."""
 
-    demos, obs_type = _learner_setup(spec, ctx)
-    cfg = bc.BCConfig()
-    res = bc.train(cfg, demos, seed=spec.seed, obs_type=obs_type, name="bc")
-    path = res.policy.save(ctx.model_path(spec.run_id), kind="bc")
-    extra = {
-        "train_time_s": res.summary().get("wall_time_s"),
-        "expert_labels": sum(len(t) for t in demos),
-    }
+
+def learner_config(entry: Any, spec: RunSpec) -> Any:
+    """The learner's default config with the sweep's options for it applied, then sized to the
+    run's budget by the learner's ``for_budget`` (when it has one), checked."""
+    import dataclasses
+
+    cfg = entry.default_config()
+    fields = {f.name for f in dataclasses.fields(cfg)}
+    changes = {}
+    for key, value in spec.opts.items():
+        if key in RUN_OPTIONS:
+            continue
+        name = SWEEP_OPTION_FIELDS.get(key, key)
+        if name not in fields:
+            raise DriveILError(f"sweep option {key!r} is not a field of {type(cfg).__name__}")
+        changes[name] = value
+    cfg = dataclasses.replace(cfg, **changes)
+    for_budget = getattr(entry.load(), "for_budget", None)
+    if for_budget is not None:
+        cfg = for_budget(cfg, spec.budget)
+    cfg.validate()
+    return cfg
+
+
+def run_learner(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
+    """Any registered learner: its demonstrations (the first ``budget`` of the training seed's,
+    none for a learner that starts without any), its config, training, the saved model, and the
+    evaluation row with the learner's summary and records."""
+    from drive_il.algos.base import Demos
+    from drive_il.algos.registry import get
+
+    entry = get(spec.algo)
+    obs_type = spec.opts.get("obs_type", "features")
+    expert = expert_of(spec)
+    cfg = learner_config(entry, spec)
+    if entry.min_demos > 0:
+        trajs = load_demos(ctx, expert, spec.preset, obs_type, spec.seed, spec.budget)
+    else:
+        trajs = []
+    demos = Demos(
+        tuple(trajs),
+        expert=expert,
+        preset=spec.preset,
+        obs_type=obs_type,
+        source={"bench": spec.run_id, "expert": expert, "preset": spec.preset},
+    )
+    res = entry.load().train(cfg, demos, seed=spec.seed, workers=ctx.workers)
+    path = res.save(ctx.model_path(spec.run_id), extra={"seed": spec.seed, "run_id": spec.run_id})
+    extra: dict[str, Any] = {k: v for k, v in res.summary().items() if k != "algo"}
+    curves = getattr(entry.load(), "bench_curves", None)
+    if curves is not None:
+        extra["curves"] = curves(res)
+    if res.records:
+        extra["tables"] = {f"{spec.algo}_records": res.records}
     return _evaluated(res.policy, spec, path, extra)
 
 
@@ -430,7 +474,7 @@ def _ope_targets(ctx: RunContext, preset: str, expert: str) -> list[tuple[str, s
     """(label, policy spec, on-policy returns) of one finished run per algorithm: the largest
     budget, the lowest seed, evaluated on ``preset``; of the experts, the demonstrator only."""
     from drive_il.bench.report import label_of
-    from drive_il.bench.runner import RowStore
+    from drive_il.bench.store import RowStore
 
     best: dict[str, dict[str, Any]] = {}
     for r in RowStore(ctx.root).all_rows():
@@ -549,16 +593,22 @@ def _ope_curves(recs: list[dict[str, Any]]) -> list[dict[str, Any]]:
 ESTIMATORS_DEFAULT = ("is", "pdis", "wis", "wpdis", "dr", "wdr")
 
 
-ALGOS.update(
+def _registered_learners() -> dict[str, AlgoFn]:
+    from drive_il.algos.registry import LEARNERS
+
+    return {name: run_learner for name in LEARNERS}
+
+
+RUNS.update(
     {
         "ope": run_ope,
         "maxent": run_maxent,
         "maxent-linear": run_maxent_linear,
         "apprenticeship": run_apprenticeship,
-        "bc": run_bc,
         "imitation-bc": run_imitation_bc,
         "dagger": run_dagger,
         "imitation-dagger": run_imitation_dagger,
         "gail": run_gail,
     }
 )
+RUNS.update(_registered_learners())

@@ -29,7 +29,11 @@ from typing import Any
 from drive_il.envs import OBS_TYPES, PRESETS
 from drive_il.errors import DriveILError
 from drive_il.ope.estimators import ESTIMATORS, OPEInputError
-from drive_il.ope.offline import FQE_FEATURES, LOG_SEED_BASE, LOG_SEED_END
+from drive_il.seeds import LOG_SEED_BASE, LOG_SEED_END
+
+FQE_FEATURE_NAMES = ("state", "action")
+"""The names of :data:`drive_il.ope.offline.FQE_FEATURES` (a test checks they agree): the
+parser is built without importing the simulator."""
 
 
 def _positive(name: str, value: int) -> None:
@@ -41,7 +45,9 @@ def _positive(name: str, value: int) -> None:
 def cmd_log(args: argparse.Namespace) -> dict[str, Any]:
     from drive_il.data import save_dataset
     from drive_il.envs import get_preset
-    from drive_il.ope.offline import behavior_kind, behavior_spec, log_behavior, log_seeds
+    from drive_il.ope.offline import behavior_kind, log_behavior
+    from drive_il.policies import behavior_spec
+    from drive_il.seeds import log_seeds
 
     _positive("--episodes", args.episodes)
     _positive("--workers", args.workers)
@@ -153,16 +159,16 @@ def format_table(rows: list[dict[str, Any]]) -> str:
 
 
 def cmd_ope(args: argparse.Namespace) -> dict[str, Any]:
+    from drive_il.checkpoints import plain
     from drive_il.data import load_dataset
     from drive_il.ope.offline import (
         check_behavior,
         ess_warning,
         evaluate_offline,
-        load_target,
         parse_estimators,
         target_probs_many,
     )
-    from drive_il.policies import plain
+    from drive_il.policies import load_policy
 
     estimators = parse_estimators(args.estimators)
     if not 0.0 <= args.gamma <= 1.0:
@@ -177,7 +183,7 @@ def cmd_ope(args: argparse.Namespace) -> dict[str, Any]:
     preset = args.preset or meta.get("preset")
     if not preset:
         raise DriveILError(f"{args.logged} does not record its preset; pass --preset")
-    policies = [load_target(spec) for spec in args.policy]
+    policies = [load_policy(spec) for spec in args.policy]
     t0 = time.perf_counter()
     try:
         dists = target_probs_many(
@@ -258,7 +264,7 @@ def add_ope_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--fqe-features",
         default="state",
-        choices=tuple(FQE_FEATURES),
+        choices=FQE_FEATURE_NAMES,
         help="FQE model of dr/wdr: per-action weights on the logged observation (state) or "
         "shared weights on per-action features (action: the lane and speed each action leads "
         "into)",

@@ -1,0 +1,2 @@
+"""Behavioral cloning and DAgger: policies fitted to expert actions, deciding from observations
+alone."""

@@ -1,0 +1,134 @@
+"""Every learner, one line each. The command line (``drive-il train NAME``), the benchmark
+(``drive-il bench --learners NAME``) and the model loader all read this table, so adding a
+learner is one module (see :mod:`drive_il.algos.base`) plus one line here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from drive_il.algos.base import LearnerModule, config_from_dict
+from drive_il.errors import DriveILError
+from drive_il.types import Policy
+
+FAMILIES = {
+    "cloning": "behavioral cloning and DAgger",
+    "reward": "inverse RL and reward learning: a learned reward drives the planner",
+    "peers": "the imitation library's learners on the same data",
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Learner:
+    """One registered learner."""
+
+    name: str
+    """The name on the command line, in the bench and in saved models (their ``kind``)."""
+    module: str
+    """The module that implements the contract."""
+    config: str
+    """Its config dataclass's name in that module."""
+    family: str
+    """A key of :data:`FAMILIES`."""
+    help: str
+    """One line for ``drive-il train --help``."""
+    min_demos: int = 1
+    """Fewest demonstrations it can learn from (0: it can start without any)."""
+    queries_expert: bool = False
+    """Asks the expert for labels while training (needs ``--expert``)."""
+    planner_based: bool = False
+    """Its policy is the planner driven by a learned reward (each decision searches the
+    simulator; evaluation costs a planner decision per step)."""
+    defaults: tuple[tuple[str, Any], ...] = ()
+    """Config fields this entry fixes (e.g. ``maxent-linear``: ``model='linear'``)."""
+
+    def load(self) -> LearnerModule:
+        mod: Any = importlib.import_module(self.module)
+        return mod
+
+    def config_class(self) -> type:
+        return getattr(importlib.import_module(self.module), self.config)
+
+    def default_config(self) -> Any:
+        return dataclasses.replace(self.config_class()(), **dict(self.defaults))
+
+
+LEARNERS: dict[str, Learner] = {
+    entry.name: entry
+    for entry in (
+        Learner(
+            "bc", "drive_il.algos.cloning.bc", "BCConfig", "cloning", "behavioral cloning (MLP)"
+        ),
+    )
+}
+
+
+_LEGACY_LOADERS: dict[str, str] = {
+    "dagger": "drive_il.algos.bc:policy_from_checkpoint",
+    "imitation-bc": "drive_il.algos.bc:policy_from_checkpoint",
+    "imitation-dagger": "drive_il.algos.bc:policy_from_checkpoint",
+    "imitation-gail": "drive_il.algos.bc:policy_from_checkpoint",
+    "apprenticeship": "drive_il.algos.apprenticeship:policy_from_checkpoint",
+    "maxent": "drive_il.algos.maxent_irl:policy_from_checkpoint",
+}
+"""Loaders of the learners not yet on the contract (removed as each moves)."""
+
+
+def get(name: str) -> Learner:
+    """The registered learner ``name``; a one-line error listing the known ones otherwise."""
+    try:
+        return LEARNERS[name]
+    except KeyError:
+        raise DriveILError(f"unknown learner {name!r}; choose from {', '.join(LEARNERS)}") from None
+
+
+def register(entry: Learner) -> Learner:
+    """Add a learner at run time (an example or a plug-in); the name must be new."""
+    if entry.name in LEARNERS:
+        raise DriveILError(f"learner {entry.name!r} is already registered")
+    if entry.family not in FAMILIES:
+        raise DriveILError(f"unknown learner family {entry.family!r}; choose from {list(FAMILIES)}")
+    LEARNERS[entry.name] = entry
+    return entry
+
+
+def policy_from_checkpoint(ckpt: Mapping[str, Any], name: str) -> Policy:
+    """The policy of a loaded checkpoint (see :func:`drive_il.checkpoints.load_checkpoint`)."""
+    kind = ckpt["kind"]
+    if kind in _LEGACY_LOADERS and kind not in LEARNERS:
+        module, _, fn = _LEGACY_LOADERS[kind].partition(":")
+        return getattr(importlib.import_module(module), fn)(ckpt, name=name)
+    if kind not in LEARNERS:
+        raise DriveILError(f"model {name}: unknown kind {kind!r} (not a learner of this version)")
+    model = ckpt.get("model")
+    if not isinstance(model, dict):
+        raise DriveILError(f"model {name}: corrupt file (no model payload)")
+    from drive_il.algos.base import first_non_finite
+
+    bad = first_non_finite(model)
+    if bad is not None:
+        raise DriveILError(f"model {name}: not finite at {bad}")
+    try:
+        return LEARNERS[kind].load().load_policy(model, name)
+    except DriveILError:
+        raise
+    except (KeyError, TypeError, ValueError, IndexError, RuntimeError, AttributeError) as e:
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise DriveILError(f"model {name}: corrupt {kind} model ({first})") from None
+
+
+def load_model(path: str | Path, name: str | None = None) -> Policy:
+    """The policy saved at ``path`` by any learner (:meth:`drive_il.algos.base.Result.save`)."""
+    from drive_il.checkpoints import load_checkpoint
+
+    ckpt = load_checkpoint(path)
+    return policy_from_checkpoint(ckpt, name or Path(path).stem)
+
+
+def saved_config(ckpt: Mapping[str, Any]) -> Any:
+    """The config a checkpoint was trained with, as its dataclass."""
+    return config_from_dict(get(ckpt["kind"]).config_class(), ckpt.get("config") or {})

@@ -1,0 +1,100 @@
+"""``drive-il bench``: run a benchmark sweep and write its report."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any
+
+from drive_il.cli import common
+
+
+def add_parser(sub: Any) -> None:
+    p = sub.add_parser("bench", help="run a benchmark sweep and write its report")
+    p.add_argument("--preset", default="smoke", help="smoke | quick | full")
+    p.add_argument(
+        "--backend", default="local", choices=("local", "ray"), help="process pool or Ray"
+    )
+    p.add_argument("--workers", type=common.workers, default=2, help="parallel runs")
+    p.add_argument("--out", default=None, help="report folder (default reports/PRESET)")
+    p.add_argument("--no-videos", action="store_true", help="skip the videos")
+    common.add_output_options(p)
+    g = p.add_argument_group("sweep overrides (default: the preset's)")
+    g.add_argument(
+        "--learners", type=common.comma_names, default=None, help="comma-separated learners"
+    )
+    g.add_argument(
+        "--budgets", type=common.comma_ints, default=None, help="demonstration budgets, e.g. 1,5,50"
+    )
+    g.add_argument(
+        "--seeds", type=common.comma_ints, default=None, help="training seeds, e.g. 0,1,2"
+    )
+    g.add_argument(
+        "--styles",
+        type=common.comma_names,
+        default=None,
+        help="reference expert styles (the demonstrator always runs: it normalizes scores)",
+    )
+    g.add_argument(
+        "--expert",
+        default=None,
+        help="the demonstrator: demonstrations, DAgger labels, OPE behavior and the normalizing "
+        "reference (default: fast)",
+    )
+    g.add_argument(
+        "--eval-episodes",
+        type=common.positive_int,
+        default=None,
+        help="evaluation episodes per run",
+    )
+    p.set_defaults(func=run)
+
+
+def _show(v: Any) -> str:
+    return ",".join(map(str, v)) if isinstance(v, tuple) else str(v)
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    from drive_il.bench.sweeps import OVERRIDABLE, skipped_learners, sweep_preset, sweep_runs
+
+    overrides = {k: getattr(args, k) for k in OVERRIDABLE if getattr(args, k) is not None}
+    sw = sweep_preset(args.preset, overrides)
+    specs = sweep_runs(sw)
+    out = args.out or f"reports/{args.preset}"
+    out_path = Path(out)
+    if out_path.exists() and not out_path.is_dir():
+        from drive_il.errors import DriveILError
+
+        raise DriveILError(f"--out {out} is a file; give a report folder")
+    if not out_path.exists():
+        common.check_output(out_path, overwrite=False, kind="dir")
+
+    from drive_il.bench.report import write_report
+    from drive_il.bench.runner import run_sweep
+
+    label = args.preset
+    if overrides:
+        label += " (" + "; ".join(f"{k}={_show(v)}" for k, v in overrides.items()) + ")"
+    t0 = time.perf_counter()
+    rows = run_sweep(specs, out, backend=args.backend, workers=args.workers, quiet=args.quiet)
+    wall = time.perf_counter() - t0
+    notes = [
+        f"learners not in this version (left out): {', '.join(s)}"
+        for s in [skipped_learners(sw)]
+        if s
+    ]
+    summary = write_report(
+        rows,
+        out,
+        sweep=label,
+        wall=wall,
+        videos=not args.no_videos,
+        video_preset=sw.eval_presets[0],
+        notes=notes,
+    )
+    summary["wall_time_s"] = wall
+    if not args.json:
+        summary = {k: v for k, v in summary.items() if k != "main_table"}
+        summary["summary"] = str(Path(out) / "summary.md")
+    return summary

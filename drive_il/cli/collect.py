@@ -1,0 +1,87 @@
+"""``drive-il collect``: record expert demonstrations to a dataset."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+from drive_il.cli import common
+
+
+def add_parser(sub: Any) -> None:
+    from drive_il.envs import OBS_TYPES
+    from drive_il.experts import DEFAULT_EXPERT
+    from drive_il.seeds import TRAINING
+
+    p = sub.add_parser(
+        "collect",
+        help="record expert demonstrations to a dataset",
+        description=f"Roll the expert out on episode seeds SEED .. SEED+N-1 ({TRAINING}) and "
+        "save the trajectories (Minari format).",
+    )
+    p.add_argument("--expert", default=DEFAULT_EXPERT, help="expert name (experts/NAME.toml)")
+    common.add_preset_option(p)
+    p.add_argument("--episodes", type=common.positive_int, default=10, help="number of episodes")
+    p.add_argument(
+        "--seed", type=common.nonneg_int, default=0, help="first seed; episode i uses seed + i"
+    )
+    p.add_argument("--workers", type=common.workers, default=1, help="worker processes")
+    p.add_argument("--obs-type", default="features", choices=OBS_TYPES, help="observation stored")
+    p.add_argument(
+        "--temperature",
+        type=common.nonneg_float,
+        default=0.0,
+        help="0: greedy expert; > 0: softmax over Q",
+    )
+    p.add_argument("--out", required=True, help="dataset folder to write (Minari format)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing dataset")
+    common.add_output_options(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    from drive_il.experts import load_expert, load_spec
+    from drive_il.seeds import ROLLOUTS, TRAINING, seed_range
+
+    # Every input first: nothing is rolled out before they all pass.
+    load_spec(args.expert)
+    seeds = seed_range(args.seed, args.episodes, (TRAINING, ROLLOUTS), "demonstration")
+    out = common.check_output(args.out, overwrite=args.overwrite, kind="dir")
+
+    from drive_il.data import save_dataset
+    from drive_il.data.rollout import collect
+
+    expert = load_expert(args.expert, temperature=args.temperature)
+    t0 = time.perf_counter()
+    eps = collect(
+        expert,
+        args.preset,
+        seeds,
+        obs_type=args.obs_type,
+        workers=args.workers,
+        progress=not args.quiet,
+        desc=f"collect {expert.name}",
+    )
+    wall = time.perf_counter() - t0
+    meta = {
+        "expert": args.expert,
+        "policy": expert.name,
+        "temperature": args.temperature,
+        "preset": args.preset,
+        "obs_type": args.obs_type,
+        "seeds": seeds,
+        "workers": args.workers,
+        "wall_time_s": wall,
+    }
+    path = save_dataset(out, [e.trajectory for e in eps], meta, overwrite=args.overwrite)
+    rets = [e.stats["return"] for e in eps]
+    crashes = sum(bool(e.stats["crashed"]) for e in eps)
+    return {
+        "out": str(path),
+        "episodes": len(eps),
+        "steps": int(sum(e.stats["length"] for e in eps)),
+        "mean_return": sum(rets) / len(rets),
+        "crash_rate": crashes / len(eps),
+        "wall_time_s": wall,
+    }

@@ -1,0 +1,214 @@
+"""What every command shares: the parser that reports errors in one line, option types that
+reject bad values while parsing, output-path checks made before any work, and printing.
+
+Every input is checked before a rollout or a training starts; a bad one is one line
+``drive-il: error: ...`` on stderr and exit code 2 (:data:`drive_il.errors.EXIT_USAGE`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, NoReturn
+
+from drive_il.errors import EXIT_USAGE, DriveILError
+
+PROG = "drive-il"
+POLICY_HELP = "random | expert:NAME[@T][+eps=E] | model path | greedy:POLICY"
+
+
+class Parser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose errors are one line ``drive-il: error: ...`` (exit code 2),
+    without the usage block: the command's ``--help`` shows that."""
+
+    def error(self, message: str) -> NoReturn:
+        where = self.prog.removeprefix(PROG).strip()
+        prefix = f"{where}: " if where else ""
+        print(f"{PROG}: error: {prefix}{message}", file=sys.stderr)
+        raise SystemExit(EXIT_USAGE)
+
+
+# -- option types (argparse calls them; a ValueError/ArgumentTypeError is a one-line error) ------
+def _number(text: str, kind: Callable[[str], Any]) -> Any:
+    try:
+        return kind(text)
+    except ValueError:
+        name = "an integer" if kind is int else "a number"
+        raise argparse.ArgumentTypeError(f"must be {name}, got {text!r}") from None
+
+
+def finite_float(text: str) -> float:
+    """A finite float (NaN and infinities are refused)."""
+    x = _number(text, float)
+    if not math.isfinite(x):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+    return float(x)
+
+
+def positive_float(text: str) -> float:
+    x = finite_float(text)
+    if x <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+    return x
+
+
+def nonneg_float(text: str) -> float:
+    x = finite_float(text)
+    if x < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return x
+
+
+def integer(text: str) -> int:
+    return int(_number(text, int))
+
+
+def positive_int(text: str) -> int:
+    x = integer(text)
+    if x < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return x
+
+
+def nonneg_int(text: str) -> int:
+    x = integer(text)
+    if x < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return x
+
+
+def workers(text: str) -> int:
+    """Worker processes: 1 .. the number of CPUs times 4."""
+    x = positive_int(text)
+    cap = 4 * (os.cpu_count() or 1)
+    if x > cap:
+        raise argparse.ArgumentTypeError(f"must be at most {cap} on this machine, got {x}")
+    return x
+
+
+def comma_names(text: str) -> tuple[str, ...]:
+    """A comma-separated list of names (spaces around names and empty items dropped)."""
+    return tuple(x.strip() for x in text.split(",") if x.strip())
+
+
+def comma_ints(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(x) for x in comma_names(text))
+    except ValueError:
+        msg = f"not a comma-separated list of integers: {text!r}"
+        raise argparse.ArgumentTypeError(msg) from None
+
+
+# -- output paths --------------------------------------------------------------------------------
+def check_output(path: str | Path, *, overwrite: bool, kind: str = "file") -> Path:
+    """Check, before any work, that ``path`` can be written: its parent is an existing, writable
+    folder (a probe file is created and removed there), and ``path`` does not exist unless
+    ``overwrite`` (and then is of the same ``kind``: ``file`` or ``dir``)."""
+    out = Path(path)
+    if str(path).strip() == "":
+        raise DriveILError("the output path is empty")
+    if out.exists() or out.is_symlink():
+        if not overwrite:
+            raise DriveILError(f"{out} exists; pass --overwrite to replace it")
+        if kind == "file" and out.is_dir():
+            raise DriveILError(f"{out} is a folder; give a file path")
+        if kind == "dir" and not out.is_dir():
+            raise DriveILError(f"{out} is a file; give a folder path")
+    parent = out.absolute().parent
+    if not parent.is_dir():
+        raise DriveILError(f"cannot write {out}: folder {parent} does not exist")
+    try:
+        with tempfile.NamedTemporaryFile(dir=parent, prefix=".drive-il-probe-"):
+            pass
+    except OSError as e:
+        raise DriveILError(f"cannot write {out}: {e.strerror or e}") from None
+    return out
+
+
+def check_suffix(path: Path, suffixes: tuple[str, ...], what: str) -> None:
+    if path.suffix.lower() not in suffixes:
+        raise DriveILError(f"{what} {path} must end in {' or '.join(suffixes)}")
+
+
+def write_text_atomic(path: Path, text: str) -> Path:
+    """Write ``text`` to ``path`` through a temporary file renamed into place."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(text)
+        tmp.replace(path)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        raise DriveILError(f"cannot write {path}: {e.strerror or e}") from None
+    return path
+
+
+# -- options shared by several commands ----------------------------------------------------------
+def add_output_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--quiet", action="store_true", help="no progress bars or summary line")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def add_preset_option(p: argparse.ArgumentParser, default: str | None = "fast") -> None:
+    from drive_il.envs import PRESETS
+
+    p.add_argument(
+        "--preset",
+        default=default,
+        choices=tuple(PRESETS),
+        help=f"environment preset (default: {default or 'the data source'})",
+    )
+
+
+def announce(args: argparse.Namespace, line: str) -> None:
+    """One summary line on stderr, unless ``--quiet``."""
+    if not getattr(args, "quiet", False):
+        print(line, file=sys.stderr)
+
+
+def single_thread() -> None:
+    """Small MLPs train fastest on one thread (torch's default uses every core)."""
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def print_result(result: dict[str, Any], as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(result, default=_json_default))
+        return
+    for k, v in result.items():
+        if isinstance(v, float):
+            v = f"{v:.4g}"
+        elif isinstance(v, list) and v and isinstance(v[0], float):
+            v = "[" + ", ".join(f"{x:.4g}" for x in v) + "]"
+        elif isinstance(v, dict):
+            v = json.dumps(v, default=_json_default)
+        print(f"{k:>18}: {v}")
+
+
+def _json_default(x: Any) -> Any:
+    if hasattr(x, "item"):
+        return x.item()
+    if hasattr(x, "tolist"):
+        return x.tolist()
+    return str(x)
+
+
+def exit_code(run: Callable[[], int | None], prog: str = PROG) -> int:
+    """``run()``'s exit code; bad input (:class:`DriveILError`) is one line on stderr and code 2,
+    Ctrl-C one line and code 130. The scripts under ``scripts/`` end with
+    ``sys.exit(exit_code(main, "NAME"))``."""
+    try:
+        return run() or 0
+    except DriveILError as e:
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130

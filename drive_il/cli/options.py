@@ -1,0 +1,185 @@
+"""A learner's config dataclass as command-line options (cleanrl's and tyro's habit).
+
+Every field becomes ``--field-name`` whose help is the field's docstring; unset options keep the
+config's defaults. Types map to parsers that reject bad values while parsing:
+
+=================================  =============================================================
+``int``, ``float``, ``str``         one value (floats must be finite)
+``bool``                            ``--name`` / ``--no-name``
+``Literal[...]``                    one of the choices
+``tuple[int, ...]``                 several values: ``--hidden-sizes 64 64``
+``tuple[str, ...]``                 a comma-separated list: ``--features speed,collision``
+``tuple[tuple[str, float], ...]``   comma-separated ``NAME=VALUE`` pairs: ``collision=26,speed=2``
+a nested config dataclass           its fields, in a group of their own (DAgger's ``bc``)
+``X | None``                        as ``X``; unset keeps the default
+=================================  =============================================================
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import dataclasses
+import functools
+import inspect
+import textwrap
+import types
+import typing
+from collections.abc import Callable
+from typing import Any
+
+from drive_il.cli.common import finite_float, integer
+from drive_il.errors import DriveILError
+
+ALIASES = {"max_epochs": ["--epochs", "--max-epochs"], "n_epochs": ["--epochs", "--n-epochs"]}
+"""Extra flags of some fields (``--epochs`` is every learner's epoch budget)."""
+
+_FLAG_COLLISIONS = {"seed", "out", "overwrite", "workers", "quiet", "json", "demos", "expert"}
+"""Flags the train command owns; a config field of these names would be shadowed."""
+
+
+@functools.cache
+def field_docs(cls: type) -> dict[str, str]:
+    """The docstring under each field of a dataclass, read from its source."""
+    try:
+        src = textwrap.dedent(inspect.getsource(cls))
+    except (OSError, TypeError):
+        return {}
+    body = ast.parse(src).body[0]
+    assert isinstance(body, ast.ClassDef)
+    docs: dict[str, str] = {}
+    stmts = body.body
+    for stmt, nxt in zip(stmts, [*stmts[1:], None]):
+        if (
+            isinstance(stmt, ast.AnnAssign)
+            and isinstance(stmt.target, ast.Name)
+            and isinstance(nxt, ast.Expr)
+            and isinstance(nxt.value, ast.Constant)
+            and isinstance(nxt.value.value, str)
+        ):
+            docs[stmt.target.id] = " ".join(nxt.value.value.split())
+    return docs
+
+
+def _strip_optional(hint: Any) -> Any:
+    origin = typing.get_origin(hint)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(hint) if a is not type(None)]
+        if len(args) == 1:
+            return args[0]
+    return hint
+
+
+def pairs(text: str) -> tuple[tuple[str, float], ...]:
+    """``NAME=VALUE,NAME=VALUE`` as ((name, value), ...); values finite."""
+    out = []
+    for item in (x.strip() for x in text.split(",")):
+        if not item:
+            continue
+        name, eq, value = item.partition("=")
+        if not eq or not name.strip():
+            raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {item!r}")
+        out.append((name.strip(), finite_float(value.strip())))
+    return tuple(out)
+
+
+def names(text: str) -> tuple[str, ...]:
+    return tuple(x.strip() for x in text.split(",") if x.strip())
+
+
+def _kwargs(hint: Any) -> dict[str, Any] | None:
+    """argparse keywords of a field type (None: not an option, e.g. a nested config)."""
+    hint = _strip_optional(hint)
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if hint is bool:
+        return {"action": argparse.BooleanOptionalAction}
+    if hint is int:
+        return {"type": integer, "metavar": "N"}
+    if hint is float:
+        return {"type": finite_float, "metavar": "X"}
+    if hint is str:
+        return {"type": str, "metavar": "S"}
+    if origin is typing.Literal:
+        return {"choices": args, "type": type(args[0])}
+    if origin is tuple and args[-1:] == (Ellipsis,):
+        inner = _strip_optional(args[0])
+        if inner is int:
+            return {"type": integer, "nargs": "+", "metavar": "N"}
+        if inner is float:
+            return {"type": finite_float, "nargs": "+", "metavar": "X"}
+        if inner is str:
+            return {"type": names, "metavar": "A,B"}
+        if typing.get_origin(inner) is tuple:
+            return {"type": pairs, "metavar": "NAME=X,..."}
+    return None
+
+
+def _nested(hint: Any) -> type | None:
+    hint = _strip_optional(hint)
+    return hint if isinstance(hint, type) and dataclasses.is_dataclass(hint) else None
+
+
+def _show(v: Any) -> str:
+    if isinstance(v, tuple):
+        if v and isinstance(v[0], tuple):
+            return ",".join(f"{a}={b:g}" for a, b in v)
+        return " ".join(map(str, v)) if v and isinstance(v[0], (int, float)) else ",".join(v)
+    return str(v)
+
+
+def add_config_options(
+    parser: argparse.ArgumentParser, cfg: Any, *, prefix: str = "cfg.", title: str | None = None
+) -> None:
+    """One option per field of the config instance ``cfg`` (its values are the defaults shown);
+    ``dest`` is ``prefix + field``, default None (unset). Nested configs get their own group with
+    ``dest`` ``prefix + field + '.' + subfield``."""
+    cls = type(cfg)
+    hints = typing.get_type_hints(cls)
+    docs = field_docs(cls)
+    group = parser.add_argument_group(title or f"{cls.__name__} options")
+    for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        hint = hints[f.name]
+        value = getattr(cfg, f.name)
+        nested = _nested(hint)
+        if nested is not None:
+            add_config_options(
+                parser, value, prefix=f"{prefix}{f.name}.", title=docs.get(f.name) or f.name
+            )
+            continue
+        kw = _kwargs(hint)
+        if kw is None:  # pragma: no cover - a config type this table does not cover
+            raise TypeError(f"{cls.__name__}.{f.name}: no option for type {hint}")
+        if f.name in _FLAG_COLLISIONS:
+            raise TypeError(f"{cls.__name__}.{f.name} collides with a train option")
+        flags = ALIASES.get(f.name, ["--" + f.name.replace("_", "-")])
+        doc = docs.get(f.name, f.name)
+        help_ = f"{doc} (default: {_show(value)})".replace("%", "%%")
+        group.add_argument(*flags, dest=prefix + f.name, default=None, help=help_, **kw)
+
+
+def config_from_args(cfg: Any, args: argparse.Namespace, *, prefix: str = "cfg.") -> Any:
+    """``cfg`` with every option the user set replaced (nested configs too), not validated."""
+    cls = type(cfg)
+    hints = typing.get_type_hints(cls)
+    changes: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        value = getattr(cfg, f.name)
+        if _nested(hints[f.name]) is not None:
+            new = config_from_args(value, args, prefix=f"{prefix}{f.name}.")
+            if new != value:
+                changes[f.name] = new
+            continue
+        v = getattr(args, prefix + f.name, None)
+        if v is not None:
+            changes[f.name] = tuple(v) if isinstance(v, list) else v
+    try:
+        return dataclasses.replace(cfg, **changes)
+    except (TypeError, ValueError) as e:
+        raise DriveILError(f"{cls.__name__}: {e}") from None
+
+
+OptionAdder = Callable[[argparse.ArgumentParser], None]
