@@ -137,5 +137,5 @@ def eval_seeds(episodes: int, seed: int = EVAL_SEED_BASE) -> list[int]:
 
 
 def log_seeds(episodes: int, seed: int = LOG_SEED_BASE) -> list[int]:
-    """Seeds of a behaviour log: in the logging band."""
-    return seed_range(seed, episodes, (LOGS,), "logged behaviour")
+    """Seeds of a behavior log: in the logging band."""
+    return seed_range(seed, episodes, (LOGS,), "logged behavior")

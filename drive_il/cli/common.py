@@ -133,7 +133,10 @@ def check_output(path: str | Path, *, overwrite: bool, kind: str = "file") -> Pa
 
 def check_suffix(path: Path, suffixes: tuple[str, ...], what: str) -> None:
     if path.suffix.lower() not in suffixes:
-        raise DriveILError(f"{what} {path} must end in {' or '.join(suffixes)}")
+        raise DriveILError(
+            f"{what} {path}: unsupported extension {path.suffix or '(none)'!r}; "
+            f"use {' or '.join(suffixes)}"
+        )
 
 
 def write_text_atomic(path: Path, text: str) -> Path:
@@ -154,13 +157,25 @@ def add_output_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
-def add_preset_option(p: argparse.ArgumentParser, default: str | None = "fast") -> None:
+def preset_name(text: str) -> str:
+    """An environment preset's name (:data:`drive_il.envs.PRESETS`)."""
+    from drive_il.envs import PRESETS
+
+    if text not in PRESETS:
+        raise argparse.ArgumentTypeError(
+            f"unknown preset {text!r}; choose from {', '.join(PRESETS)}"
+        )
+    return text
+
+
+def add_preset_option(p: Any, default: str | None = "fast") -> None:
     from drive_il.envs import PRESETS
 
     p.add_argument(
         "--preset",
         default=default,
-        choices=tuple(PRESETS),
+        type=preset_name,
+        metavar="{" + ",".join(PRESETS) + "}",
         help=f"environment preset (default: {default or 'the data source'})",
     )
 

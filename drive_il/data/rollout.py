@@ -120,22 +120,77 @@ def run_episode(
     return Episode(traj, stats, lab)
 
 
-def replay(env: Any, traj: Trajectory, *, atol: float = 1e-4) -> Iterator[tuple[int, Any]]:
-    """Re-simulate ``traj`` in ``env`` (highway-env is deterministic given the reset seed and the
-    actions): yields ``(t, obs)`` with ``env`` in the state of step ``t``, before its action,
-    which the generator takes when resumed. Raises :class:`DriveILError` where an observation
-    differs from the trajectory's by more than ``atol`` (another preset, observation type or
-    environment version)."""
-    obs, _ = env.reset(seed=int(traj.seed))
-    for t, a in enumerate(traj.acts):
+class ReplayError(DriveILError):
+    """Re-simulating a stored trajectory did not reproduce it (another preset, observation type,
+    seed or environment version than the one that recorded it)."""
+
+
+REPLAY_HINT = "another preset, observation type or environment version than the trajectory's"
+
+
+def replay(
+    env: Any,
+    traj: Trajectory,
+    *,
+    where: str | None = None,
+    check_obs: bool = True,
+    check_rewards: bool = False,
+    check_features: bool = False,
+    obs_atol: float = 1e-4,
+    rew_atol: float = 1e-6,
+    feat_atol: float = 1e-6,
+) -> Iterator[tuple[int, Any]]:
+    """Re-simulate ``traj`` in ``env``: highway-env is deterministic given the reset seed and the
+    actions. Yields ``(t, obs)`` with ``env`` in the state of step ``t``, before its action,
+    which the generator takes when resumed (callers may query planners on ``env`` meanwhile:
+    they search on copies).
+
+    Checked along the way, as asked: every observation against ``traj.obs`` (``check_obs``;
+    off when ``env`` observes another type than the one stored), every reward
+    (``check_rewards``) and every step's features phi(s_t, a_t) (``check_features``) against
+    the stored ones, and that the episode ends exactly where the stored one ends. A difference
+    raises :class:`ReplayError` naming the trajectory (``where``) and the step.
+    """
+    from drive_il.features import reward_features
+
+    name = where or f"trajectory (seed {traj.seed})"
+
+    def fail(msg: str) -> ReplayError:
+        return ReplayError(f"re-simulating {name}: {msg} ({REPLAY_HINT})")
+
+    def same_obs(obs: Any, t: int) -> None:
         ref = traj.obs[t]
-        if np.shape(obs) != ref.shape or not np.allclose(obs, ref, atol=atol):
-            raise DriveILError(
-                f"seed {traj.seed}: re-simulation diverged at step {t} (another preset, "
-                "observation type or environment version than the trajectory's)"
-            )
+        arr = np.asarray(obs, dtype=np.float64)
+        if arr.shape != ref.shape:
+            raise fail(f"observation shape {arr.shape} at step {t}, stored {ref.shape}")
+        diff = float(np.max(np.abs(arr - ref))) if arr.size else 0.0
+        if not diff <= obs_atol:
+            raise fail(f"diverged at step {t} (max |observation difference| {diff:.3g})")
+
+    obs, _ = env.reset(seed=int(traj.seed))
+    u = env.unwrapped
+    done = False
+    n = len(traj)
+    for t, a in enumerate(np.asarray(traj.acts, dtype=int)):
+        if done:
+            raise fail(f"the episode ended after {t} of {n} steps")
+        if check_obs:
+            same_obs(obs, t)
         yield t, obs
-        obs, *_ = env.step(int(a))
+        prev_lane = int(u.vehicle.target_lane_index[2])
+        obs, r, terminated, truncated, _ = env.step(int(a))
+        done = bool(terminated or truncated)
+        if check_rewards and not abs(float(r) - float(traj.rews[t])) <= rew_atol:
+            raise fail(f"reward {float(r):.6g} at step {t}, stored {float(traj.rews[t]):.6g}")
+        if check_features:
+            f = reward_features(u, int(a), prev_lane)
+            if not np.allclose(f, traj.features[t], atol=feat_atol, equal_nan=True):
+                raise fail(f"features diverged at step {t}")
+    if check_obs:
+        same_obs(obs, n)
+    if done != bool(traj.terminated or traj.truncated):
+        ends = "ends" if done else "does not end"
+        raise fail(f"the episode {ends} after {n} steps, unlike the stored one")
 
 
 def _obs_type(env: Any) -> str:

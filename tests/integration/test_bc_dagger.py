@@ -11,12 +11,12 @@ import pytest
 import torch
 
 from drive_il.algos import bc, dagger, peers
+from drive_il.checkpoints import load_checkpoint
 from drive_il.data.rollout import collect
 from drive_il.envs import obs_shape
 from drive_il.errors import DriveILError
 from drive_il.eval import evaluate
 from drive_il.experts import load_expert
-from drive_il.checkpoints import load_checkpoint
 from drive_il.policies import load_policy
 from drive_il.seeds import EVAL_SEED_BASE
 

@@ -11,12 +11,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from drive_il.cli.ope import add_log_parser, add_ope_parser
 from drive_il.data import load_dataset, save_dataset
 from drive_il.envs import make_env
 from drive_il.errors import DriveILError
 from drive_il.experts import load_expert
 from drive_il.ope import OPEInputError
-from drive_il.ope.cli import add_log_parser, add_ope_parser
 from drive_il.ope.offline import (
     COLUMNS,
     LOG_SEED_BASE,

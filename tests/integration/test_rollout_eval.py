@@ -78,7 +78,7 @@ def test_evaluate_and_summary(expert):
 
 
 def test_evaluation_seeds_never_in_training_range():
-    with pytest.raises(ValueError, match="training range"):
+    with pytest.raises(ValueError, match="seed 5 is a training seed"):
         eval_seeds(10, seed=5)
 
 

@@ -108,8 +108,7 @@ def test_run_ids_are_stable_and_distinct():
 
 
 def test_smoke_sweep_uses_disjoint_seed_ranges():
-    from drive_il.seeds import demo_seeds
-    from drive_il.seeds import EVAL_SEED_BASE
+    from drive_il.seeds import EVAL_SEED_BASE, demo_seeds
 
     specs = build_sweep("smoke")
     assert {s.phase for s in specs} == {0, 1, 2}

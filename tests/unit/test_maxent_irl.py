@@ -319,8 +319,8 @@ def test_model_flags_become_config_overrides():
 
 
 def test_checkpoint_roundtrip(tmp_path):
-    from drive_il.planners import TTCPlanner
     from drive_il.checkpoints import load_checkpoint
+    from drive_il.planners import TTCPlanner
     from drive_il.policies import load_policy
 
     data = synthetic_grid_demos(16)
