@@ -114,8 +114,8 @@ def policy_from_checkpoint(ckpt: Mapping[str, Any], name: str) -> Policy:
         raise DriveILError(f"model {name}: not finite at {bad}")
     try:
         return LEARNERS[kind].load().load_policy(model, name)
-    except DriveILError:
-        raise
+    except DriveILError as e:
+        raise DriveILError(f"model {name}: corrupt {kind} model ({e})") from None
     except (KeyError, TypeError, ValueError, IndexError, RuntimeError, AttributeError) as e:
         first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise DriveILError(f"model {name}: corrupt {kind} model ({first})") from None

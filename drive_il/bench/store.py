@@ -145,6 +145,19 @@ class RowStore:
     def put(self, row: dict[str, Any]) -> None:
         atomic_write_json(self.runs / f"{row['run_id']}.json", row)
 
+    def add_invocation(self, wall_time_s: float) -> float:
+        """Record one invocation's wall time (a resumed sweep has several); return the total of
+        all of them, which the report gives as the sweep's wall time."""
+        log = self.out / "invocations.json"
+        try:
+            past = json.loads(log.read_text()) if log.exists() else []
+        except (OSError, json.JSONDecodeError):
+            past = []
+        past = [float(x) for x in past if isinstance(x, (int, float))]
+        past.append(float(wall_time_s))
+        atomic_write_json(log, past)
+        return float(sum(past))
+
     def all_rows(self) -> list[dict[str, Any]]:
         rows = []
         for p in sorted(self.runs.glob("*.json")):

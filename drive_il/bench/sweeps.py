@@ -159,12 +159,22 @@ def sweep_preset(name: str, overrides: dict[str, Any] | None = None) -> SweepPre
     if expert not in styles_now:
         # The normalized score is measured against the demonstrator on the same seeds.
         ov["styles"] = (expert, *styles_now)
-    if any(int(b) < 1 for b in ov.get("budgets", ())):
-        raise DriveILError(f"budgets must be >= 1 demonstration episodes, got {ov['budgets']}")
-    if any(int(x) < 0 for x in ov.get("seeds", ())):
-        raise DriveILError(f"seeds must be >= 0, got {ov['seeds']}")
-    if "eval_episodes" in ov and int(ov["eval_episodes"]) < 1:
-        raise DriveILError(f"eval episodes must be >= 1, got {ov['eval_episodes']}")
+    from drive_il.seeds import DEMO_SEED_STRIDE, MAX_EPISODES, MAX_TRAINING_SEED
+
+    if any(not 1 <= int(b) <= DEMO_SEED_STRIDE for b in ov.get("budgets", ())):
+        raise DriveILError(
+            f"budgets must lie in 1 .. {DEMO_SEED_STRIDE} demonstration episodes, "
+            f"got {ov['budgets']}"
+        )
+    if any(not 0 <= int(x) <= MAX_TRAINING_SEED for x in ov.get("seeds", ())):
+        raise DriveILError(
+            f"training seeds must lie in 0 .. {MAX_TRAINING_SEED} (their episode seeds stay "
+            f"below the validation and evaluation seeds), got {ov['seeds']}"
+        )
+    if "eval_episodes" in ov and not 1 <= int(ov["eval_episodes"]) <= MAX_EPISODES:
+        raise DriveILError(
+            f"eval episodes must lie in 1 .. {MAX_EPISODES}, got {ov['eval_episodes']}"
+        )
     return dataclasses.replace(SWEEPS[name], **ov)
 
 

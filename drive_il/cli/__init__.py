@@ -50,7 +50,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         from drive_il.data.io import git_commit
 
         git_commit()  # what a run reports is the code it started with
-        common.print_result(args.func(args), getattr(args, "json", False))
+        out = args.func(args)
+        if isinstance(out, common.Outcome):
+            common.print_result(out.result, getattr(args, "json", False))
+            for line in out.messages:
+                print(f"{common.PROG}: {line}", file=sys.stderr)
+            return out.code
+        common.print_result(out, getattr(args, "json", False))
         return 0
 
     return exit_code(run)

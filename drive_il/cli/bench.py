@@ -55,7 +55,7 @@ def _show(v: Any) -> str:
     return ",".join(map(str, v)) if isinstance(v, tuple) else str(v)
 
 
-def run(args: argparse.Namespace) -> dict[str, Any]:
+def run(args: argparse.Namespace) -> dict[str, Any] | common.Outcome:
     from drive_il.bench.sweeps import OVERRIDABLE, skipped_learners, sweep_preset, sweep_runs
 
     overrides = {k: getattr(args, k) for k in OVERRIDABLE if getattr(args, k) is not None}
@@ -72,6 +72,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
     from drive_il.bench.report import write_report
     from drive_il.bench.runner import run_sweep
+    from drive_il.bench.store import RowStore
 
     label = args.preset
     if overrides:
@@ -79,6 +80,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     t0 = time.perf_counter()
     rows = run_sweep(specs, out, backend=args.backend, workers=args.workers, quiet=args.quiet)
     wall = time.perf_counter() - t0
+    total = RowStore(Path(out)).add_invocation(wall)
     notes = [
         f"learners not in this version (left out): {', '.join(s)}"
         for s in [skipped_learners(sw)]
@@ -88,13 +90,23 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         rows,
         out,
         sweep=label,
-        wall=wall,
+        wall=total,
         videos=not args.no_videos,
         video_preset=sw.eval_presets[0],
         notes=notes,
     )
     summary["wall_time_s"] = wall
+    summary["total_wall_time_s"] = total
     if not args.json:
         summary = {k: v for k, v in summary.items() if k != "main_table"}
         summary["summary"] = str(Path(out) / "summary.md")
-    return summary
+    failed = [r for r in rows if r.get("status") != "ok"]
+    if not failed:
+        return summary
+    lines = [f"run {r['run_id']} failed: {_first_line(r.get('error', ''))}" for r in failed]
+    lines.append(f"{len(failed)} of {len(rows)} runs failed; rerun the same command to retry them")
+    return common.Outcome(summary, code=1, messages=lines)
+
+
+def _first_line(text: str) -> str:
+    return (text.strip().splitlines() or ["(no message)"])[0]

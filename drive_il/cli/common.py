@@ -8,6 +8,7 @@ Every input is checked before a rollout or a training starts; a bad one is one l
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -32,6 +33,16 @@ class Parser(argparse.ArgumentParser):
         prefix = f"{where}: " if where else ""
         print(f"{PROG}: error: {prefix}{message}", file=sys.stderr)
         raise SystemExit(EXIT_USAGE)
+
+
+@dataclasses.dataclass
+class Outcome:
+    """A command's result with an exit code other than 0 (e.g. a sweep with failed runs: its
+    report is written, then each failure is one line on stderr and the exit code is 1)."""
+
+    result: dict[str, Any]
+    code: int = 0
+    messages: list[str] = dataclasses.field(default_factory=list)
 
 
 # -- option types (argparse calls them; a ValueError/ArgumentTypeError is a one-line error) ------

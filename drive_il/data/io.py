@@ -171,8 +171,10 @@ def save_dataset(
     _check_target(path, overwrite)
 
     path.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(path)
     # Absolute: Minari 0.5.3's get_size() breaks on relative data paths.
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp-", dir=path.parent)).resolve()
+    prefix = f".{path.name}.tmp-{os.getpid()}-"
+    tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=path.parent)).resolve()
     tmp.chmod(0o777 & ~_umask())  # mkdtemp makes it 0700; give it a normal directory's mode
     try:
         _write_minari(tmp, trajs, meta, dataset_id)
@@ -181,6 +183,35 @@ def save_dataset(
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return path
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process
+        return True
+    return True
+
+
+def remove_stale_temporaries(path: Path) -> list[Path]:
+    """Clean up after a killed writer of ``path`` (its process is gone): its unfinished copy
+    ``.NAME.tmp-PID-*`` is removed; the previous dataset it had moved aside,
+    ``.NAME.old-PID-*``, is put back if ``path`` is missing (killed between the two renames),
+    else removed. Returns the folders removed or restored."""
+    done = []
+    for kind in ("tmp", "old"):
+        for p in sorted(path.parent.glob(f".{path.name}.{kind}-*")):
+            pid_text = p.name[len(f".{path.name}.{kind}-") :].split("-", 1)[0]
+            if not p.is_dir() or (pid_text.isdigit() and _alive(int(pid_text))):
+                continue
+            if kind == "old" and not path.exists():
+                os.rename(p, path)
+            else:
+                shutil.rmtree(p, ignore_errors=True)
+            done.append(p)
+    return done
 
 
 def _umask() -> int:
@@ -367,7 +398,7 @@ def _publish(tmp: Path, path: Path, overwrite: bool) -> None:
             raise DriveILError(f"cannot write dataset to {path}: {e}") from None
         return
     _check_target(path, overwrite)
-    backup = Path(tempfile.mkdtemp(prefix=f".{path.name}.old-", dir=path.parent))
+    backup = Path(tempfile.mkdtemp(prefix=f".{path.name}.old-{os.getpid()}-", dir=path.parent))
     backup.rmdir()
     os.rename(path, backup)
     try:
