@@ -7,13 +7,14 @@
 
 (a) Driving. The behavior is the expert softmax at ``--temperature`` (epsilon-greedy with
     ``--epsilon`` alone; with both, the softmax mixed with a uniform share), logged for
-    ``--episodes`` episodes on the logging seed range (``drive_il.ope.offline.LOG_SEED_BASE``
+    ``--episodes`` episodes on the logging seed range (``drive_il.seeds.LOG_SEED_BASE``
     upwards). Each target (by default the expert greedy, at several temperatures and
     epsilon-greedy at several epsilons, and random; plus ``--models``) gets every estimator's
     value, 95% bootstrap interval and ESS/n, against an on-policy Monte Carlo truth on the
     evaluation seeds (``EVAL_SEED_BASE`` upwards, ``--truth-episodes`` episodes, with its
     standard error). Across targets: Spearman rank correlation of the estimates with the truth
-    and regret@1 (the DOPE metrics; regret also normalized by the truth's range). ``--logs R``
+    and regret@1 (the DOPE metrics of ``drive_il.ope.ranking``; regret also normalized by the
+    truth's range). ``--logs R``
     repeats the log R times on disjoint seed blocks (``LOG_SEED_BASE + r * episodes``) for the
     CI coverage over repeated logs and the spread of the ranking metrics.
 (b) Tabular. On the small MDP of :mod:`drive_il.ope.tabular` (exact values), ``--reps``
@@ -47,18 +48,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
-from scipy import stats  # noqa: E402
 
 from drive_il.cli import exit_code  # noqa: E402
 from drive_il.errors import DriveILError  # noqa: E402
-from drive_il.ope import ESTIMATORS, estimate  # noqa: E402
+from drive_il.ope import ESTIMATORS, estimate, fqe_values, ranking  # noqa: E402
 from drive_il.ope import tabular as tb  # noqa: E402
-from drive_il.ope.offline import (  # noqa: E402
-    ESS_WARNING,
-    FQE_FEATURES,
-    behavior_kind,
-    fqe_values,
-)
+from drive_il.ope.fqe_features import FQE_FEATURES  # noqa: E402
+from drive_il.ope.logs import behavior_kind  # noqa: E402
+from drive_il.ope.offline import ESS_WARNING  # noqa: E402
 
 DEFAULT_TARGETS = (
     "expert:{e},expert:{e}@0.05,expert:{e}@0.3,expert:{e}@1,"
@@ -275,7 +272,8 @@ def logged_episodes(
     """Log ``log`` of the behavior: ``--episodes`` episodes on its own block of logging seeds
     (``LOG_SEED_BASE + log * episodes`` upwards, disjoint from every other log), cached."""
     from drive_il.data import load_dataset, read_metadata, save_dataset
-    from drive_il.ope.offline import LOG_SEED_BASE, log_behavior
+    from drive_il.ope.logs import log_behavior
+    from drive_il.seeds import LOG_SEED_BASE
 
     suffix = "" if log == 0 else f"-log{log}"
     data_dir = out / "data" / f"logged-{args.preset}-{_safe(behavior)}-n{args.episodes}{suffix}"
@@ -303,7 +301,7 @@ def target_dists(
     trajs: list[Any],
 ) -> list[list[np.ndarray]]:
     """Every target's action distributions on one log (cached beside the log)."""
-    from drive_il.ope.offline import target_probs_many
+    from drive_il.ope.targets import target_probs_many
 
     cache = data_dir / "target_probs"
     cache.mkdir(exist_ok=True)
@@ -407,13 +405,13 @@ def estimate_rows(
 
 
 def run_driving(args: argparse.Namespace, out: Path) -> dict[str, Any]:
-    from drive_il.ope.offline import behavior_spec, load_target
+    from drive_il.policies import behavior_spec, load_policy
     from drive_il.seeds import EVAL_SEED_BASE
 
     timings = {"log_s": 0.0, "target_probs_s": 0.0, "truth_s": 0.0, "estimate_s": 0.0}
     specs = [s.strip() for s in args.targets.format(e=args.expert).split(",") if s.strip()]
     specs += list(args.models or [])
-    policies = [load_target(s) for s in specs]
+    policies = [load_policy(s) for s in specs]
     behavior = behavior_spec(args.expert, temperature=args.temperature, epsilon=args.epsilon)
 
     t0 = time.perf_counter()
@@ -503,18 +501,14 @@ def ranking_metrics(est: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for name, g in est.groupby("estimator", sort=False):
         truth, value = g["truth"].to_numpy(), g["value"].to_numpy()
-        rho = stats.spearmanr(value, truth).statistic if len(g) > 2 else float("nan")
-        best_true = truth.max()
-        regret = best_true - truth[int(np.argmax(value))]
-        span = truth.max() - truth.min()
         reliable = g["ess_over_n"] >= ESS_WARNING
         rows.append(
             {
                 "estimator": name,
                 "policies": len(g),
-                "spearman": float(rho),
-                "regret_at_1": float(regret),
-                "regret_at_1_normalized": float(regret / span) if span > 0 else float("nan"),
+                "spearman": ranking.spearman(value, truth),
+                "regret_at_1": ranking.regret_at_k(value, truth, 1),
+                "regret_at_1_normalized": ranking.regret_at_k(value, truth, 1, normalize="range"),
                 "coverage": float(g["ci_covers_truth"].mean()),
                 "reliable_policies": int(reliable.sum()),
                 "max_rel_error_reliable": float(g.loc[reliable, "rel_error"].max())
@@ -540,7 +534,7 @@ def truth_rank_ceiling(
     t = truth["truth"].to_numpy(dtype=float)
     se = truth["truth_se"].to_numpy(dtype=float)
     noisy = t + np.random.default_rng(seed).standard_normal((draws, len(t))) * se
-    rho = np.array([stats.spearmanr(row, t).statistic for row in noisy])
+    rho = np.array([ranking.spearman(row, t) for row in noisy])
     return float(rho.mean()), float(np.quantile(rho, 0.05)), float(np.quantile(rho, 0.95))
 
 
@@ -599,7 +593,7 @@ def write_summary(out: Path, args: argparse.Namespace, drv: dict | None, tab: di
             f"{args.truth_episodes} episodes per target on evaluation seeds "
             f"{drv['truth_seeds'][0]}..{drv['truth_seeds'][1]} (SE = std / sqrt(n)). Planner "
             "targets are scored by re-simulating the logged episodes, with equivalent actions "
-            "merged (same value, see `drive_il.ope.offline.merge_equivalent`). Undiscounted "
+            "merged (same value, see `drive_il.ope.targets.merge_equivalent`). Undiscounted "
             "returns (gamma = 1). dr / wdr: linear FQE on "
             + FQE_TEXT[args.fqe_features]
             + f", ridge {args.fqe_ridge:g}, cross-fitted on {args.fqe_folds} folds of episodes.",

@@ -506,15 +506,12 @@ def _ope_targets(ctx: RunContext, preset: str, expert: str) -> list[tuple[str, s
 def run_ope(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
     """Log a softmax expert, estimate every learned policy's value offline, compare with the
     on-policy truth of its evaluation run (Spearman and regret@1 across policies, as in DOPE)."""
-    from scipy.stats import spearmanr
-
-    from drive_il.ope.offline import (
-        LOG_SEED_BASE,
-        evaluate_offline,
-        log_behavior,
-        target_probs_many,
-    )
+    from drive_il.ope import ESTIMATORS, ranking
+    from drive_il.ope.logs import log_behavior
+    from drive_il.ope.offline import evaluate_offline
+    from drive_il.ope.targets import target_probs_many
     from drive_il.policies import load_policy
+    from drive_il.seeds import LOG_SEED_BASE
 
     o = spec.opts
     temp = float(o.get("temperature", 0.2))
@@ -534,7 +531,7 @@ def run_ope(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
     for (lab, _, rets), d in zip(targets, dists):
         truth = float(np.mean(rets))
         se = float(np.std(rets, ddof=1) / np.sqrt(len(rets))) if len(rets) > 1 else float("nan")
-        df = evaluate_offline(logged, d, estimators=o.get("estimators", ESTIMATORS_DEFAULT))
+        df = evaluate_offline(logged, d, estimators=o.get("estimators", ESTIMATORS))
         for _, e in df.iterrows():
             recs.append(
                 {
@@ -553,13 +550,11 @@ def run_ope(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
         rs = [r for r in recs if r["estimator"] == est]
         est_v = [r["estimate"] for r in rs]
         tru_v = [r["truth"] for r in rs]
-        rho = float(spearmanr(est_v, tru_v)[0]) if len(rs) >= 3 else float("nan")
-        regret = float(max(tru_v) - tru_v[int(np.argmax(est_v))])
         summary.append(
             {
                 "estimator": est,
-                "spearman": rho,
-                "regret_at_1": regret,
+                "spearman": ranking.spearman(est_v, tru_v),
+                "regret_at_1": ranking.regret_at_k(est_v, tru_v, 1),
                 "median_rel_error": float(np.median([r["rel_error"] for r in rs])),
                 "ci_coverage": float(np.mean([r["ci_covers"] for r in rs])),
             }
@@ -588,9 +583,6 @@ def _ope_curves(recs: list[dict[str, Any]]) -> list[dict[str, Any]]:
             }
         )
     return curves
-
-
-ESTIMATORS_DEFAULT = ("is", "pdis", "wis", "wpdis", "dr", "wdr")
 
 
 def _registered_learners() -> dict[str, AlgoFn]:

@@ -32,7 +32,7 @@ from drive_il.ope.estimators import ESTIMATORS, OPEInputError
 from drive_il.seeds import LOG_SEED_BASE, LOG_SEED_END
 
 FQE_FEATURE_NAMES = ("state", "action")
-"""The names of :data:`drive_il.ope.offline.FQE_FEATURES` (a test checks they agree): the
+"""The names of :data:`drive_il.ope.fqe_features.FQE_FEATURES` (a test checks they agree): the
 parser is built without importing the simulator."""
 
 
@@ -45,7 +45,7 @@ def _positive(name: str, value: int) -> None:
 def cmd_log(args: argparse.Namespace) -> dict[str, Any]:
     from drive_il.data import save_dataset
     from drive_il.envs import get_preset
-    from drive_il.ope.offline import behavior_kind, log_behavior
+    from drive_il.ope.logs import behavior_kind, log_behavior
     from drive_il.policies import behavior_spec
     from drive_il.seeds import log_seeds
 
@@ -161,13 +161,9 @@ def format_table(rows: list[dict[str, Any]]) -> str:
 def cmd_ope(args: argparse.Namespace) -> dict[str, Any]:
     from drive_il.checkpoints import plain
     from drive_il.data import load_dataset
-    from drive_il.ope.offline import (
-        check_behavior,
-        ess_warning,
-        evaluate_offline,
-        parse_estimators,
-        target_probs_many,
-    )
+    from drive_il.ope.logs import check_behavior
+    from drive_il.ope.offline import ess_warning, evaluate_offline, parse_estimators
+    from drive_il.ope.targets import target_probs_many
     from drive_il.policies import load_policy
 
     estimators = parse_estimators(args.estimators)

@@ -1,28 +1,42 @@
-"""Off-policy evaluation: importance sampling family and doubly robust, pure numpy.
+"""Off-policy evaluation: importance sampling family and doubly robust.
 
-``estimate`` takes ragged per-episode arrays of rewards and of the behavior and target
-probabilities of the logged actions; ``estimate_from_distributions`` takes full action
-distributions and checks coverage; ``fit_fqe`` fits the Q that "dr" and "wdr" need.
-:mod:`drive_il.ope.tabular` is a small MDP with exact values for tests and benchmarks.
+Pure numpy, on arrays:
+
+- :mod:`~drive_il.ope.estimators`: ``estimate`` takes ragged per-episode arrays of rewards and
+  of the behavior and target probabilities of the logged actions; ``estimate_from_distributions``
+  takes full action distributions and checks coverage.
+- :mod:`~drive_il.ope.fqe`: ``fit_fqe`` fits the Q that "dr" and "wdr" need, ``fqe_values``
+  cross-fits it over folds of episodes.
+- :mod:`~drive_il.ope.ranking`: policy selection across candidates (Spearman, regret@k,
+  normalized absolute error: the DOPE metrics).
+- :mod:`~drive_il.ope.tabular`: a small MDP with exact values for tests and benchmarks.
+
+On logged driving episodes, one module a step: :mod:`~drive_il.ope.logs` (log a noisy expert
+with its full action distributions), :mod:`~drive_il.ope.targets` (the targets' distributions at
+the logged states, re-simulating for planners), :mod:`~drive_il.ope.fqe_features` (FQE feature
+maps), :mod:`~drive_il.ope.offline` (every estimator's value, interval and diagnostics).
 """
 
 from drive_il.ope.estimators import (
     ESTIMATORS,
+    CoverageError,
     OPEInputError,
     OPEResult,
     estimate,
     estimate_from_distributions,
     log_weights,
 )
-from drive_il.ope.fqe import FQEResult, fit_fqe
+from drive_il.ope.fqe import FQEResult, fit_fqe, fqe_values
 
 __all__ = [
     "ESTIMATORS",
+    "CoverageError",
     "FQEResult",
     "OPEInputError",
     "OPEResult",
     "estimate",
     "estimate_from_distributions",
     "fit_fqe",
+    "fqe_values",
     "log_weights",
 ]

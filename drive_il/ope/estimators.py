@@ -46,6 +46,8 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
+from drive_il.errors import DriveILError
+
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 Episodes = Sequence[npt.ArrayLike]
@@ -57,8 +59,21 @@ SUM_TOL = 1e-6
 """Tolerance on action distributions summing to 1."""
 
 
-class OPEInputError(ValueError):
-    """Invalid input to an off-policy estimator; the message names the episode and step."""
+class OPEInputError(DriveILError):
+    """Invalid input to an off-policy estimator; the message names the episode and step.
+
+    A :class:`~drive_il.errors.DriveILError` (so a ``ValueError``): on the command line, one
+    line and exit code 2."""
+
+
+class CoverageError(OPEInputError):
+    """The target puts mass on an action the behavior never takes (importance sampling cannot
+    see it there). ``problem`` says where; the message adds the Python API's remedy, which a
+    caller with another interface (the command line's flag) replaces."""
+
+    def __init__(self, problem: str, remedy: str) -> None:
+        super().__init__(f"{problem}; {remedy}")
+        self.problem = problem
 
 
 @dataclasses.dataclass(frozen=True)
@@ -220,7 +235,12 @@ def _ragged(name: str, episodes: Episodes | None, ndim: int = 1) -> list[np.ndar
         raise OPEInputError(f"{name} must be a sequence of per-episode arrays, got {episodes!r}")
     out = []
     for i, e in enumerate(episodes):
-        arr = np.asarray(e)
+        try:
+            arr = np.asarray(e)
+        except (ValueError, TypeError):  # e.g. a ragged inner list: no rectangular array
+            raise OPEInputError(
+                f"{name}: episode {i}: not an array of numbers with one length per axis"
+            ) from None
         if arr.dtype.kind not in "biuf":
             raise OPEInputError(f"{name}: episode {i}: expected numbers, got dtype {arr.dtype}")
         if arr.ndim != ndim:
@@ -389,9 +409,10 @@ def estimate_from_distributions(
         actions: per episode, (T,) integer logged actions a_t.
         on_uncovered: what to do where the target puts probability > 0 on an action the
             behavior gives probability 0 (importance sampling cannot see those actions, so every
-            estimator here is biased there). "raise" raises OPEInputError naming the first such
-            episode, step and action; "report" estimates anyway and sets ``uncovered_mass`` to the
-            mean over logged steps of the target probability on uncovered actions.
+            estimator here is biased there). "raise" raises :class:`CoverageError` naming the
+            first such episode, step and action; "report" estimates anyway and sets
+            ``uncovered_mass`` to the mean over logged steps of the target probability on
+            uncovered actions.
         Other arguments: as in :func:`estimate`.
     """
     if on_uncovered not in ("raise", "report"):
@@ -423,11 +444,11 @@ def estimate_from_distributions(
     if on_uncovered == "raise" and uncovered.any():
         k, action = (int(x) for x in np.argwhere(uncovered)[0])
         i, t = _locate(r, k)
-        raise OPEInputError(
+        raise CoverageError(
             f"coverage: episode {i}, step {t}: the target gives action {action} probability "
             f"{flat_t[k, action]:g} but the behavior gives it 0, so importance sampling cannot "
-            "estimate the target there; pass on_uncovered='report' to estimate anyway and "
-            "report the uncovered target mass"
+            "estimate the target there",
+            "pass on_uncovered='report' to estimate anyway and report the uncovered target mass",
         )
     uncovered_mass = float(np.mean(np.sum(np.where(uncovered, flat_t, 0.0), axis=1)))
 

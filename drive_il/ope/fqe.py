@@ -22,6 +22,10 @@ A step with no next state (the last row of an episode whose states are given as 
 0, as does a step with done_t. For the finite-horizon return that :func:`estimate` targets, give
 (T, d) states (or mark the last step done) and include the time step in the features; a
 stationary Q fitted on (T+1, d) states bootstraps past the logged horizon.
+
+:func:`fqe_values` cross-fits: each episode's Q comes from an FQE fitted on the other folds of
+episodes, the Q a doubly robust estimate needs (:mod:`drive_il.ope.fqe_features` has the
+feature maps of logged driving episodes).
 """
 
 from __future__ import annotations
@@ -109,10 +113,107 @@ def fit_fqe(
             features, actions never logged get W_a = 0.
         fit_intercept: append a constant feature.
     """
+    _check_settings(gamma, n_iterations, ridge)
+    data = _checked(states, actions, rewards, dones, target_dists)
+    return _fit(
+        data, gamma=gamma, n_iterations=n_iterations, ridge=ridge, fit_intercept=fit_intercept
+    )
+
+
+def fqe_values(
+    features: Sequence[npt.ArrayLike],
+    actions: Sequence[npt.ArrayLike],
+    rewards: Sequence[npt.ArrayLike],
+    dones: Sequence[npt.ArrayLike],
+    target_dists: Sequence[npt.ArrayLike],
+    *,
+    gamma: float = 1.0,
+    n_iterations: int,
+    ridge: float,
+    folds: int = 2,
+    fit_intercept: bool = True,
+) -> tuple[list[FloatArray], list[FloatArray]]:
+    """(Q(s_t, a_t), V(s_t)) per episode from FQE (:func:`fit_fqe`), cross-fitted over
+    ``folds`` folds of episodes.
+
+    Episode i belongs to fold i % folds; its Q comes from an FQE fitted on the other folds, so
+    the Q a doubly robust estimator corrects is independent of the episode it is applied to
+    (cross-fitting, Chernozhukov et al. 2018). Fitted in-sample, Q overfits the very rewards it
+    is subtracted from, and DR inherits a bias that is largest at small n. ``folds <= 1`` fits
+    in-sample. The inputs are checked once, on all episodes, so an error names the episode as
+    given, not its place inside a fold.
+    """
+    _check_settings(gamma, n_iterations, ridge)
+    data = _checked(features, actions, rewards, dones, target_dists)
+    n = len(data.acts)
+    folds = int(folds)
+
+    def fit(episodes: _Episodes) -> FQEResult:
+        return _fit(
+            episodes,
+            gamma=gamma,
+            n_iterations=n_iterations,
+            ridge=ridge,
+            fit_intercept=fit_intercept,
+        )
+
+    if folds <= 1 or n < 2:
+        res = fit(data)
+        return res.q_values, res.v_values
+    folds = min(folds, n)
+    q_out: list[FloatArray] = [np.zeros(0)] * n
+    v_out: list[FloatArray] = [np.zeros(0)] * n
+    for k in range(folds):
+        res = fit(data.subset([i for i in range(n) if i % folds != k]))
+        for i in range(k, n, folds):
+            q_all = res.q(data.xs[i])
+            a = data.acts[i].astype(np.int64)
+            q_out[i] = q_all[np.arange(len(a)), a]
+            v_out[i] = np.sum(data.pis[i].astype(np.float64) * q_all, axis=1)
+    return q_out, v_out
+
+
+def _check_settings(gamma: float, n_iterations: int, ridge: float) -> None:
     if not 0.0 <= gamma <= 1.0:
         raise OPEInputError(f"gamma must be in [0, 1], got {gamma!r}")
     if n_iterations < 1 or ridge < 0:
         raise OPEInputError(f"need n_iterations >= 1 and ridge >= 0, got {n_iterations}, {ridge}")
+
+
+@dataclasses.dataclass(frozen=True)
+class _Episodes:
+    """Checked per-episode FQE inputs."""
+
+    xs: list[np.ndarray]
+    acts: list[np.ndarray]
+    rs: list[np.ndarray]
+    ds: list[np.ndarray]
+    pis: list[np.ndarray]
+    shared: bool
+    """State-action rows (one shared weight vector) rather than state rows."""
+
+    def subset(self, idx: Sequence[int]) -> _Episodes:
+        def pick(eps: list[np.ndarray]) -> list[np.ndarray]:
+            return [eps[i] for i in idx]
+
+        return dataclasses.replace(
+            self,
+            xs=pick(self.xs),
+            acts=pick(self.acts),
+            rs=pick(self.rs),
+            ds=pick(self.ds),
+            pis=pick(self.pis),
+        )
+
+
+def _checked(
+    states: Sequence[npt.ArrayLike] | None,
+    actions: Sequence[npt.ArrayLike],
+    rewards: Sequence[npt.ArrayLike],
+    dones: Sequence[npt.ArrayLike],
+    target_dists: Sequence[npt.ArrayLike],
+) -> _Episodes:
+    """The inputs of :func:`fit_fqe` as arrays, checked; errors name episode and step."""
     acts = _ragged("actions", actions)
     pis = _ragged("target_dists", target_dists, ndim=2)
     n_actions = pis[0].shape[1]
@@ -143,7 +244,16 @@ def fit_fqe(
     if a_all.dtype.kind not in "iu":
         raise OPEInputError(f"actions must be integers, got dtype {a_all.dtype}")
     _fail_at("actions", acts, (a_all < 0) | (a_all >= n_actions), f"not in [0, {n_actions})")
+    return _Episodes(xs, acts, rs, ds, pis, shared)
 
+
+def _fit(
+    data: _Episodes, *, gamma: float, n_iterations: int, ridge: float, fit_intercept: bool
+) -> FQEResult:
+    """K ridge-regression backups on checked episodes (see :func:`fit_fqe`)."""
+    acts, xs, pis = data.acts, data.xs, data.pis
+    n_actions = pis[0].shape[1]
+    a_all = np.concatenate(acts)
     # row of s_t and of s_{t+1} in the concatenated states; no next row -> backup 0
     lengths = np.array([len(a) for a in acts])
     n_rows = np.array([len(x) for x in xs])
@@ -156,15 +266,15 @@ def fit_fqe(
     x_all = _design(x_rows[cur], fit_intercept)
     x_next = _design(x_rows[nxt], fit_intercept)
     pi_all, pi_n = pi_rows[cur], pi_rows[nxt]
-    r_all = np.concatenate(rs).astype(np.float64)
-    cont = gamma * (has_next & ~np.concatenate(ds).astype(bool))
+    r_all = np.concatenate(data.rs).astype(np.float64)
+    cont = gamma * (has_next & ~np.concatenate(data.ds).astype(bool))
     solve = (
         _shared_solver(x_all, a_all, ridge)
-        if shared
+        if data.shared
         else _per_action_solver(x_all, a_all, n_actions, ridge)
     )
     dim = x_all.shape[-1]
-    weights = np.zeros(dim) if shared else np.zeros((n_actions, dim))
+    weights = np.zeros(dim) if data.shared else np.zeros((n_actions, dim))
     for _ in range(n_iterations):
         y = r_all + cont * np.sum(pi_n * _q(x_next, weights), axis=1)
         weights = solve(y)

@@ -13,26 +13,17 @@ import pytest
 
 from drive_il.cli.ope import add_log_parser, add_ope_parser
 from drive_il.data import load_dataset, save_dataset
+from drive_il.data.rollout import ReplayError
 from drive_il.envs import make_env
 from drive_il.errors import DriveILError
 from drive_il.experts import load_expert
 from drive_il.ope import OPEInputError
-from drive_il.ope.offline import (
-    COLUMNS,
-    LOG_SEED_BASE,
-    LOG_SEED_END,
-    EpsilonGreedyPolicy,
-    ResimulationError,
-    action_classes,
-    check_behavior,
-    ess_warning,
-    evaluate_offline,
-    load_target,
-    log_behavior,
-    target_probs,
-    target_probs_many,
-)
+from drive_il.ope.logs import check_behavior, log_behavior
+from drive_il.ope.offline import COLUMNS, ess_warning, evaluate_offline
+from drive_il.ope.targets import action_classes, target_probs, target_probs_many
 from drive_il.planners.ttc_vi import q_to_probs
+from drive_il.policies import EpsilonGreedyPolicy, load_policy
+from drive_il.seeds import LOG_SEED_BASE, LOG_SEED_END
 from drive_il.spaces import N_ACTIONS
 from drive_il.types import ProbsPolicy, RandomPolicy
 
@@ -87,7 +78,7 @@ def test_softmax_with_uniform_floor_covers_every_action():
     p = trs[0].behavior_probs
     assert (p >= 0.2 / N_ACTIONS - 1e-12).all()
     np.testing.assert_allclose(p.sum(axis=1), 1.0)
-    mix = load_target("expert:fast@0.3+eps=0.2")
+    mix = load_policy("expert:fast@0.3+eps=0.2")
     assert isinstance(mix, EpsilonGreedyPolicy) and (mix.temperature, mix.epsilon) == (0.3, 0.2)
     assert mix.name == "expert:fast@0.3+eps=0.2"
     q = np.array([1.0, 2.0, 2.0, -3.0, 0.5])
@@ -150,7 +141,7 @@ def test_behavior_as_target_reproduces_logged_probs_and_on_policy_average(logged
 
 def test_planners_differing_in_temperature_share_q(logged):
     pols = [load_expert("fast", temperature=t) for t in (0.2, 0.0, T_B)]
-    eps_greedy = load_target("expert:fast+eps=0.3")
+    eps_greedy = load_policy("expert:fast+eps=0.3")
     assert isinstance(eps_greedy, EpsilonGreedyPolicy) and eps_greedy.epsilon == 0.3
     raw = target_probs_many(
         [*pols, eps_greedy, RandomPolicy()], logged, preset="tiny", merge_equivalent_actions=False
@@ -175,8 +166,6 @@ def test_planners_differing_in_temperature_share_q(logged):
 def test_greedy_wrapper_of_a_planner_is_re_simulated(logged):
     """``greedy:expert:NAME@T`` needs the simulator like the planner itself: its probabilities
     come from the re-simulated states and equal the greedy planner's."""
-    from drive_il.policies import load_policy
-
     wrapped = load_policy("greedy:expert:fast@0.5")
     raw = target_probs_many(
         [wrapped, load_expert("fast")], logged, preset="tiny", merge_equivalent_actions=False
@@ -208,13 +197,16 @@ def test_merging_equivalent_actions_keeps_class_mass(logged):
 
 def test_resimulation_mismatch_raises(logged):
     greedy = load_expert("fast")
-    with pytest.raises(ResimulationError, match="diverges from the log at step 1"):
+    with pytest.raises(ReplayError, match=r"logged episode 0 \(seed \d+\): diverged at step 1"):
         target_probs(greedy, logged[:1], preset="fast")
     obs = logged[1].obs.copy()
     obs[3, 0] += 0.25
     tampered = dataclasses.replace(logged[1], obs=obs)
-    with pytest.raises(ResimulationError, match=r"episode 1 .* step 3"):
+    with pytest.raises(ReplayError, match=r"episode 1 .* step 3"):
         target_probs(greedy, [logged[0], tampered], preset="tiny")
+    # the logged episode's place in the log, also from worker processes
+    with pytest.raises(ReplayError, match=rf"logged episode 1 \(seed {tampered.seed}\)"):
+        target_probs(greedy, [logged[0], tampered], preset="tiny", workers=2)
 
 
 def test_observation_policies_are_evaluated_without_simulation(logged):
@@ -241,9 +233,9 @@ def test_observation_policies_are_evaluated_without_simulation(logged):
 @pytest.mark.parametrize(
     "spec", ["expert:fast@x+eps=0.2", "random+eps=0.1", "expert:fast+eps=x", "expert:fast+eps=2"]
 )
-def test_load_target_rejects_bad_epsilon_specs(spec):
+def test_load_policy_rejects_bad_epsilon_specs(spec):
     with pytest.raises(DriveILError, match="eps"):
-        load_target(spec)
+        load_policy(spec)
 
 
 def test_coverage_failure_and_report(logged):
@@ -309,7 +301,7 @@ def test_cli_log_then_ope(tmp_path, capsys):
         (("--policy", "random", "--gamma", "1.5"), "--gamma"),
         (("--policy", "expert:nobody"), "unknown expert"),
         (("--policy", "random", "--preset", "huge"), "unknown preset"),
-        (("--policy", "expert:fast", "--preset", "fast"), "diverges from the log"),
+        (("--policy", "expert:fast", "--preset", "fast"), "diverged at step"),
     ],
 )
 def test_cli_ope_bad_input(logged_dir, argv, needle):

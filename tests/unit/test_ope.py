@@ -552,7 +552,7 @@ def test_shared_fqe_rejects_state_action_rows_of_the_wrong_action_count() -> Non
 
 def test_fqe_feature_maps_by_name_and_their_input_checks(make_trajectory) -> None:
     from drive_il.errors import DriveILError
-    from drive_il.ope.offline import FQE_FEATURES, action_fqe_features, fqe_feature_map
+    from drive_il.ope.fqe_features import FQE_FEATURES, action_fqe_features, fqe_feature_map
     from drive_il.spaces import N_ACTIONS, OBS_DIM
 
     def traj(obs_dim: int, t: int = 4):
@@ -569,3 +569,84 @@ def test_fqe_feature_maps_by_name_and_their_input_checks(make_trajectory) -> Non
     np.testing.assert_allclose(x[3, :, 38:], 0.25 * x[3, :, :37])
     with pytest.raises(OPEInputError, match="episode 0: action FQE features need"):
         action_fqe_features([traj(OBS_DIM - 3)])
+
+
+# --------------------------------------------------------------------------- bad input, located
+@pytest.mark.parametrize(
+    "rewards",
+    [[[1.0, [2.0, 3.0]]], [np.array([1.0, 2.0]), [[1.0, 2.0], [3.0]]]],
+    ids=["inner-ragged", "second-episode-ragged"],
+)
+def test_ragged_inner_lists_are_a_one_line_error(rewards) -> None:
+    from drive_il.errors import DriveILError
+
+    n = len(rewards)
+    with pytest.raises(DriveILError, match=rf"rewards: episode {n - 1}: not an array") as info:
+        estimate(rewards, [np.ones(2)] * n, [np.ones(2)] * n, estimator="is")
+    assert isinstance(info.value, OPEInputError) and "\n" not in str(info.value)
+
+
+def test_coverage_error_says_where_and_keeps_the_python_remedy_apart() -> None:
+    from drive_il.ope import CoverageError
+
+    with pytest.raises(CoverageError) as info:
+        estimate_from_distributions(
+            [np.ones(2)],
+            [np.array([[1.0, 0.0], [0.5, 0.5]])],
+            [np.array([[0.5, 0.5], [0.5, 0.5]])],
+            [np.array([0, 1])],
+            estimator="is",
+        )
+    err = info.value
+    assert err.problem.startswith("coverage: episode 0, step 0: the target gives action 1")
+    assert str(err) == f"{err.problem}; pass on_uncovered='report' to estimate anyway and " + (
+        "report the uncovered target mass"
+    )
+
+
+def test_cross_fitted_fqe_names_the_episode_as_given_not_its_place_in_a_fold() -> None:
+    """Episode 3 of 4 is the second episode of fold 0's training set; the error names 3."""
+    from drive_il.ope import fqe_values
+
+    rewards = [np.ones(2) for _ in range(4)]
+    rewards[3] = np.array([1.0, np.nan])
+    with pytest.raises(OPEInputError, match=r"rewards: episode 3, step 1: value is NaN"):
+        fqe_values(
+            [np.ones((2, 1))] * 4,
+            [np.zeros(2, dtype=np.int64)] * 4,
+            rewards,
+            [np.zeros(2, dtype=bool)] * 4,
+            [np.full((2, 2), 0.5)] * 4,
+            n_iterations=2,
+            ridge=1.0,
+            folds=2,
+        )
+
+
+def test_doubly_robust_errors_name_the_logged_episode(make_trajectory) -> None:
+    from drive_il.ope.offline import evaluate_offline
+    from drive_il.spaces import N_ACTIONS
+
+    trajs = [make_trajectory(np.zeros((3, 2)), seed=s) for s in range(4)]
+    trajs[3] = make_trajectory(np.zeros((3, 2)), rews=np.array([1.0, np.nan]), seed=3)
+    dists = [np.full((2, N_ACTIONS), 1.0 / N_ACTIONS)] * 4
+    for est in ("dr", "wdr"):
+        with pytest.raises(OPEInputError, match=r"rewards: episode 3, step 1: value is NaN"):
+            evaluate_offline(trajs, dists, estimators=(est,), n_bootstrap=0)
+
+
+def test_fqe_values_in_sample_is_fit_fqe() -> None:
+    from drive_il.ope import fqe_values
+
+    rng = np.random.default_rng(0)
+    args = (
+        [rng.normal(size=(3, 2)) for _ in range(3)],
+        [rng.integers(0, 2, 3) for _ in range(3)],
+        [rng.normal(size=3) for _ in range(3)],
+        [np.zeros(3, dtype=bool)] * 3,
+        [np.full((3, 2), 0.5)] * 3,
+    )
+    q, v = fqe_values(*args, n_iterations=3, ridge=0.1, folds=1)
+    res = fit_fqe(*args, n_iterations=3, ridge=0.1)
+    for a, b in zip(q + v, res.q_values + res.v_values):
+        np.testing.assert_array_equal(a, b)
