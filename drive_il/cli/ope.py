@@ -6,9 +6,12 @@
     drive-il ope --logged data/log-T05 --policy expert:fast --policy random --json
 
 ``add_log_parser`` / ``add_ope_parser`` add the sub-commands to the ``drive-il`` parser; each sets
-``func`` (args -> result dict). Bad input (missing file, unknown estimator, a target that puts
-mass where the behavior never goes, invalid behavior probabilities, a re-simulation that does
-not reproduce the log) raises :class:`~drive_il.envs.DriveILError` (exit code 2).
+``func`` (args -> result dict). Every input is checked before work starts: option values while
+parsing (numbers finite and in range, estimator names, presets), then the expert, the policies,
+the seeds and the output path; a logged dataset is checked (its behavior probabilities) before
+any target is scored. Bad input, a target that puts mass where the behavior never goes, or a
+re-simulation that does not reproduce the log is a :class:`~drive_il.errors.DriveILError`: one
+line, exit code 2.
 
 ``ope`` prints its table (value, 95% bootstrap CI, ESS) on stdout unless ``--json`` is given, in
 which case stdout holds exactly one JSON object (the returned dict, with the table rows under
@@ -26,37 +29,52 @@ import time
 from pathlib import Path
 from typing import Any
 
-from drive_il.envs import OBS_TYPES, PRESETS
+from drive_il.cli import common
+from drive_il.envs import OBS_TYPES
 from drive_il.errors import DriveILError
-from drive_il.ope.estimators import ESTIMATORS, OPEInputError
+from drive_il.experts import DEFAULT_EXPERT
+from drive_il.ope.estimators import ESTIMATORS, CoverageError
+from drive_il.ope.fqe_features import FQE_FEATURES
+from drive_il.ope.offline import parse_estimators
 from drive_il.seeds import LOG_SEED_BASE, LOG_SEED_END
 
-FQE_FEATURE_NAMES = ("state", "action")
-"""The names of :data:`drive_il.ope.fqe_features.FQE_FEATURES` (a test checks they agree): the
-parser is built without importing the simulator."""
+
+# -- option types --------------------------------------------------------------------------------
+def unit_float(text: str) -> float:
+    """A finite number in [0, 1]."""
+    x = common.finite_float(text)
+    if not 0.0 <= x <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1], got {text!r}")
+    return x
 
 
-def _positive(name: str, value: int) -> None:
-    if value < 1:
-        raise DriveILError(f"{name} must be >= 1, got {value}")
+def estimator_names(text: str) -> tuple[str, ...]:
+    """Comma-separated estimator names (:data:`drive_il.ope.estimators.ESTIMATORS`)."""
+    try:
+        return parse_estimators(text)
+    except DriveILError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 # -- log -----------------------------------------------------------------------------------------
 def cmd_log(args: argparse.Namespace) -> dict[str, Any]:
-    from drive_il.data import save_dataset
-    from drive_il.envs import get_preset
-    from drive_il.ope.logs import behavior_kind, log_behavior
+    from drive_il.experts import load_spec
     from drive_il.policies import behavior_spec
     from drive_il.seeds import log_seeds
 
-    _positive("--episodes", args.episodes)
-    _positive("--workers", args.workers)
-    get_preset(args.preset)
+    # Every input first: nothing is rolled out before they all pass.
     spec = behavior_spec(args.expert, temperature=args.temperature, epsilon=args.epsilon)
+    load_spec(args.expert)
     seeds = log_seeds(args.episodes, args.seed)
-    out = Path(args.out)
-    if (out.exists() or out.is_symlink()) and not args.overwrite:
-        raise DriveILError(f"{out} exists; pass --overwrite to replace it")
+    out = common.check_output(args.out, overwrite=args.overwrite, kind="dir")
+    if out.suffix.lower() in (".hdf5", ".h5"):
+        raise DriveILError(
+            f"{out}: a dataset is a folder (Minari format); pass e.g. {out.with_suffix('')}"
+        )
+
+    from drive_il.data import save_dataset
+    from drive_il.ope.logs import behavior_kind, log_behavior
+
     t0 = time.perf_counter()
     trajs = log_behavior(
         args.expert,
@@ -111,31 +129,33 @@ def add_log_parser(subparsers: Any) -> argparse.ArgumentParser:
             f"range [{LOG_SEED_BASE}, {LOG_SEED_END}), apart from training and evaluation seeds."
         ),
     )
-    p.add_argument("--expert", default="fast", help="expert name (experts/NAME.toml)")
+    p.add_argument("--expert", default=DEFAULT_EXPERT, help="expert name (experts/NAME.toml)")
     p.add_argument(
-        "--temperature", type=float, default=None, help="softmax temperature over Q (expert@T)"
+        "--temperature",
+        type=common.nonneg_float,
+        default=None,
+        help="softmax temperature over Q, >= 0 (expert@T)",
     )
     p.add_argument(
         "--epsilon",
-        type=float,
+        type=unit_float,
         default=None,
-        help="uniform share: epsilon-greedy around the greedy expert, or with --temperature the "
-        "softmax mixed with it (expert@T+eps=E)",
+        help="uniform share in [0, 1]: epsilon-greedy around the greedy expert, or with "
+        "--temperature the softmax mixed with it (expert@T+eps=E)",
     )
-    p.add_argument("--episodes", type=int, default=100, help="number of episodes")
+    p.add_argument("--episodes", type=common.positive_int, default=100, help="number of episodes")
     p.add_argument(
         "--seed",
-        type=int,
+        type=common.integer,
         default=LOG_SEED_BASE,
         help=f"first seed (episode i uses seed + i), in [{LOG_SEED_BASE}, {LOG_SEED_END})",
     )
-    p.add_argument("--preset", default="fast", help=f"environment preset: {', '.join(PRESETS)}")
-    p.add_argument("--workers", type=int, default=1, help="worker processes")
+    common.add_preset_option(p)
+    p.add_argument("--workers", type=common.workers, default=1, help="worker processes")
     p.add_argument("--obs-type", default="features", choices=OBS_TYPES, help="observation stored")
-    p.add_argument("--out", required=True, help="dataset directory (Minari format)")
+    p.add_argument("--out", required=True, help="dataset folder to write (Minari format)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing dataset")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    common.add_output_options(p)
     p.set_defaults(func=cmd_log)
     return p
 
@@ -159,21 +179,21 @@ def format_table(rows: list[dict[str, Any]]) -> str:
 
 
 def cmd_ope(args: argparse.Namespace) -> dict[str, Any]:
+    from drive_il.policies import check_policy_spec
+
+    # Every input first: the policies' specs and the dataset's presence, then its contents.
+    for spec in args.policy:
+        check_policy_spec(spec)
+    if not Path(args.logged).exists():
+        raise DriveILError(f"logged dataset not found: {args.logged}")
+
     from drive_il.checkpoints import plain
     from drive_il.data import load_dataset
     from drive_il.ope.logs import check_behavior
-    from drive_il.ope.offline import ess_warning, evaluate_offline, parse_estimators
+    from drive_il.ope.offline import ess_warning, evaluate_offline
     from drive_il.ope.targets import target_probs_many
     from drive_il.policies import load_policy
 
-    estimators = parse_estimators(args.estimators)
-    if not 0.0 <= args.gamma <= 1.0:
-        raise DriveILError(f"--gamma must be in [0, 1], got {args.gamma}")
-    _positive("--workers", args.workers)
-    if args.n_bootstrap < 0:
-        raise DriveILError(f"--n-bootstrap must be >= 0, got {args.n_bootstrap}")
-    if not Path(args.logged).exists():
-        raise DriveILError(f"logged dataset not found: {args.logged}")
     trajs, meta = load_dataset(args.logged)
     check_behavior(trajs)
     preset = args.preset or meta.get("preset")
@@ -181,31 +201,33 @@ def cmd_ope(args: argparse.Namespace) -> dict[str, Any]:
         raise DriveILError(f"{args.logged} does not record its preset; pass --preset")
     policies = [load_policy(spec) for spec in args.policy]
     t0 = time.perf_counter()
-    try:
-        dists = target_probs_many(
-            policies, trajs, preset=preset, workers=args.workers, progress=not args.quiet
-        )
-        rows: list[dict[str, Any]] = []
-        warnings: list[str] = []
-        for spec, d in zip(args.policy, dists):
+    dists = target_probs_many(
+        policies, trajs, preset=preset, workers=args.workers, progress=not args.quiet
+    )
+    rows: list[dict[str, Any]] = []
+    warnings: list[str] = []
+    for spec, d in zip(args.policy, dists):
+        try:
             df = evaluate_offline(
                 trajs,
                 d,
-                estimators=estimators,
+                estimators=args.estimators,
                 gamma=args.gamma,
                 on_uncovered="report" if args.allow_uncovered else "raise",
                 fqe_features=args.fqe_features,
                 n_bootstrap=args.n_bootstrap,
                 seed=args.bootstrap_seed,
             )
-            label = spec
-            for rec in df.to_dict("records"):
-                rows.append({"policy": label, **plain(rec)})
-            w = ess_warning(label, df)
-            if w:
-                warnings.append(w)
-    except OPEInputError as e:
-        raise DriveILError(str(e)) from None
+        except CoverageError as e:  # the command line's remedy is a flag, not a keyword
+            raise DriveILError(
+                f"policy {spec}: {e.problem}; pass --allow-uncovered to estimate anyway and "
+                "report the uncovered target mass"
+            ) from None
+        for rec in df.to_dict("records"):
+            rows.append({"policy": spec, **plain(rec)})
+        w = ess_warning(spec, df)
+        if w:
+            warnings.append(w)
     wall = time.perf_counter() - t0
     table = format_table(rows)
     result: dict[str, Any] = {
@@ -215,7 +237,7 @@ def cmd_ope(args: argparse.Namespace) -> dict[str, Any]:
         "episodes": len(trajs),
         "gamma": args.gamma,
         "policies": list(args.policy),
-        "estimators": list(estimators),
+        "estimators": list(args.estimators),
         "results": rows,
         "warnings": warnings,
         "table": table,
@@ -243,41 +265,56 @@ def add_ope_parser(subparsers: Any) -> argparse.ArgumentParser:
             "log'. Planner targets are queried by re-simulating the logged episodes."
         ),
     )
-    p.add_argument("--logged", required=True, help="dataset directory written by 'drive-il log'")
+    p.add_argument("--logged", required=True, help="dataset folder written by 'drive-il log'")
     p.add_argument(
         "--policy",
         required=True,
         action="append",
         metavar="POLICY",
-        help="random | expert:NAME[@T] | expert:NAME+eps=E | model path; repeat for several",
+        help=f"{common.POLICY_HELP}; repeat for several",
     )
     p.add_argument(
         "--estimators",
+        type=estimator_names,
         default=",".join(ESTIMATORS),
         help=f"comma-separated, from {','.join(ESTIMATORS)} (default: all)",
     )
-    p.add_argument("--gamma", type=float, default=1.0, help="discount in [0, 1]")
+    p.add_argument("--gamma", type=unit_float, default=1.0, help="discount in [0, 1]")
     p.add_argument(
         "--fqe-features",
         default="state",
-        choices=FQE_FEATURE_NAMES,
+        choices=tuple(FQE_FEATURES),
         help="FQE model of dr/wdr: per-action weights on the logged observation (state) or "
         "shared weights on per-action features (action: the lane and speed each action leads "
         "into)",
     )
-    p.add_argument("--preset", default=None, help="re-simulation preset (default: the dataset's)")
-    p.add_argument("--workers", type=int, default=1, help="re-simulation worker processes")
-    p.add_argument("--n-bootstrap", type=int, default=200, help="bootstrap resamples for the CI")
-    p.add_argument("--bootstrap-seed", type=int, default=0, help="seed of the bootstrap")
+    common.add_preset_option(p, default=None)
+    p.add_argument("--workers", type=common.workers, default=1, help="re-simulation processes")
+    p.add_argument(
+        "--n-bootstrap",
+        type=common.positive_int,
+        default=200,
+        help="bootstrap resamples for the 95%% CI (>= 1)",
+    )
+    p.add_argument(
+        "--bootstrap-seed", type=common.nonneg_int, default=0, help="seed of the bootstrap (>= 0)"
+    )
     p.add_argument(
         "--allow-uncovered",
         action="store_true",
         help="estimate even where the target uses actions the behavior never takes (biased)",
     )
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    common.add_output_options(p)
     p.set_defaults(func=cmd_ope)
     return p
 
 
-__all__ = ["add_log_parser", "add_ope_parser", "cmd_log", "cmd_ope", "format_table"]
+__all__ = [
+    "add_log_parser",
+    "add_ope_parser",
+    "cmd_log",
+    "cmd_ope",
+    "estimator_names",
+    "format_table",
+    "unit_float",
+]

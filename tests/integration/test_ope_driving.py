@@ -6,6 +6,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -297,10 +300,7 @@ def test_cli_log_then_ope(tmp_path, capsys):
 @pytest.mark.parametrize(
     "argv,needle",
     [
-        (("--policy", "random", "--estimators", "is,foo"), "unknown estimator 'foo'"),
-        (("--policy", "random", "--gamma", "1.5"), "--gamma"),
         (("--policy", "expert:nobody"), "unknown expert"),
-        (("--policy", "random", "--preset", "huge"), "unknown preset"),
         (("--policy", "expert:fast", "--preset", "fast"), "diverged at step"),
     ],
 )
@@ -308,6 +308,20 @@ def test_cli_ope_bad_input(logged_dir, argv, needle):
     args = parse("ope", "--logged", str(logged_dir), "--quiet", *argv)
     with pytest.raises(DriveILError, match=needle):
         args.func(args)
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (("--policy", "random", "--estimators", "is,foo"), "unknown estimator 'foo'"),
+        (("--policy", "random", "--gamma", "1.5"), "--gamma"),
+        (("--policy", "random", "--preset", "huge"), "unknown preset"),
+    ],
+)
+def test_cli_ope_bad_options_are_refused_while_parsing(logged_dir, argv, needle, capsys):
+    with pytest.raises(SystemExit) as info:
+        parse("ope", "--logged", str(logged_dir), "--quiet", *argv)
+    assert info.value.code == 2 and needle in capsys.readouterr().err
 
 
 def test_cli_ope_missing_file(tmp_path):
@@ -334,3 +348,140 @@ def test_cli_ope_zero_behavior_probability_and_coverage(tmp_path, logged):
     with pytest.raises(DriveILError, match="coverage") as info:
         args.func(args)
     assert type(info.value) is DriveILError  # OPEInputError converted, message kept
+
+
+# ---------------------------------------------------------------------------------- console
+# Bad input through ``drive_il.cli.main``, the console script's entry point (in process: a new
+# interpreter per probe costs seconds of imports), then a few through the console script itself.
+def run_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "drive_il", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=cwd,
+    )
+
+
+def run_main(*args: str) -> subprocess.CompletedProcess:
+    """``drive-il ARGS`` in process, as the console script runs it; (code, stdout, stderr)."""
+    import contextlib
+    import io
+
+    from drive_il.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(list(args))
+        except SystemExit as e:  # argparse's errors exit from parse_args
+            code = e.code
+    return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())
+
+
+def _snapshot(root: Path) -> dict[str, tuple[int, int]]:
+    return {str(f): (f.stat().st_size, f.stat().st_mtime_ns) for f in root.rglob("*")}
+
+
+def _one_line_error(p: subprocess.CompletedProcess, needle: str) -> None:
+    assert p.returncode == 2, p.stderr
+    assert "Traceback" not in p.stderr, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("drive-il: error: "), p.stderr
+    assert needle in lines[0], p.stderr
+    assert p.stdout == ""
+
+
+LOG = ("log", "--preset", "tiny", "--episodes", "1", "--quiet")
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (("--temperature", "0.1", "--out", "/proc/x"), "cannot write /proc/x"),
+        (("--temperature", "0.1", "--out", "existing"), "existing exists; pass --overwrite"),
+        (("--temperature", "0.1", "--out", "new/log"), "does not exist"),
+        (("--temperature", "0.1", "--out", "log.hdf5"), "a dataset is a folder"),
+        (("--episodes", "0", "--temperature", "0.1", "--out", "log"), "--episodes"),
+        (("--workers", "0", "--temperature", "0.1", "--out", "log"), "--workers"),
+        (("--temperature", "nan", "--out", "log"), "--temperature: must be a finite number"),
+        (("--temperature", "-1", "--out", "log"), "--temperature: must be >= 0"),
+        (("--epsilon", "1.5", "--out", "log"), "--epsilon: must be in [0, 1]"),
+        (("--epsilon", "inf", "--out", "log"), "--epsilon: must be a finite number"),
+        (("--out", "log"), "give a temperature"),
+        (("--expert", "nobody", "--temperature", "0.1", "--out", "log"), "unknown expert"),
+        (("--seed", "0", "--temperature", "0.1", "--out", "log"), "logged behavior seeds"),
+        (("--preset", "huge", "--temperature", "0.1", "--out", "log"), "unknown preset"),
+    ],
+)
+def test_log_bad_input_one_line_exit_2_nothing_written(tmp_path, monkeypatch, argv, needle):
+    (tmp_path / "existing").mkdir()
+    (tmp_path / "existing" / "keep.txt").write_text("mine")
+    before = _snapshot(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    _one_line_error(run_main(*LOG, *argv), needle)
+    assert _snapshot(tmp_path) == before
+
+
+@pytest.fixture(scope="module")
+def greedy_logged_dir(tmp_path_factory, logged):
+    """One logged episode whose behavior is greedy: a random target is not covered."""
+    tr = logged[0]
+    p = np.zeros_like(tr.behavior_probs)
+    p[np.arange(len(tr)), tr.acts] = 1.0
+    path = tmp_path_factory.mktemp("ope-greedy") / "log"
+    save_dataset(path, [dataclasses.replace(tr, behavior_probs=p)], {"preset": "tiny"})
+    return path
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (("--n-bootstrap", "0"), "--n-bootstrap: must be >= 1"),
+        (("--gamma", "1.5"), "--gamma: must be in [0, 1]"),
+        (("--gamma", "nan"), "--gamma: must be a finite number"),
+        (("--estimators", "is,foo"), "unknown estimator 'foo'; valid: is, pdis"),
+        (("--estimators", ","), "no estimator given"),
+        (("--workers", "-2"), "--workers"),
+        (("--bootstrap-seed", "-1"), "--bootstrap-seed: must be >= 0"),
+        (("--preset", "huge"), "unknown preset 'huge'"),
+        (("--fqe-features", "greedy"), "--fqe-features"),
+        (("--policy", "expert:nobody"), "unknown expert"),
+        (("--policy", "expert:fast@nan"), "temperature"),
+        (("--policy", "no/such/model.pt"), "unknown policy"),
+        (("--logged", "missing"), "logged dataset not found: missing"),
+        (("--policy", "expert:fast", "--preset", "fast"), "logged episode 0"),
+    ],
+)
+def test_ope_bad_input_one_line_exit_2_nothing_written(
+    tmp_path, monkeypatch, logged_dir, argv, needle
+):
+    before = _snapshot(tmp_path), _snapshot(logged_dir)
+    monkeypatch.chdir(tmp_path)
+    p = run_main("ope", "--logged", str(logged_dir), "--policy", "random", "--quiet", *argv)
+    _one_line_error(p, needle)
+    assert (_snapshot(tmp_path), _snapshot(logged_dir)) == before
+
+
+def test_ope_uncovered_target_names_the_flag_and_the_flag_works(tmp_path, greedy_logged_dir):
+    base = ("ope", "--logged", str(greedy_logged_dir), "--policy", "random", "--quiet")
+    p = run_main(*base, "--estimators", "wis")
+    _one_line_error(p, "policy random: coverage: episode 0, step 0")
+    assert "pass --allow-uncovered to estimate anyway" in p.stderr
+    assert "on_uncovered" not in p.stderr
+    p = run_main(*base, "--estimators", "wis", "--allow-uncovered", "--json")
+    assert p.returncode == 0, p.stderr
+    (row,) = json.loads(p.stdout)["results"]
+    assert row["uncovered_mass"] == pytest.approx(0.8)
+
+
+def test_bad_input_through_the_console_script(tmp_path, logged_dir):
+    """The same contract from a fresh interpreter, once per command."""
+    p = run_cli(*LOG, "--temperature", "0.1", "--out", "/proc/x", cwd=tmp_path)
+    _one_line_error(p, "cannot write /proc/x")
+    p = run_cli(
+        "ope", "--logged", str(logged_dir), "--policy", "random", "--n-bootstrap", "0",
+        cwd=tmp_path,
+    )  # fmt: skip
+    _one_line_error(p, "--n-bootstrap: must be >= 1")
+    assert list(tmp_path.iterdir()) == []
