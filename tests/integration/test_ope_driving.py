@@ -6,6 +6,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -13,26 +16,17 @@ import pytest
 
 from drive_il.cli.ope import add_log_parser, add_ope_parser
 from drive_il.data import load_dataset, save_dataset
+from drive_il.data.rollout import ReplayError
 from drive_il.envs import make_env
 from drive_il.errors import DriveILError
 from drive_il.experts import load_expert
 from drive_il.ope import OPEInputError
-from drive_il.ope.offline import (
-    COLUMNS,
-    LOG_SEED_BASE,
-    LOG_SEED_END,
-    EpsilonGreedyPolicy,
-    ResimulationError,
-    action_classes,
-    check_behavior,
-    ess_warning,
-    evaluate_offline,
-    load_target,
-    log_behavior,
-    target_probs,
-    target_probs_many,
-)
+from drive_il.ope.logs import check_behavior, log_behavior
+from drive_il.ope.offline import COLUMNS, ess_warning, evaluate_offline
+from drive_il.ope.targets import action_classes, target_probs, target_probs_many
 from drive_il.planners.ttc_vi import q_to_probs
+from drive_il.policies import EpsilonGreedyPolicy, load_policy
+from drive_il.seeds import LOG_SEED_BASE, LOG_SEED_END
 from drive_il.spaces import N_ACTIONS
 from drive_il.types import ProbsPolicy, RandomPolicy
 
@@ -87,7 +81,7 @@ def test_softmax_with_uniform_floor_covers_every_action():
     p = trs[0].behavior_probs
     assert (p >= 0.2 / N_ACTIONS - 1e-12).all()
     np.testing.assert_allclose(p.sum(axis=1), 1.0)
-    mix = load_target("expert:fast@0.3+eps=0.2")
+    mix = load_policy("expert:fast@0.3+eps=0.2")
     assert isinstance(mix, EpsilonGreedyPolicy) and (mix.temperature, mix.epsilon) == (0.3, 0.2)
     assert mix.name == "expert:fast@0.3+eps=0.2"
     q = np.array([1.0, 2.0, 2.0, -3.0, 0.5])
@@ -150,7 +144,7 @@ def test_behavior_as_target_reproduces_logged_probs_and_on_policy_average(logged
 
 def test_planners_differing_in_temperature_share_q(logged):
     pols = [load_expert("fast", temperature=t) for t in (0.2, 0.0, T_B)]
-    eps_greedy = load_target("expert:fast+eps=0.3")
+    eps_greedy = load_policy("expert:fast+eps=0.3")
     assert isinstance(eps_greedy, EpsilonGreedyPolicy) and eps_greedy.epsilon == 0.3
     raw = target_probs_many(
         [*pols, eps_greedy, RandomPolicy()], logged, preset="tiny", merge_equivalent_actions=False
@@ -175,8 +169,6 @@ def test_planners_differing_in_temperature_share_q(logged):
 def test_greedy_wrapper_of_a_planner_is_re_simulated(logged):
     """``greedy:expert:NAME@T`` needs the simulator like the planner itself: its probabilities
     come from the re-simulated states and equal the greedy planner's."""
-    from drive_il.policies import load_policy
-
     wrapped = load_policy("greedy:expert:fast@0.5")
     raw = target_probs_many(
         [wrapped, load_expert("fast")], logged, preset="tiny", merge_equivalent_actions=False
@@ -208,13 +200,16 @@ def test_merging_equivalent_actions_keeps_class_mass(logged):
 
 def test_resimulation_mismatch_raises(logged):
     greedy = load_expert("fast")
-    with pytest.raises(ResimulationError, match="diverges from the log at step 1"):
+    with pytest.raises(ReplayError, match=r"logged episode 0 \(seed \d+\): diverged at step 1"):
         target_probs(greedy, logged[:1], preset="fast")
     obs = logged[1].obs.copy()
     obs[3, 0] += 0.25
     tampered = dataclasses.replace(logged[1], obs=obs)
-    with pytest.raises(ResimulationError, match=r"episode 1 .* step 3"):
+    with pytest.raises(ReplayError, match=r"episode 1 .* step 3"):
         target_probs(greedy, [logged[0], tampered], preset="tiny")
+    # the logged episode's place in the log, also from worker processes
+    with pytest.raises(ReplayError, match=rf"logged episode 1 \(seed {tampered.seed}\)"):
+        target_probs(greedy, [logged[0], tampered], preset="tiny", workers=2)
 
 
 def test_observation_policies_are_evaluated_without_simulation(logged):
@@ -241,9 +236,9 @@ def test_observation_policies_are_evaluated_without_simulation(logged):
 @pytest.mark.parametrize(
     "spec", ["expert:fast@x+eps=0.2", "random+eps=0.1", "expert:fast+eps=x", "expert:fast+eps=2"]
 )
-def test_load_target_rejects_bad_epsilon_specs(spec):
+def test_load_policy_rejects_bad_epsilon_specs(spec):
     with pytest.raises(DriveILError, match="eps"):
-        load_target(spec)
+        load_policy(spec)
 
 
 def test_coverage_failure_and_report(logged):
@@ -305,17 +300,28 @@ def test_cli_log_then_ope(tmp_path, capsys):
 @pytest.mark.parametrize(
     "argv,needle",
     [
-        (("--policy", "random", "--estimators", "is,foo"), "unknown estimator 'foo'"),
-        (("--policy", "random", "--gamma", "1.5"), "--gamma"),
         (("--policy", "expert:nobody"), "unknown expert"),
-        (("--policy", "random", "--preset", "huge"), "unknown preset"),
-        (("--policy", "expert:fast", "--preset", "fast"), "diverges from the log"),
+        (("--policy", "expert:fast", "--preset", "fast"), "diverged at step"),
     ],
 )
 def test_cli_ope_bad_input(logged_dir, argv, needle):
     args = parse("ope", "--logged", str(logged_dir), "--quiet", *argv)
     with pytest.raises(DriveILError, match=needle):
         args.func(args)
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (("--policy", "random", "--estimators", "is,foo"), "unknown estimator 'foo'"),
+        (("--policy", "random", "--gamma", "1.5"), "--gamma"),
+        (("--policy", "random", "--preset", "huge"), "unknown preset"),
+    ],
+)
+def test_cli_ope_bad_options_are_refused_while_parsing(logged_dir, argv, needle, capsys):
+    with pytest.raises(SystemExit) as info:
+        parse("ope", "--logged", str(logged_dir), "--quiet", *argv)
+    assert info.value.code == 2 and needle in capsys.readouterr().err
 
 
 def test_cli_ope_missing_file(tmp_path):
@@ -342,3 +348,140 @@ def test_cli_ope_zero_behavior_probability_and_coverage(tmp_path, logged):
     with pytest.raises(DriveILError, match="coverage") as info:
         args.func(args)
     assert type(info.value) is DriveILError  # OPEInputError converted, message kept
+
+
+# ---------------------------------------------------------------------------------- console
+# Bad input through ``drive_il.cli.main``, the console script's entry point (in process: a new
+# interpreter per probe costs seconds of imports), then a few through the console script itself.
+def run_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "drive_il", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=cwd,
+    )
+
+
+def run_main(*args: str) -> subprocess.CompletedProcess:
+    """``drive-il ARGS`` in process, as the console script runs it; (code, stdout, stderr)."""
+    import contextlib
+    import io
+
+    from drive_il.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(list(args))
+        except SystemExit as e:  # argparse's errors exit from parse_args
+            code = e.code
+    return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())
+
+
+def _snapshot(root: Path) -> dict[str, tuple[int, int]]:
+    return {str(f): (f.stat().st_size, f.stat().st_mtime_ns) for f in root.rglob("*")}
+
+
+def _one_line_error(p: subprocess.CompletedProcess, needle: str) -> None:
+    assert p.returncode == 2, p.stderr
+    assert "Traceback" not in p.stderr, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("drive-il: error: "), p.stderr
+    assert needle in lines[0], p.stderr
+    assert p.stdout == ""
+
+
+LOG = ("log", "--preset", "tiny", "--episodes", "1", "--quiet")
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (("--temperature", "0.1", "--out", "/proc/x"), "cannot write /proc/x"),
+        (("--temperature", "0.1", "--out", "existing"), "existing exists; pass --overwrite"),
+        (("--temperature", "0.1", "--out", "new/log"), "does not exist"),
+        (("--temperature", "0.1", "--out", "log.hdf5"), "a dataset is a folder"),
+        (("--episodes", "0", "--temperature", "0.1", "--out", "log"), "--episodes"),
+        (("--workers", "0", "--temperature", "0.1", "--out", "log"), "--workers"),
+        (("--temperature", "nan", "--out", "log"), "--temperature: must be a finite number"),
+        (("--temperature", "-1", "--out", "log"), "--temperature: must be >= 0"),
+        (("--epsilon", "1.5", "--out", "log"), "--epsilon: must be in [0, 1]"),
+        (("--epsilon", "inf", "--out", "log"), "--epsilon: must be a finite number"),
+        (("--out", "log"), "give a temperature"),
+        (("--expert", "nobody", "--temperature", "0.1", "--out", "log"), "unknown expert"),
+        (("--seed", "0", "--temperature", "0.1", "--out", "log"), "logged behavior seeds"),
+        (("--preset", "huge", "--temperature", "0.1", "--out", "log"), "unknown preset"),
+    ],
+)
+def test_log_bad_input_one_line_exit_2_nothing_written(tmp_path, monkeypatch, argv, needle):
+    (tmp_path / "existing").mkdir()
+    (tmp_path / "existing" / "keep.txt").write_text("mine")
+    before = _snapshot(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    _one_line_error(run_main(*LOG, *argv), needle)
+    assert _snapshot(tmp_path) == before
+
+
+@pytest.fixture(scope="module")
+def greedy_logged_dir(tmp_path_factory, logged):
+    """One logged episode whose behavior is greedy: a random target is not covered."""
+    tr = logged[0]
+    p = np.zeros_like(tr.behavior_probs)
+    p[np.arange(len(tr)), tr.acts] = 1.0
+    path = tmp_path_factory.mktemp("ope-greedy") / "log"
+    save_dataset(path, [dataclasses.replace(tr, behavior_probs=p)], {"preset": "tiny"})
+    return path
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (("--n-bootstrap", "0"), "--n-bootstrap: must be >= 1"),
+        (("--gamma", "1.5"), "--gamma: must be in [0, 1]"),
+        (("--gamma", "nan"), "--gamma: must be a finite number"),
+        (("--estimators", "is,foo"), "unknown estimator 'foo'; valid: is, pdis"),
+        (("--estimators", ","), "no estimator given"),
+        (("--workers", "-2"), "--workers"),
+        (("--bootstrap-seed", "-1"), "--bootstrap-seed: must be >= 0"),
+        (("--preset", "huge"), "unknown preset 'huge'"),
+        (("--fqe-features", "greedy"), "--fqe-features"),
+        (("--policy", "expert:nobody"), "unknown expert"),
+        (("--policy", "expert:fast@nan"), "temperature"),
+        (("--policy", "no/such/model.pt"), "unknown policy"),
+        (("--logged", "missing"), "logged dataset not found: missing"),
+        (("--policy", "expert:fast", "--preset", "fast"), "logged episode 0"),
+    ],
+)
+def test_ope_bad_input_one_line_exit_2_nothing_written(
+    tmp_path, monkeypatch, logged_dir, argv, needle
+):
+    before = _snapshot(tmp_path), _snapshot(logged_dir)
+    monkeypatch.chdir(tmp_path)
+    p = run_main("ope", "--logged", str(logged_dir), "--policy", "random", "--quiet", *argv)
+    _one_line_error(p, needle)
+    assert (_snapshot(tmp_path), _snapshot(logged_dir)) == before
+
+
+def test_ope_uncovered_target_names_the_flag_and_the_flag_works(tmp_path, greedy_logged_dir):
+    base = ("ope", "--logged", str(greedy_logged_dir), "--policy", "random", "--quiet")
+    p = run_main(*base, "--estimators", "wis")
+    _one_line_error(p, "policy random: coverage: episode 0, step 0")
+    assert "pass --allow-uncovered to estimate anyway" in p.stderr
+    assert "on_uncovered" not in p.stderr
+    p = run_main(*base, "--estimators", "wis", "--allow-uncovered", "--json")
+    assert p.returncode == 0, p.stderr
+    (row,) = json.loads(p.stdout)["results"]
+    assert row["uncovered_mass"] == pytest.approx(0.8)
+
+
+def test_bad_input_through_the_console_script(tmp_path, logged_dir):
+    """The same contract from a fresh interpreter, once per command."""
+    p = run_cli(*LOG, "--temperature", "0.1", "--out", "/proc/x", cwd=tmp_path)
+    _one_line_error(p, "cannot write /proc/x")
+    p = run_cli(
+        "ope", "--logged", str(logged_dir), "--policy", "random", "--n-bootstrap", "0",
+        cwd=tmp_path,
+    )  # fmt: skip
+    _one_line_error(p, "--n-bootstrap: must be >= 1")
+    assert list(tmp_path.iterdir()) == []
