@@ -108,6 +108,7 @@ def probes() -> list[Probe]:
         ),
         Probe("collect out unwritable", ("collect", *tiny, "--out", "/proc/x"), "cannot write"),
         Probe("collect out exists", ("collect", *tiny, "--out", "demos"), "exists"),
+        Probe("collect out is an HDF5 name", ("collect", *tiny, "--out", "d.hdf5"), "folder"),
         Probe("collect workers 0", ("collect", *tiny, "--workers", "0", "--out", "d"), "workers"),
         # train bc (the learner contract's shared options)
         Probe(

@@ -47,7 +47,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     # Every input first: nothing is rolled out before they all pass.
     load_spec(args.expert)
     seeds = seed_range(args.seed, args.episodes, (TRAINING, ROLLOUTS), "demonstration")
-    out = common.check_output(args.out, overwrite=args.overwrite, kind="dir")
+    out = common.check_dataset_output(args.out, overwrite=args.overwrite)
 
     from drive_il.data import save_dataset
     from drive_il.data.rollout import collect

@@ -142,6 +142,16 @@ def check_output(path: str | Path, *, overwrite: bool, kind: str = "file") -> Pa
     return out
 
 
+def check_dataset_output(path: str | Path, *, overwrite: bool) -> Path:
+    """:func:`check_output` for a dataset, which is a folder (Minari format), not an HDF5 file."""
+    out = check_output(path, overwrite=overwrite, kind="dir")
+    if out.suffix.lower() in (".hdf5", ".h5"):
+        raise DriveILError(
+            f"{out}: a dataset is a folder (Minari format); pass e.g. {out.with_suffix('')}"
+        )
+    return out
+
+
 def check_suffix(path: Path, suffixes: tuple[str, ...], what: str) -> None:
     if path.suffix.lower() not in suffixes:
         raise DriveILError(
@@ -205,8 +215,8 @@ def single_thread() -> None:
 
 
 def print_result(result: dict[str, Any], as_json: bool) -> None:
-    if as_json:
-        print(json.dumps(result, default=_json_default))
+    if as_json:  # strict JSON: NaN and infinities become null
+        print(json.dumps(_finite_or_null(result), default=_json_default, allow_nan=False))
         return
     for k, v in result.items():
         if isinstance(v, float):
@@ -216,6 +226,20 @@ def print_result(result: dict[str, Any], as_json: bool) -> None:
         elif isinstance(v, dict):
             v = json.dumps(v, default=_json_default)
         print(f"{k:>18}: {v}")
+
+
+def _finite_or_null(x: Any) -> Any:
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _finite_or_null(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite_or_null(v) for v in x]
+    if hasattr(x, "item") and getattr(x, "ndim", 1) == 0:
+        return _finite_or_null(x.item())
+    if hasattr(x, "tolist"):
+        return _finite_or_null(x.tolist())
+    return x
 
 
 def _json_default(x: Any) -> Any:

@@ -66,11 +66,7 @@ def cmd_log(args: argparse.Namespace) -> dict[str, Any]:
     spec = behavior_spec(args.expert, temperature=args.temperature, epsilon=args.epsilon)
     load_spec(args.expert)
     seeds = log_seeds(args.episodes, args.seed)
-    out = common.check_output(args.out, overwrite=args.overwrite, kind="dir")
-    if out.suffix.lower() in (".hdf5", ".h5"):
-        raise DriveILError(
-            f"{out}: a dataset is a folder (Minari format); pass e.g. {out.with_suffix('')}"
-        )
+    out = common.check_dataset_output(args.out, overwrite=args.overwrite)
 
     from drive_il.data import save_dataset
     from drive_il.ope.logs import behavior_kind, log_behavior

@@ -133,7 +133,7 @@ def add_config_options(
     """One option per field of the config instance ``cfg`` (its values are the defaults shown);
     ``dest`` is ``prefix + field``, default None (unset). Nested configs get their own group with
     ``dest`` ``prefix + field + '.' + subfield``."""
-    cls = type(cfg)
+    cls: type = type(cfg)
     hints = typing.get_type_hints(cls)
     docs = field_docs(cls)
     group = parser.add_argument_group(title or f"{cls.__name__} options")
