@@ -13,6 +13,12 @@ config's defaults. Types map to parsers that reject bad values while parsing:
 a nested config dataclass           its fields, in a group of their own (DAgger's ``bc``)
 ``X | None``                        as ``X``; unset keeps the default
 =================================  =============================================================
+
+A field's flag is ``--field-name`` (or an alias in :data:`ALIASES`); its
+``dataclasses.field(metadata=...)`` can say otherwise: ``{"flags": ("--mu-episodes",)}`` names
+the field's flags (when ``--field-name`` belongs to the train command, e.g. ``--episodes``), and
+on a nested config ``{"flag_prefix": "planner-"}`` prefixes its fields' flags
+(``--planner-gamma``: the nested config's fields may share names with the outer one's).
 """
 
 from __future__ import annotations
@@ -34,8 +40,23 @@ from drive_il.errors import DriveILError
 ALIASES = {"max_epochs": ["--epochs", "--max-epochs"], "n_epochs": ["--epochs", "--n-epochs"]}
 """Extra flags of some fields (``--epochs`` is every learner's epoch budget)."""
 
-_FLAG_COLLISIONS = {"seed", "out", "overwrite", "workers", "quiet", "json", "demos", "expert"}
-"""Flags the train command owns; a config field of these names would be shadowed."""
+_FLAG_COLLISIONS = {
+    "seed",
+    "out",
+    "overwrite",
+    "workers",
+    "quiet",
+    "json",
+    "demos",
+    "expert",
+    "episodes",
+    "preset",
+    "obs_type",
+    "temperature",
+}
+"""Flags the train command owns; a config field may not take one of them (name its flags in
+the field's metadata instead)."""
+_OWNED_FLAGS = {"--" + n.replace("_", "-") for n in _FLAG_COLLISIONS}
 
 
 @functools.cache
@@ -127,13 +148,29 @@ def _show(v: Any) -> str:
     return str(v)
 
 
+def field_flags(f: dataclasses.Field[Any], flag_prefix: str = "") -> list[str]:
+    """The command-line flags of a config field (see the module doc)."""
+    own = f.metadata.get("flags")
+    if own:
+        return list(own)
+    if flag_prefix:
+        return ["--" + flag_prefix + f.name.replace("_", "-")]
+    return ALIASES.get(f.name, ["--" + f.name.replace("_", "-")])
+
+
 def add_config_options(
-    parser: argparse.ArgumentParser, cfg: Any, *, prefix: str = "cfg.", title: str | None = None
+    parser: argparse.ArgumentParser,
+    cfg: Any,
+    *,
+    prefix: str = "cfg.",
+    title: str | None = None,
+    flag_prefix: str = "",
 ) -> None:
     """One option per field of the config instance ``cfg`` (its values are the defaults shown);
     ``dest`` is ``prefix + field``, default None (unset). Nested configs get their own group with
-    ``dest`` ``prefix + field + '.' + subfield``."""
-    cls = type(cfg)
+    ``dest`` ``prefix + field + '.' + subfield`` (and flags prefixed by the field's
+    ``flag_prefix`` metadata, if any)."""
+    cls: type = type(cfg)
     hints = typing.get_type_hints(cls)
     docs = field_docs(cls)
     group = parser.add_argument_group(title or f"{cls.__name__} options")
@@ -145,15 +182,19 @@ def add_config_options(
         nested = _nested(hint)
         if nested is not None:
             add_config_options(
-                parser, value, prefix=f"{prefix}{f.name}.", title=docs.get(f.name) or f.name
+                parser,
+                value,
+                prefix=f"{prefix}{f.name}.",
+                title=docs.get(f.name) or f.name,
+                flag_prefix=flag_prefix + f.metadata.get("flag_prefix", ""),
             )
             continue
         kw = _kwargs(hint)
         if kw is None:  # pragma: no cover - a config type this table does not cover
             raise TypeError(f"{cls.__name__}.{f.name}: no option for type {hint}")
-        if f.name in _FLAG_COLLISIONS:
-            raise TypeError(f"{cls.__name__}.{f.name} collides with a train option")
-        flags = ALIASES.get(f.name, ["--" + f.name.replace("_", "-")])
+        flags = field_flags(f, flag_prefix)
+        if set(flags) & _OWNED_FLAGS:
+            raise TypeError(f"{cls.__name__}.{f.name} collides with a train option: {flags}")
         doc = docs.get(f.name, f.name)
         help_ = f"{doc} (default: {_show(value)})".replace("%", "%%")
         group.add_argument(*flags, dest=prefix + f.name, default=None, help=help_, **kw)
@@ -161,7 +202,7 @@ def add_config_options(
 
 def config_from_args(cfg: Any, args: argparse.Namespace, *, prefix: str = "cfg.") -> Any:
     """``cfg`` with every option the user set replaced (nested configs too), not validated."""
-    cls = type(cfg)
+    cls: type = type(cfg)
     hints = typing.get_type_hints(cls)
     changes: dict[str, Any] = {}
     for f in dataclasses.fields(cls):
