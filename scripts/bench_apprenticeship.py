@@ -5,13 +5,13 @@
         [--episodes 6] [--iterations 8] [--eval-episodes 8] [--workers 1]
 
 For each style: greedy expert demonstrations on training seeds ``--seed ...`` (``--episodes`` of
-them; every mu estimate rolls out on the same seeds), then :func:`drive_il.algos.apprenticeship.
-train` with each variant. The expert, the per-step mixture apprentice, every component of
-Abbeel & Ng's per-episode mixture (whose figures are their lambda-weighted means) and the best
-single apprentice (closest mu) are then rolled out on held-out seeds from ``EVAL_SEED_BASE``:
-lane-occupancy distribution, mean speed, lane-change rate, crash rate, held-out feature
-expectations. All policies are the same TTC planner (the expert's settings) with different
-rewards; none has a crash veto.
+them; every mu estimate rolls out on the same seeds), then
+:func:`drive_il.algos.reward.apprenticeship.train` with each variant. The expert, the per-step
+mixture apprentice, every component of Abbeel & Ng's per-episode mixture (whose figures are
+their lambda-weighted means) and the best single apprentice (closest mu) are then rolled out
+on held-out seeds from ``EVAL_SEED_BASE``: lane-occupancy distribution, mean speed, lane-change
+rate, crash rate, held-out feature expectations. All policies are the same TTC planner (the
+expert's settings) with different rewards; none has a crash veto.
 
 Writes under ``--out``: ``results.csv``/``results.parquet`` (one row per style x policy),
 ``iterations.csv`` (per-iteration ||mu_i - mu_E||, margin, hull distance), ``weights.csv``
@@ -34,15 +34,17 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from drive_il.algos.apprenticeship import (
+from drive_il.algos.base import Demos, config_dict
+from drive_il.algos.reward.apprenticeship import (
     VARIANTS,
+    Apprentice,
     ApprenticeshipConfig,
-    config_from_args,
-    feature_columns,
-    feature_expectations,
     train,
 )
+from drive_il.algos.reward.model import feature_columns
+from drive_il.algos.reward.planner_policy import feature_expectations
 from drive_il.cli import comma_names, exit_code
+from drive_il.cli.options import pairs
 from drive_il.data.io import git_commit, package_versions
 from drive_il.data.rollout import Episode, collect
 from drive_il.envs import get_preset
@@ -128,6 +130,23 @@ def compare(app: dict[str, Any], exp: dict[str, Any]) -> dict[str, float]:
     }
 
 
+def config_from_args(args: argparse.Namespace) -> ApprenticeshipConfig:
+    """The validated config of the flags (unscaled features unless ``--feature-scales``)."""
+    try:
+        scales = pairs(str(args.feature_scales))
+    except argparse.ArgumentTypeError as e:
+        raise DriveILError(f"--feature-scales: {e}") from None
+    cfg = ApprenticeshipConfig(
+        iterations=args.iterations,
+        eps=args.eps,
+        episodes=args.episodes,
+        gamma=args.gamma,
+        feature_scales=scales,
+    )
+    cfg.validate()
+    return cfg
+
+
 def cosine(a: np.ndarray, b: np.ndarray) -> float:
     na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
     return float(a @ b / (na * nb)) if na > 0 and nb > 0 else float("nan")
@@ -159,7 +178,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = ap.parse_args(argv)
     get_preset(args.preset)
-    styles, variants = list(comma_names(args.styles)), list(comma_names(args.variants))
+    styles = list(comma_names(args.styles))
+    variants: list[Any] = list(comma_names(args.variants))  # checked by the config's validate
     if not styles or not variants:
         raise DriveILError("--styles and --variants each need one or more names")
     if args.replot:
@@ -205,31 +225,39 @@ def main(argv: list[str] | None = None) -> int:
         nc = np.array([n != "collision" for n in cfg0.features])
         for variant in variants:
             cfg = dataclasses.replace(cfg0, variant=variant)
-            configs[f"{style}/{variant}"] = cfg.to_dict()
+            configs[f"{style}/{variant}"] = {**config_dict(cfg), "preset": args.preset}
             t0 = time.perf_counter()
-            res = train(cfg, demos, seed=args.seed, workers=args.workers, progress=progress)
-            walls[f"{style}/{variant}/train"] = res.wall_time_s
+            res = train(
+                cfg,
+                Demos(tuple(demos), expert=style, preset=args.preset),
+                seed=args.seed,
+                workers=args.workers,
+                progress=progress,
+            )
+            app = Apprentice.from_model(res.model)
+            walls[f"{style}/{variant}/train"] = res.train_time_s
             s = res.summary()
             for r in res.records:
                 iter_rows.append(
                     {
                         "style": style,
                         "variant": variant,
-                        "iteration": r.index,
-                        "distance": r.distance,
-                        "rel_distance": r.rel_distance,
-                        "margin": r.margin,
-                        "margin_after": r.margin_after,
-                        "hull_rel_distance": r.hull_distance / np.linalg.norm(res.mu_expert),
-                        "crash_rate": r.crash_rate,
-                        "lambda": float(res.lambdas[r.index]),
-                        **{f"w_{n}": x for n, x in zip(cfg.features, r.w)},
+                        "iteration": r["index"],
+                        "distance": r["distance"],
+                        "rel_distance": r["rel_distance"],
+                        "margin": r["margin"],
+                        "margin_after": r["margin_after"],
+                        "hull_rel_distance": r["hull_distance"]
+                        / np.linalg.norm(res.model["mu_expert"]),
+                        "crash_rate": r["crash_rate"],
+                        "lambda": float(app.lambdas[r["index"]]),
+                        **{f"w_{n}": x for n, x in zip(cfg.features, r["w"])},
                     }
                 )
-            best = res.records[res.best_index]
-            wb = np.asarray(best.w) / np.linalg.norm(best.w)
-            lam_w = res.lambdas @ np.array(
-                [np.asarray(r.w) / np.linalg.norm(r.w) for r in res.records]
+            best = res.records[app.best]
+            wb = np.asarray(best["w"]) / np.linalg.norm(best["w"])
+            lam_w = app.lambdas @ np.array(
+                [np.asarray(r["w"]) / np.linalg.norm(r["w"]) for r in res.records]
             )
             for label, w in (
                 ("expert", ew / np.linalg.norm(ew)),
@@ -258,15 +286,15 @@ def main(argv: list[str] | None = None) -> int:
             for kind in KINDS:
                 t1 = time.perf_counter()
                 if kind == "episode-mixture":
-                    comps = res.episode_mixture(f"app-{variant}:{style}")
+                    comps = app.episode_mixture(f"app-{variant}:{style}")
                     eps = [e for _, pol in comps for e in roll(pol)]
                     lam = [lam / len(test_seeds) for lam, _ in comps for _ in test_seeds]
                     ev = behaviour(eps, cfg, weights=np.array(lam))
                 else:
                     pol = (
-                        res.mixture_policy(f"app-{variant}-mixture:{style}")
+                        app.mixture_policy(f"app-{variant}-mixture:{style}")
                         if kind == "mixture"
-                        else res.best_policy(f"app-{variant}-best:{style}")
+                        else app.best_policy(f"app-{variant}-best:{style}")
                     )
                     ev = behaviour(roll(pol), cfg)
                 walls[f"{style}/{variant}/eval_{kind}"] = time.perf_counter() - t1

@@ -33,10 +33,13 @@ import numpy as np
 import pandas as pd
 
 from drive_il.algos import bc
-from drive_il.algos import maxent_irl as M
+from drive_il.algos.base import Demos, Result, config_dict
+from drive_il.algos.reward import maxent as M
+from drive_il.algos.reward.maxent_grid import build_grid_demos
 from drive_il.cli import exit_code
 from drive_il.data.io import git_commit, package_versions
 from drive_il.data.rollout import collect
+from drive_il.errors import DriveILError
 from drive_il.eval import evaluate, summarize
 from drive_il.experts import load_expert, load_spec
 from drive_il.seeds import EVAL_SEED_BASE
@@ -62,6 +65,56 @@ class EpsilonExpert:
 
     def act(self, obs: np.ndarray, env: Any, rng: np.random.Generator) -> int:
         return int(rng.choice(N_ACTIONS, p=self.action_probs(obs, env)))
+
+
+def add_model_arguments(parser: argparse.ArgumentParser) -> None:
+    """The deep reward's architecture and regularization flags (defaults: MaxEntConfig's)."""
+    d = M.MaxEntConfig()
+    parser.add_argument(
+        "--hidden-sizes",
+        default=None,
+        help="deep reward's hidden widths, comma-separated (default "
+        + ",".join(map(str, d.hidden_sizes))
+        + ")",
+    )
+    parser.add_argument(
+        "--weight-decay",
+        type=float,
+        default=None,
+        help=f"Adam weight decay (default {d.weight_decay:g})",
+    )
+    parser.add_argument(
+        "--linear-skip", action="store_true", help="deep reward: MLP plus a linear map"
+    )
+    parser.add_argument(
+        "--residual-l2", type=float, default=None, help="penalty on the MLP part (--linear-skip)"
+    )
+    parser.add_argument(
+        "--lookahead-likelihood",
+        action="store_true",
+        help="explain the demonstrations with the planner's lookahead values (deep and linear)",
+    )
+
+
+def model_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """MaxEntConfig fields set by :func:`add_model_arguments`' flags (only those given)."""
+    out: dict[str, Any] = {}
+    if args.hidden_sizes:
+        try:
+            out["hidden_sizes"] = tuple(int(h) for h in args.hidden_sizes.split(",") if h.strip())
+        except ValueError:
+            raise DriveILError(
+                f"--hidden-sizes must be comma-separated integers, got {args.hidden_sizes!r}"
+            ) from None
+    if args.weight_decay is not None:
+        out["weight_decay"] = float(args.weight_decay)
+    if args.linear_skip:
+        out["linear_skip"] = True
+    if args.residual_l2 is not None:
+        out["residual_l2"] = float(args.residual_l2)
+    if args.lookahead_likelihood:
+        out["lookahead_likelihood"] = True
+    return out
 
 
 def log(msg: str) -> None:
@@ -173,7 +226,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--expert", default="fast")
     ap.add_argument("--seed", type=int, default=0, help="training seed")
     ap.add_argument("--no-bc", action="store_true", help="skip the BC reference")
-    M.add_model_arguments(ap)
+    add_model_arguments(ap)
     ap.add_argument(
         "--workers",
         type=int,
@@ -183,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--out", default="reports/maxent")
     args = ap.parse_args(argv)
-    deep_cfg = M.MaxEntConfig(epochs=args.epochs, preset="fast", **M.model_overrides(args))
+    deep_cfg = M.MaxEntConfig(epochs=args.epochs, **model_overrides(args))
     # The linear reward takes the defaults and the deep reward's objective; the model flags
     # (architecture, weight decay, skip) are the deep reward's.
     configs = {
@@ -191,7 +244,6 @@ def main(argv: list[str] | None = None) -> int:
         "linear": M.MaxEntConfig(
             model="linear",
             epochs=args.epochs,
-            preset="fast",
             lookahead_likelihood=deep_cfg.lookahead_likelihood,
         ),
     }
@@ -221,17 +273,25 @@ def main(argv: list[str] | None = None) -> int:
     )
     t0 = time.perf_counter()
     look = deep_cfg.planner if deep_cfg.lookahead_likelihood else None
-    grid = M.build_grid_demos(demos, "fast", lookahead=look, progress=progress)
+    grid = build_grid_demos(demos, "fast", lookahead=look, progress=progress)
     walls["build_grid_mdps_s"] = time.perf_counter() - t0
     log(f"grid MDPs of {len(grid)} states built in {walls['build_grid_mdps_s']:.1f} s")
 
-    results: dict[str, M.MaxEntResult] = {}
+    results: dict[str, Result] = {}
+    learned: dict[str, Any] = {}  # the IRL policies (the planner with each learned reward)
     curves = []
     for model in M.MODELS:
-        res = M.train(configs[model], grid, seed=args.seed, progress=progress)
+        res = M.train(
+            configs[model],
+            Demos(tuple(demos), expert=args.expert, preset="fast"),
+            seed=args.seed,
+            progress=progress,
+            grid=grid,
+        )
         results[model] = res
-        walls[f"train_{model}_s"] = res.history["train_time_s"]
-        h = res.history
+        learned[model] = M.load_policy(res.model, f"maxent-{model}")
+        walls[f"train_{model}_s"] = res.stats["fit_time_s"]
+        h = {k: [r[k] for r in res.records] for k in M.HISTORY_KEYS}
         curves.append(
             pd.DataFrame(
                 {
@@ -253,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         log(
             f"maxent-{model}: log_lik {h['log_lik'][0]:.3f} -> {h['log_lik'][-1]:.3f}, acc "
-            f"{h['accuracy'][-1]:.3f}, {h['train_time_s']:.1f} s"
+            f"{h['accuracy'][-1]:.3f}, {res.stats['fit_time_s']:.1f} s"
         )
         res.save(out / f"maxent_{model}.pt")
     curves_df = pd.concat(curves, ignore_index=True)
@@ -262,8 +322,8 @@ def main(argv: list[str] | None = None) -> int:
     policies: dict[str, Policy] = {
         "random": RandomPolicy(),
         "expert": expert,
-        "maxent-deep": results["deep"].policy("maxent-deep"),
-        "maxent-linear": results["linear"].policy("maxent-linear"),
+        "maxent-deep": learned["deep"],
+        "maxent-linear": learned["linear"],
     }
     if not args.no_bc:
         t0 = time.perf_counter()
@@ -303,8 +363,8 @@ def main(argv: list[str] | None = None) -> int:
                 "true_return": tr.ret,
                 "expert_reward_return": float(true_reward(tr.features).sum()),
             }
-            for name, res in results.items():
-                row[f"learned_return_{name}"] = float(res.reward(tr.features).sum())
+            for name, pol in learned.items():
+                row[f"learned_return_{name}"] = float(pol.reward(tr.features).sum())
             rows.append(row)
     walls["graded_s"] = time.perf_counter() - t0
     quality = pd.DataFrame(rows)
@@ -327,7 +387,7 @@ def main(argv: list[str] | None = None) -> int:
         "eval_seeds": {"first": EVAL_SEED_BASE, "fast": args.eval_episodes},
         "full_episodes": args.full_episodes,
         "graded": {"levels": levels, "per_level": args.graded_episodes},
-        "configs": {m: r.config.to_dict() for m, r in results.items()},
+        "configs": {m: {**config_dict(r.config), "preset": "fast"} for m, r in results.items()},
         "n_states": len(grid),
         "wall_times_s": walls,
         "spearman": corr,

@@ -27,12 +27,10 @@ import pandas as pd
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_apprenticeship as bench  # noqa: E402
 
-from drive_il.algos.apprenticeship import (  # noqa: E402
-    ApprenticeshipConfig,
-    MixturePolicy,
-    feature_columns,
-    full_weights,
-)
+from drive_il.algos.base import config_from_dict  # noqa: E402
+from drive_il.algos.reward.apprenticeship import ApprenticeshipConfig  # noqa: E402
+from drive_il.algos.reward.model import feature_columns, full_weights  # noqa: E402
+from drive_il.algos.reward.planner_policy import PlannerMixture  # noqa: E402
 from drive_il.cli import exit_code  # noqa: E402
 from drive_il.data.rollout import collect  # noqa: E402
 from drive_il.errors import DriveILError  # noqa: E402
@@ -40,19 +38,23 @@ from drive_il.experts import load_expert  # noqa: E402
 from drive_il.seeds import EVAL_SEED_BASE  # noqa: E402
 
 
-def run_config(manifest: dict[str, Any], style: str, variant: str) -> ApprenticeshipConfig:
-    """The configuration the report's ``style``/``variant`` run trained with."""
+def run_config(
+    manifest: dict[str, Any], style: str, variant: str
+) -> tuple[ApprenticeshipConfig, str]:
+    """The configuration the report's ``style``/``variant`` run trained with, and its preset."""
     key = f"{style}/{variant}"
     if key not in manifest.get("configs", {}):
         raise DriveILError(f"the report has no run {key}")
-    return ApprenticeshipConfig.from_dict(manifest["configs"][key])
+    fields = dict(manifest["configs"][key])
+    preset = str(fields.pop("preset"))
+    return config_from_dict(ApprenticeshipConfig, fields), preset
 
 
 def mixture(
     manifest: dict[str, Any], iterations: pd.DataFrame, style: str, variant: str
-) -> tuple[ApprenticeshipConfig, MixturePolicy]:
-    """The run's config and per-step mixture policy of ``style``/``variant``."""
-    cfg = run_config(manifest, style, variant)
+) -> tuple[ApprenticeshipConfig, str, PlannerMixture]:
+    """The run's config, preset and per-step mixture policy of ``style``/``variant``."""
+    cfg, preset = run_config(manifest, style, variant)
     rows = iterations[(iterations["style"] == style) & (iterations["variant"] == variant)]
     rows = rows.sort_values("iteration")
     cols, scales = feature_columns(cfg.features), cfg.scales()
@@ -65,7 +67,7 @@ def mixture(
         ]
     )
     name = f"app-{style}/{variant}"
-    return cfg, MixturePolicy(w, rows["lambda"].to_numpy(float), cfg.planner, name=name)
+    return cfg, preset, PlannerMixture(w, rows["lambda"].to_numpy(float), cfg.planner, name=name)
 
 
 def figures(ev: dict[str, Any]) -> dict[str, Any]:
@@ -94,8 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     variants = list(dict.fromkeys(iterations["variant"]))
     n_run = int(results.loc[results["policy"] == "expert", "episodes"].iloc[0])  # its seeds
     run_seeds = list(range(EVAL_SEED_BASE, EVAL_SEED_BASE + n_run))
-    cfg, pol = mixture(manifest, iterations, styles[0], variants[0])
-    ev = bench.behaviour(collect(pol, cfg.preset, run_seeds, workers=args.workers), cfg)
+    cfg, preset, pol = mixture(manifest, iterations, styles[0], variants[0])
+    ev = bench.behaviour(collect(pol, preset, run_seeds, workers=args.workers), cfg)
     row = results[(results["style"] == styles[0]) & (results["policy"] == f"{variants[0]}-mixture")]
     want = (float(row["mean_speed"].iloc[0]), float(row["crash_rate"].iloc[0]))
     if not np.allclose((ev["mean_speed"], ev["crash_rate"]), want, rtol=0, atol=1e-9):
@@ -107,14 +109,14 @@ def main(argv: list[str] | None = None) -> int:
     seeds = list(range(args.first_seed, args.first_seed + args.episodes))
     rows: list[dict[str, Any]] = []
     for style in styles:
-        cfg0 = run_config(manifest, style, variants[0])
+        cfg0, preset0 = run_config(manifest, style, variants[0])
         exp = bench.behaviour(
-            collect(load_expert(style), cfg0.preset, seeds, workers=args.workers), cfg0
+            collect(load_expert(style), preset0, seeds, workers=args.workers), cfg0
         )
         rows.append({"style": style, "policy": "expert", **figures(exp)})
         for variant in variants:
-            cfg, pol = mixture(manifest, iterations, style, variant)
-            app = bench.behaviour(collect(pol, cfg.preset, seeds, workers=args.workers), cfg)
+            cfg, preset, pol = mixture(manifest, iterations, style, variant)
+            app = bench.behaviour(collect(pol, preset, seeds, workers=args.workers), cfg)
             vs_expert = bench.compare(app, exp)
             rows.append(
                 {"style": style, "policy": f"{variant}-mixture", **figures(app), **vs_expert}

@@ -63,6 +63,31 @@ LEARNERS: dict[str, Learner] = {
         Learner(
             "bc", "drive_il.algos.cloning.bc", "BCConfig", "cloning", "behavioral cloning (MLP)"
         ),
+        Learner(
+            "apprenticeship",
+            "drive_il.algos.reward.apprenticeship",
+            "ApprenticeshipConfig",
+            "reward",
+            "apprenticeship learning (Abbeel & Ng 2004): projection or max-margin",
+            planner_based=True,
+        ),
+        Learner(
+            "maxent",
+            "drive_il.algos.reward.maxent",
+            "MaxEntConfig",
+            "reward",
+            "MaxEnt IRL (Ziebart 2008; deep: Wulfmeier 2015)",
+            planner_based=True,
+        ),
+        Learner(
+            "maxent-linear",
+            "drive_il.algos.reward.maxent",
+            "MaxEntConfig",
+            "reward",
+            "MaxEnt IRL with a linear reward (Ziebart 2008)",
+            planner_based=True,
+            defaults=(("model", "linear"),),
+        ),
     )
 }
 
@@ -72,8 +97,6 @@ _LEGACY_LOADERS: dict[str, str] = {
     "imitation-bc": "drive_il.algos.bc:policy_from_checkpoint",
     "imitation-dagger": "drive_il.algos.bc:policy_from_checkpoint",
     "imitation-gail": "drive_il.algos.bc:policy_from_checkpoint",
-    "apprenticeship": "drive_il.algos.apprenticeship:policy_from_checkpoint",
-    "maxent": "drive_il.algos.maxent_irl:policy_from_checkpoint",
 }
 """Loaders of the learners not yet on the contract (removed as each moves)."""
 

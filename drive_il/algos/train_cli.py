@@ -18,7 +18,6 @@ import argparse
 import ast
 import dataclasses
 import functools
-import importlib
 import sys
 import time
 from pathlib import Path
@@ -471,31 +470,6 @@ def add_legacy_parsers(sub: Any, skip: set[str]) -> None:
         (nested,) = [f.nested for f in config_fields(cls_name) if f.nested]
         add_config_options(p, nested[0], bc_prefix, title="retraining", overrides=nested[1])
         p.set_defaults(func=func)
-
-    for name, module, help_ in _PLUGGED:
-        if name in skip:
-            continue
-        p = sub.add_parser(name, help=help_)
-        mod = importlib.import_module(module)
-        mod.add_arguments(p)
-        p.set_defaults(func=_lazy_run(module))
-
-
-_PLUGGED = (
-    (
-        "apprenticeship",
-        "drive_il.algos.apprenticeship",
-        "apprenticeship learning (Abbeel & Ng 2004): projection or max-margin",
-    ),
-    ("maxent", "drive_il.algos.maxent_irl", "MaxEnt IRL (Ziebart 2008; deep: Wulfmeier 2015)"),
-)
-
-
-def _lazy_run(module: str) -> Any:
-    def run(args: argparse.Namespace) -> dict[str, Any]:
-        return importlib.import_module(module).run(args)
-
-    return run
 
 
 __all__ = [

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
@@ -257,11 +257,14 @@ def run_learner(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
     res = entry.load().train(cfg, demos, seed=spec.seed, workers=ctx.workers)
     path = res.save(ctx.model_path(spec.run_id), extra={"seed": spec.seed, "run_id": spec.run_id})
     extra: dict[str, Any] = {k: v for k, v in res.summary().items() if k != "algo"}
-    curves = getattr(entry.load(), "bench_curves", None)
+    module = entry.load()
+    curves = getattr(module, "bench_curves", None)
     if curves is not None:
         extra["curves"] = curves(res)
-    if res.records:
-        extra["tables"] = {f"{spec.algo}_records": res.records}
+    hook = getattr(module, "bench_tables", None)  # the learner's own report tables, if any
+    tables = hook(res) if hook is not None else {f"{spec.algo}_records": res.records}
+    if any(tables.values()):
+        extra["tables"] = tables
     return _evaluated(res.policy, spec, path, extra)
 
 
@@ -376,97 +379,6 @@ def run_gail(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
     res.save(path, kind="imitation-gail")
     extra = {"train_time_s": res.wall_time_s, "total_timesteps": res.history["total_timesteps"]}
     return _evaluated(res.policy, spec, path, extra)
-
-
-def run_apprenticeship(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
-    """Projection apprenticeship learning on the demonstrations; the mixture policy is evaluated."""
-    import dataclasses
-
-    from drive_il.algos import apprenticeship as ap
-
-    demos, _ = _learner_setup(spec, ctx)
-    o = spec.opts
-    cfg = dataclasses.replace(
-        ap.ApprenticeshipConfig(),
-        variant=o.get("variant", "projection"),
-        iterations=int(o.get("iterations", 10)),
-        episodes=min(spec.budget, int(o.get("mu_episodes", 10))),
-        preset=spec.preset,
-    )
-    res = ap.train(cfg, demos, seed=spec.seed)
-    path = res.save(ctx.model_path(spec.run_id), policy="mixture")
-    recs = res.records
-    curves = [
-        {
-            "plot": "apprenticeship_convergence",
-            "label": cfg.variant,
-            "x": [r.index for r in recs],
-            "y": [r.rel_distance for r in recs],
-            "xlabel": "iteration",
-            "ylabel": "||mu_i - mu_E|| / ||mu_E||",
-        }
-    ]
-    summ = res.summary()
-    extra = {
-        "curves": curves,
-        "train_time_s": summ.get("wall_time_s"),
-        "stop_reason": summ.get("stop_reason"),
-        "mixture_rel_distance": summ.get("mixture_measured_rel_distance"),
-        "tables": {
-            "apprenticeship_weights": [
-                {
-                    "iteration": recs[res.best_index].index,
-                    **dict(zip(cfg.features, np.round(recs[res.best_index].w, 3))),
-                }
-            ]
-        },
-    }
-    return _evaluated(res.policy("mixture"), spec, Path(path), extra)
-
-
-def _run_maxent(spec: RunSpec, ctx: RunContext, model: Literal["deep", "linear"]) -> dict[str, Any]:
-    import dataclasses
-
-    from drive_il.algos import maxent_irl as me
-
-    demos, _ = _learner_setup(spec, ctx)
-    cfg = dataclasses.replace(
-        me.MaxEntConfig(),
-        model=model,
-        preset=spec.preset,
-        epochs=int(spec.opts.get("epochs", me.MaxEntConfig().epochs)),
-    )
-    res = me.train(cfg, demos, seed=spec.seed)
-    path = res.save(ctx.model_path(spec.run_id))
-    h = res.history
-    curves = [
-        {
-            "plot": "maxent_learning_curve",
-            "label": "",
-            "x": list(range(1, len(h["log_lik"]) + 1)),
-            "y": list(h["log_lik"]),
-            "xlabel": "epoch",
-            "ylabel": "demonstrations' mean log-likelihood",
-        }
-    ]
-    summ = res.summary()
-    extra = {
-        "curves": curves,
-        "train_time_s": summ["train_time_s"] + summ["build_time_s"],
-        "final_log_lik": summ["final_log_lik"],
-        "final_accuracy": summ["final_accuracy"],
-    }
-    return _evaluated(res.policy(), spec, Path(path), extra)
-
-
-def run_maxent(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
-    """Deep MaxEnt IRL (Wulfmeier 2015): the planner with the learned reward network."""
-    return _run_maxent(spec, ctx, "deep")
-
-
-def run_maxent_linear(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
-    """Linear MaxEnt IRL (Ziebart 2008), same code path."""
-    return _run_maxent(spec, ctx, "linear")
 
 
 # -- phase 2: off-policy evaluation of the learned policies --------------------------------------
@@ -602,9 +514,6 @@ def _registered_learners() -> dict[str, AlgoFn]:
 RUNS.update(
     {
         "ope": run_ope,
-        "maxent": run_maxent,
-        "maxent-linear": run_maxent_linear,
-        "apprenticeship": run_apprenticeship,
         "imitation-bc": run_imitation_bc,
         "dagger": run_dagger,
         "imitation-dagger": run_imitation_dagger,

@@ -13,7 +13,6 @@ from typing import Any
 from drive_il.bench.store import RunSpec, make_spec
 from drive_il.errors import DriveILError
 
-PLANNER_LEARNERS = ("apprenticeship", "maxent", "maxent-linear")
 REFERENCE_ALGOS = ("expert", "random", "demos", "ope")
 """Registered run kinds that are not learners (references, data, the OPE phase)."""
 
@@ -230,7 +229,7 @@ def sweep_runs(sw: SweepPreset) -> list[RunSpec]:
         if algo == "dagger" and sw.round_eval:
             opts["round_eval"] = sw.round_eval
         opts.update(dict(sw.learner_options).get(algo, ()))
-        planner_based = algo in PLANNER_LEARNERS
+        planner_based = is_planner_based(algo)
         for seed in sw.planner_learner_seeds if planner_based else sw.seeds:
             for budget in (max(sw.budgets),) if planner_based else sw.budgets:
                 specs.append(
@@ -258,6 +257,16 @@ def sweep_runs(sw: SweepPreset) -> list[RunSpec]:
             )
         )
     return specs
+
+
+def is_planner_based(algo: str) -> bool:
+    """Whether a registered learner's policy is the planner driven by a learned reward (its
+    registry entry's ``planner_based``): each of its evaluation episodes costs a planner
+    decision per step."""
+    from drive_il.algos.registry import LEARNERS
+
+    entry = LEARNERS.get(algo)
+    return entry is not None and entry.planner_based
 
 
 def skipped_learners(sw: SweepPreset) -> Sequence[str]:

@@ -2,23 +2,21 @@
 
 from __future__ import annotations
 
-import argparse
+import dataclasses
 
 import numpy as np
 import pytest
 import torch
 
-from drive_il.algos.apprenticeship import (
-    ApprenticeshipConfig,
-    MixturePolicy,
-    add_arguments,
-    feature_columns,
+from drive_il.algos.base import Demos
+from drive_il.algos.registry import policy_from_checkpoint
+from drive_il.algos.reward.apprenticeship import Apprentice, ApprenticeshipConfig, train
+from drive_il.algos.reward.model import feature_columns
+from drive_il.algos.reward.planner_policy import (
+    PlannerMixture,
     feature_expectations,
     multi_q_values,
     planner_policy,
-    policy_from_checkpoint,
-    run,
-    train,
 )
 from drive_il.envs import make_env
 from drive_il.planners.ttc_vi import PlannerConfig
@@ -27,34 +25,39 @@ from drive_il.spaces import N_FEATURES
 
 @pytest.fixture(scope="module")
 def demos(tiny_expert_episodes):
-    return [e.trajectory for e in tiny_expert_episodes[:2]]
+    return Demos(tuple(e.trajectory for e in tiny_expert_episodes[:2]), preset="tiny")
 
 
 @pytest.mark.parametrize("variant", ["projection", "max-margin"])
 def test_train_fast_config_on_tiny(demos, variant, tmp_path):
-    cfg = ApprenticeshipConfig(**{**ApprenticeshipConfig.fast().__dict__, "variant": variant})
+    # unscaled features: each planner reward then has norm weight_bound
+    cfg = dataclasses.replace(ApprenticeshipConfig.fast(), variant=variant, feature_scales=())
     res = train(cfg, demos, seed=0)
     n = len(res.records)
-    assert 1 <= n <= cfg.iterations
-    assert res.stop_reason in ("converged", "iteration cap", "no progress")
-    assert res.rollout_seeds == [d.seed for d in demos]  # paired with the demonstrations
-    norm_e = np.linalg.norm(res.mu_expert)
+    assert 1 <= n <= cfg.iterations and res.stats["iterations"] == n
+    assert res.stats["stop_reason"] in ("converged", "iteration cap", "no progress")
+    seeds = [d.seed for d in demos.trajectories]
+    assert res.model["rollout_seeds"] == seeds  # paired with the demonstrations
+    norm_e = np.linalg.norm(res.model["mu_expert"])
     for r in res.records:
-        assert len(r.mu) == len(cfg.features) and len(r.planner_w) == N_FEATURES
-        assert r.rel_distance == pytest.approx(r.distance / norm_e)
+        assert len(r["mu"]) == len(cfg.features) and len(r["planner_w"]) == N_FEATURES
+        assert r["rel_distance"] == pytest.approx(r["distance"] / norm_e)
         # The planner gets w_i rescaled to ||w|| = weight_bound, in the same direction.
-        np.testing.assert_allclose(np.linalg.norm(r.planner_w), cfg.weight_bound, rtol=1e-6)
-        pw = np.asarray(r.planner_w)[feature_columns(cfg.features)]
-        np.testing.assert_allclose(pw, np.asarray(r.w) / np.linalg.norm(r.w), atol=1e-12)
+        np.testing.assert_allclose(np.linalg.norm(r["planner_w"]), cfg.weight_bound, rtol=1e-6)
+        pw = np.asarray(r["planner_w"])[feature_columns(cfg.features)]
+        np.testing.assert_allclose(pw, np.asarray(r["w"]) / np.linalg.norm(r["w"]), atol=1e-12)
     # Hull distance never grows; the mixture is on the simplex and no worse than the best pi_i.
-    hulls = [r.hull_distance for r in res.records]
+    hulls = [r["hull_distance"] for r in res.records]
     assert all(b <= a + 1e-9 for a, b in zip(hulls, hulls[1:]))
-    assert res.lambdas.min() >= 0 and res.lambdas.sum() == pytest.approx(1.0)
-    assert res.mixture_distance <= min(r.distance for r in res.records) + 1e-9
-    assert res.mixture_mu is not None
+    lambdas = Apprentice.from_model(res.model).lambdas
+    assert lambdas.min() >= 0 and lambdas.sum() == pytest.approx(1.0)
+    assert res.stats["mixture_distance"] <= min(r["distance"] for r in res.records) + 1e-9
+    assert res.model["mixture_mu"] is not None
+    # env steps: one rollout per seed per iteration, plus the mixture's (if it has several)
+    assert res.env_steps >= n * len(seeds) and res.expert_labels == demos.steps
     # Save -> load (weights_only) -> act.
     path = res.save(tmp_path / "app.pt")
-    pol = policy_from_checkpoint(torch.load(path, weights_only=True))
+    pol = policy_from_checkpoint(torch.load(path, weights_only=True), "app")
     env = make_env("tiny")
     obs, _ = env.reset(seed=1_000_000)
     p = pol.action_probs(obs, env)
@@ -67,15 +70,14 @@ def test_feature_scales_enter_mu_and_the_planner_reward_alike(demos):
     """With collision scaled by s, mu_E's collision entry is s times the unscaled one and each
     planner gets s times the (unit-norm) collision weight: the expert stays realizable."""
     s = 26.0
-    base = ApprenticeshipConfig.fast()
-    cfg = ApprenticeshipConfig(**{**base.__dict__, "feature_scales": (("collision", s),)})
+    cfg = dataclasses.replace(ApprenticeshipConfig.fast(), feature_scales=(("collision", s),))
     res = train(cfg, demos, seed=0)
     cols = feature_columns(cfg.features)
-    unscaled = feature_expectations([d.features for d in demos], cfg.gamma, cols)
-    np.testing.assert_allclose(res.mu_expert, unscaled * cfg.scales(), rtol=1e-12)
+    unscaled = feature_expectations([d.features for d in demos.trajectories], cfg.gamma, cols)
+    np.testing.assert_allclose(res.model["mu_expert"], unscaled * cfg.scales(), rtol=1e-12)
     for r in res.records:
-        w = np.asarray(r.w) / np.linalg.norm(r.w)
-        np.testing.assert_allclose(np.asarray(r.planner_w)[cols], w * cfg.scales(), atol=1e-12)
+        w = np.asarray(r["w"]) / np.linalg.norm(r["w"])
+        np.testing.assert_allclose(np.asarray(r["planner_w"])[cols], w * cfg.scales(), atol=1e-12)
 
 
 def test_mixture_shares_lookahead_but_matches_separate_planners():
@@ -93,7 +95,7 @@ def test_mixture_shares_lookahead_but_matches_separate_planners():
             np.testing.assert_allclose(
                 q[k], planner_policy(w[k], cfg, "p").q_values(env), rtol=0, atol=1e-10
             )
-        mix = MixturePolicy(w, np.array([0.2, 0.3, 0.5]), cfg)
+        mix = PlannerMixture(w, np.array([0.2, 0.3, 0.5]), cfg)
         comp = np.stack([planner_policy(w[k], cfg, "p").action_probs(obs, env) for k in range(3)])
         np.testing.assert_allclose(mix.action_probs(obs, env), [0.2, 0.3, 0.5] @ comp)
         obs, _, term, trunc, _ = env.step(int(q[0].argmax()))
@@ -102,20 +104,21 @@ def test_mixture_shares_lookahead_but_matches_separate_planners():
 
 
 def test_cli_run_collects_trains_and_saves(tmp_path, capsys):
-    p = argparse.ArgumentParser()
-    add_arguments(p)
+    from drive_il.cli import build_parser
+
     out = tmp_path / "m.pt"
-    args = p.parse_args(
-        ["--expert", "fast", "--variant", "max-margin", "--iterations", "2", "--episodes", "2",
-         "--preset", "tiny", "--out", str(out), "--seed", "10"]
+    args = build_parser().parse_args(
+        ["train", "apprenticeship", "--expert", "fast", "--variant", "max-margin",
+         "--iterations", "2", "--episodes", "2", "--mu-episodes", "2", "--preset", "tiny",
+         "--out", str(out), "--seed", "10"]
     )  # fmt: skip
-    summary = run(args)
+    summary = args.func(args)
     assert out.is_file() and summary["out"] == str(out)
     assert summary["variant"] == "max-margin" and summary["iterations"] <= 2
     assert "iter 0" in capsys.readouterr().err  # per-iteration margin and distance on stderr
     from drive_il.policies import load_policy
 
-    assert isinstance(load_policy(str(out)), MixturePolicy)
+    assert isinstance(load_policy(str(out)), PlannerMixture)
 
 
 def test_bench_with_feature_scales_and_its_confirmation_rebuild(load_script, tmp_path):

@@ -3,28 +3,34 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import types
 
 import numpy as np
 import pytest
 
-from drive_il.algos.apprenticeship import (
+from drive_il.algos.base import Demos, Result
+from drive_il.algos.registry import load_model, policy_from_checkpoint
+from drive_il.algos.reward.apprenticeship import (
+    Apprentice,
     ApprenticeshipConfig,
-    ApprenticeshipResult,
     IterationRecord,
-    MixturePolicy,
-    discounted_sum,
-    feature_columns,
-    feature_expectations,
-    full_weights,
-    max_margin_weights,
-    mixture_weights,
-    parse_feature_scales,
-    policy_from_checkpoint,
-    projection_step,
-    rollout_seeds,
+    load_policy,
     train,
 )
+from drive_il.algos.reward.feature_matching import (
+    max_margin_weights,
+    mixture_weights,
+    projection_step,
+)
+from drive_il.algos.reward.model import feature_columns, full_weights
+from drive_il.algos.reward.planner_policy import (
+    PlannerMixture,
+    discounted_sum,
+    feature_expectations,
+    rollout_seeds,
+)
+from drive_il.cli.options import pairs
 from drive_il.errors import DriveILError
 from drive_il.planners.ttc_vi import TTCPlanner
 from drive_il.spaces import FEATURE_INDEX, N_FEATURES
@@ -195,9 +201,9 @@ def test_feature_expectations_discounted_mean():
 def test_feature_width_mismatch_raises():
     with pytest.raises(DriveILError, match=f"expected \\(T, {N_FEATURES}\\)"):
         feature_expectations([np.zeros((4, N_FEATURES - 2))], 0.99)
-    demo = types.SimpleNamespace(features=np.zeros((4, 7)), seed=0)
+    demo = types.SimpleNamespace(features=np.zeros((4, 7)), seed=0, obs_type="features")
     with pytest.raises(DriveILError, match="features have shape"):
-        train(ApprenticeshipConfig.fast(), [demo], seed=0)  # type: ignore[list-item]
+        train(ApprenticeshipConfig.fast(), Demos((demo,), preset="tiny"), seed=0)  # type: ignore[arg-type]
 
 
 def test_feature_subset_validation():
@@ -208,11 +214,14 @@ def test_feature_subset_validation():
     with pytest.raises(DriveILError, match="duplicate"):
         feature_columns(["collision", "speed", "speed"])
     with pytest.raises(DriveILError, match="variant"):
-        ApprenticeshipConfig(variant="gradient").validate()
-    with pytest.raises(DriveILError, match="preset"):
-        ApprenticeshipConfig(preset="nope").validate()
+        ApprenticeshipConfig(variant="gradient").validate()  # type: ignore[arg-type]
+    with pytest.raises(DriveILError, match="mixture or best"):
+        ApprenticeshipConfig(policy="worst").validate()  # type: ignore[arg-type]
+    bad_planner = dataclasses.replace(ApprenticeshipConfig().planner, lookahead_steps=-1)
+    with pytest.raises(DriveILError, match="lookahead_steps"):
+        ApprenticeshipConfig(planner=bad_planner).validate()
     with pytest.raises(DriveILError, match="empty"):
-        train(ApprenticeshipConfig.fast(), [], seed=0)
+        train(ApprenticeshipConfig.fast(), Demos(preset="tiny"), seed=0)
 
 
 def test_full_weights_maps_subset_into_reward_features():
@@ -224,55 +233,54 @@ def test_full_weights_maps_subset_into_reward_features():
     np.testing.assert_allclose(w, expected)
 
 
-def test_parse_feature_scales_and_bad_input():
-    assert parse_feature_scales("") == ()
-    assert parse_feature_scales(" collision=26, speed=0.5 ") == (
-        ("collision", 26.0),
-        ("speed", 0.5),
-    )
-    for bad in ("collision", "collision=", "collision=abc", "collision=-1", "=2", "speed=inf"):
-        with pytest.raises(DriveILError, match="bad feature scale"):
-            parse_feature_scales(bad)
+def test_feature_scales_parse_and_bad_input():
+    """``--feature-scales`` parses with the command line's one NAME=VALUE parser; every bad
+    value is refused, by the parser or by the config."""
+    assert pairs("") == ()
+    assert pairs(" collision=26, speed=0.5 ") == (("collision", 26.0), ("speed", 0.5))
+    for bad in ("collision", "collision=", "collision=abc", "=2", "speed=inf", "speed=nan"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            pairs(bad)
+    with pytest.raises(DriveILError, match="positive"):
+        ApprenticeshipConfig(feature_scales=pairs("collision=-1")).validate()
     with pytest.raises(DriveILError, match="twice"):
-        ApprenticeshipConfig(
-            feature_scales=parse_feature_scales("collision=2,collision=3")
-        ).validate()
-    cfg = ApprenticeshipConfig(feature_scales=parse_feature_scales("collision=26"))
+        ApprenticeshipConfig(feature_scales=pairs("collision=2,collision=3")).validate()
+    cfg = ApprenticeshipConfig(feature_scales=pairs("collision=26"))
     cfg.validate()
     assert cfg.scales()[list(cfg.features).index("collision")] == 26.0
     with pytest.raises(DriveILError, match="not in use"):
         ApprenticeshipConfig(feature_scales=(("on_road", 2.0),)).validate()
+    with pytest.raises(DriveILError, match="finite"):
+        ApprenticeshipConfig(feature_scales=(("collision", float("nan")),)).validate()
 
 
-def test_cli_bad_feature_scale_fails_before_any_rollout(tmp_path, monkeypatch):
-    from drive_il.algos import apprenticeship as ap
+def test_cli_bad_feature_scale_fails_before_any_rollout(tmp_path, monkeypatch, capsys):
+    from drive_il.cli import main
     from drive_il.data import rollout
 
     def no_rollouts(*a, **k):
         raise AssertionError("collected before validating the configuration")
 
     monkeypatch.setattr(rollout, "collect", no_rollouts)
-    p = argparse.ArgumentParser()
-    ap.add_arguments(p)
-    args = p.parse_args(["--feature-scales", "lane_width=2", "--out", str(tmp_path / "m.pt")])
-    with pytest.raises(DriveILError, match="not in use"):
-        ap.run(args)
-    assert not (tmp_path / "m.pt").exists()
+    out = tmp_path / "m.pt"
+    argv = ["train", "apprenticeship", "--expert", "fast", "--episodes", "2", "--preset", "tiny",
+            "--feature-scales", "lane_width=2", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 2
+    assert "not in use" in capsys.readouterr().err
+    assert not out.exists()
 
 
 def test_rollout_seeds_paired_then_fresh_and_never_eval_range():
-    demos = [types.SimpleNamespace(seed=s) for s in (5, 6, 5)]
-    cfg = ApprenticeshipConfig(episodes=4)
-    seeds = rollout_seeds(cfg, demos, seed=0)  # type: ignore[arg-type]
+    seeds = rollout_seeds([5, 6, 5], 4, seed=0)
     assert seeds[:2] == [5, 6] and len(seeds) == 4 and len(set(seeds)) == 4
     assert max(seeds) < 1_000_000
     with pytest.raises(DriveILError, match="evaluation range"):
-        rollout_seeds(cfg, [types.SimpleNamespace(seed=1_000_001)], seed=0)  # type: ignore[list-item]
+        rollout_seeds([1_000_001], 4, seed=0)
 
 
 # -- policies and checkpoints --------------------------------------------------------------------
-def _result(default: str = "mixture") -> ApprenticeshipResult:
-    cfg = ApprenticeshipConfig.fast()
+def _result(default: str = "mixture") -> Result:
+    cfg = dataclasses.replace(ApprenticeshipConfig.fast(), policy=default)
     cols = feature_columns(cfg.features)
     recs = []
     for i, w in enumerate(np.eye(len(cols))[:3]):
@@ -285,11 +293,14 @@ def _result(default: str = "mixture") -> ApprenticeshipResult:
                 wall_time_s=0.1,
             )
         )  # fmt: skip
-    return ApprenticeshipResult(
-        config=cfg, mu_expert=np.ones(len(cols)), records=recs, stop_reason="iteration cap",
-        lambdas=np.array([0.0, 0.25, 0.75]), mixture_distance=0.5, rollout_seeds=[1, 2],
-        n_demos=2, wall_time_s=1.0, seed=0, mixture_mu=np.ones(len(cols)),
-        default_policy=default,
+    best = int(np.argmin([r.distance for r in recs]))
+    lambdas = np.array([0.0, 0.25, 0.75])
+    app = Apprentice(np.array([r.planner_w for r in recs]), lambdas, best, cfg.planner)
+    model = {**app.model(), "policy": default, "mu_expert": [1.0] * len(cols),
+             "mixture_mu": [1.0] * len(cols), "rollout_seeds": [1, 2]}  # fmt: skip
+    return Result(
+        algo="apprenticeship", policy=app.policy(default), config=cfg, model=model,
+        train_time_s=1.0, demos=2, records=[dataclasses.asdict(r) for r in recs],
     )  # fmt: skip
 
 
@@ -301,24 +312,25 @@ def test_checkpoint_round_trip_weights_only(tmp_path):
     ckpt = torch.load(path, weights_only=True)
     assert ckpt["kind"] == "apprenticeship"
     pol = policy_from_checkpoint(ckpt, name="m")
-    assert isinstance(pol, MixturePolicy) and pol.name == "m"
+    assert isinstance(pol, PlannerMixture) and pol.name == "m"
     # The zero-weight component is dropped; the others keep their relative weights.
     np.testing.assert_allclose(pol.lambdas, [0.25, 0.75])
-    np.testing.assert_allclose(pol.weights, [res.records[1].planner_w, res.records[2].planner_w])
-    best = policy_from_checkpoint(torch.load(res.save(tmp_path / "b.pt", policy="best")))
+    want = [res.records[1]["planner_w"], res.records[2]["planner_w"]]
+    np.testing.assert_allclose(pol.weights, want)
+    best = load_model(_result("best").save(tmp_path / "b.pt"))
     assert isinstance(best, TTCPlanner)
-    np.testing.assert_allclose(best.reward.w, res.records[2].planner_w)
-    from drive_il.policies import load_policy
+    np.testing.assert_allclose(best.reward.w, res.records[2]["planner_w"])
+    from drive_il.policies import load_policy as load_any
 
-    assert isinstance(load_policy(str(path)), MixturePolicy)
+    assert isinstance(load_any(str(path)), PlannerMixture)
     with pytest.raises(DriveILError, match="mixture or best"):
-        res.save(tmp_path / "c.pt", policy="worst")
+        load_policy({**res.model, "policy": "worst"}, "c")
 
 
 def test_episode_mixture_is_the_mixture_policys_components_as_planners():
-    res = _result()
-    comps = res.episode_mixture("app")
-    mix = res.mixture_policy()
+    app = Apprentice.from_model(_result().model)
+    comps = app.episode_mixture("app")
+    mix = app.mixture_policy()
     assert [lam for lam, _ in comps] == pytest.approx(list(mix.lambdas))  # zero weight dropped
     assert all(isinstance(p, TTCPlanner) for _, p in comps)
     np.testing.assert_allclose([p.reward.w for _, p in comps], mix.weights)
@@ -326,32 +338,30 @@ def test_episode_mixture_is_the_mixture_policys_components_as_planners():
 
 
 def test_corrupt_checkpoint_raises():
-    ckpt = _result().payload()
-    del ckpt["records"]
-    with pytest.raises(DriveILError, match="corrupt apprenticeship checkpoint"):
-        policy_from_checkpoint(ckpt)
-    ckpt = _result().payload()
-    ckpt["reward_features"] = ckpt["reward_features"][:-1]
+    model = dict(_result().model)
+    del model["rewards"]
+    with pytest.raises(DriveILError, match="corrupt apprenticeship"):
+        policy_from_checkpoint({"kind": "apprenticeship", "model": model}, "m")
+    model = dict(_result().model)
+    model["rewards"] = [dict(r) for r in model["rewards"]]
+    model["rewards"][0]["features"] = model["rewards"][0]["features"][:-1]
     with pytest.raises(DriveILError, match="other reward features"):
-        policy_from_checkpoint(ckpt)
+        policy_from_checkpoint({"kind": "apprenticeship", "model": model}, "m")
 
 
 def test_mixture_policy_validates_weights():
     with pytest.raises(DriveILError, match="do not match"):
-        MixturePolicy(np.zeros((2, N_FEATURES)), np.ones(3), ApprenticeshipConfig().planner)
+        PlannerMixture(np.zeros((2, N_FEATURES)), np.ones(3), ApprenticeshipConfig().planner)
     with pytest.raises(DriveILError, match="invalid weights"):
-        MixturePolicy(np.zeros((1, N_FEATURES)), -np.ones(1), ApprenticeshipConfig().planner)
+        PlannerMixture(np.zeros((1, N_FEATURES)), -np.ones(1), ApprenticeshipConfig().planner)
 
 
-def test_cli_unknown_style_raises(tmp_path):
-    from drive_il.algos.apprenticeship import add_arguments, run
+def test_cli_unknown_style_raises(tmp_path, capsys):
+    from drive_il.cli import main
 
-    p = argparse.ArgumentParser()
-    add_arguments(p)
-    args = p.parse_args(["--expert", "no_such_style", "--out", str(tmp_path / "m.pt")])
-    with pytest.raises(DriveILError, match="unknown expert"):
-        run(args)
-    # Shared flags already on the caller's parser are not added twice.
-    q = argparse.ArgumentParser()
-    q.add_argument("--quiet", action="store_true")
-    add_arguments(q)
+    out = tmp_path / "m.pt"
+    argv = ["train", "apprenticeship", "--expert", "no_such_style", "--episodes", "2",
+            "--out", str(out)]  # fmt: skip
+    assert main(argv) == 2
+    assert "unknown expert" in capsys.readouterr().err
+    assert not out.exists()

@@ -41,7 +41,7 @@ def _episode(make_trajectory, lane: int, steps: int, crashed: bool, speed: float
 def test_episode_mixture_figures_are_the_lambda_weighted_expectation(
     bench_apprenticeship, make_trajectory
 ):
-    from drive_il.algos.apprenticeship import ApprenticeshipConfig
+    from drive_il.algos.reward.apprenticeship import ApprenticeshipConfig
 
     cfg = ApprenticeshipConfig()
     a = _episode(make_trajectory, 0, 10, False, 20.0)

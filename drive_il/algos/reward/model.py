@@ -1,0 +1,184 @@
+"""Reward models over the per-step features ``phi(s, a)`` (:data:`drive_il.spaces.REWARD_FEATURES`),
+shared by every reward learner, and the one way to save and load their parameters.
+
+* The **linear reward** ``r(phi) = w . phi`` (:class:`~drive_il.planners.config.LinearReward`).
+  Learners that weigh a subset ``S`` of the features, each optionally multiplied by a fixed
+  scale ``s``, learn ``w_S`` with ``r(phi) = w_S . (s * phi_S)``; :func:`full_weights` turns that
+  into the planner's vector over every feature.
+* The **bounded MLP reward** ``r(phi) = B tanh(f((phi - m) / sd) / B)``, ``f`` an MLP, a linear
+  map, or an MLP plus a linear map (``f(z) = g(z) + w . z + b``); :class:`LearnedReward` runs it
+  in numpy (the planner calls it on single feature vectors), the torch module that trains it is
+  :class:`drive_il.algos.reward.nets.RewardNet`.
+
+:func:`reward_state` / :func:`reward_from_state` write and read either as plain data (names,
+numbers and lists: a model file loads with ``torch.load(weights_only=True)``), tagged with the
+feature names, so a model trained on another feature set is refused.
+
+Light: numpy only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from drive_il.errors import DriveILError
+from drive_il.planners.config import LinearReward
+from drive_il.spaces import FEATURE_INDEX, N_FEATURES, REWARD_FEATURES
+
+
+# -- the linear reward over a feature subset -----------------------------------------------------
+def feature_columns(features: Sequence[str]) -> np.ndarray:
+    """Column indices of ``features`` in REWARD_FEATURES, after validating the names. The
+    subset must include ``collision``: the planner avoids crashes only through its reward."""
+    features = list(features)
+    unknown = [n for n in features if n not in FEATURE_INDEX]
+    if unknown:
+        raise DriveILError(
+            f"unknown reward feature(s) {unknown}; known: {', '.join(REWARD_FEATURES)}"
+        )
+    if len(set(features)) != len(features):
+        raise DriveILError(f"duplicate reward features in {features}")
+    if "collision" not in features:
+        raise DriveILError(
+            "the reward features must include 'collision': the planner avoids crashes only "
+            "through its reward"
+        )
+    return np.array([FEATURE_INDEX[n] for n in features], dtype=int)
+
+
+def full_weights(
+    w: np.ndarray, columns: np.ndarray, scales: np.ndarray, bound: float = 1.0
+) -> np.ndarray:
+    """The planner's weight vector over REWARD_FEATURES for subset weights ``w``: rescaled to
+    ``||w|| = bound`` (zero stays zero), times the feature scales, zeros off the subset."""
+    w = np.asarray(w, dtype=float)
+    n = float(np.linalg.norm(w))
+    w = w * (bound / n) if n > 0 else w
+    out = np.zeros(N_FEATURES)
+    out[columns] = w * scales
+    return out
+
+
+# -- the bounded MLP reward ----------------------------------------------------------------------
+class LearnedReward:
+    """``r(phi) = B tanh(f((phi - mean) / std) / B)`` in numpy, as a
+    :data:`~drive_il.planners.ttc_vi.RewardFn`: features ``(..., k)`` -> rewards ``(...)``
+    (float64). ``layers`` are the ``(W (in, out), b (out,))`` of ``f``'s linear maps (ReLU
+    between them), ``skip`` an optional linear map beside them; ``bound`` 0 means unbounded."""
+
+    def __init__(
+        self,
+        mean: np.ndarray,
+        std: np.ndarray,
+        bound: float,
+        layers: Sequence[tuple[np.ndarray, np.ndarray]],
+        skip: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:
+        self.mean = np.asarray(mean, dtype=np.float64)
+        self.std = np.asarray(std, dtype=np.float64)
+        self.bound = float(bound)
+        self.layers = [(np.asarray(w, np.float64), np.asarray(b, np.float64)) for w, b in layers]
+        self.skip = None
+        if skip is not None:
+            self.skip = (np.asarray(skip[0], np.float64), np.asarray(skip[1], np.float64))
+        self._check()
+
+    def _check(self) -> None:
+        k = self.mean.shape
+        ok = len(k) == 1 and self.std.shape == k and bool(self.layers)
+        width = k[0] if len(k) == 1 else -1
+        widths = [width]
+        for w, b in self.layers:
+            ok = ok and w.ndim == 2 and w.shape[0] == width and b.shape == (w.shape[-1],)
+            width = w.shape[-1]
+            widths.append(width)
+        ok = ok and width == 1
+        if self.skip is not None:
+            ok = ok and self.skip[0].shape == (k[0], 1) and self.skip[1].shape == (1,)
+        if not ok:
+            raise DriveILError(f"inconsistent reward model layers (widths {widths})")
+
+    @property
+    def is_linear(self) -> bool:
+        return len(self.layers) == 1 and self.skip is None
+
+    def linear_weights(self) -> dict[str, float]:
+        """For a linear reward: the weight of each raw feature (standardization folded in),
+        plus ``bias``."""
+        if not self.is_linear:
+            raise DriveILError("linear_weights: the reward is not linear")
+        w, b = self.layers[0]
+        wf = w[:, 0] / self.std
+        out = {n: float(x) for n, x in zip(REWARD_FEATURES, wf)}
+        out["bias"] = float(b[0] - (self.mean / self.std) @ w[:, 0])
+        return out
+
+    def __call__(self, phi: np.ndarray) -> np.ndarray:
+        z = (np.asarray(phi, dtype=np.float64) - self.mean) / self.std
+        x = z
+        for j, (w, b) in enumerate(self.layers):
+            x = x @ w + b
+            if j < len(self.layers) - 1:
+                x = np.maximum(x, 0.0)
+        if self.skip is not None:
+            x = x + z @ self.skip[0] + self.skip[1]
+        r = x[..., 0]
+        if self.bound > 0:
+            r = self.bound * np.tanh(r / self.bound)
+        return r
+
+
+RewardModel = LinearReward | LearnedReward
+"""What :func:`reward_state` saves."""
+
+
+# -- saving and loading --------------------------------------------------------------------------
+def _pair(p: tuple[np.ndarray, np.ndarray]) -> list[Any]:
+    return [p[0].tolist(), p[1].tolist()]
+
+
+def reward_state(reward: RewardModel) -> dict[str, Any]:
+    """A reward model's parameters as plain data (see :func:`reward_from_state`)."""
+    names = list(REWARD_FEATURES)
+    if isinstance(reward, LinearReward):
+        return {"kind": "linear", "features": names, "weights": [float(x) for x in reward.w]}
+    if isinstance(reward, LearnedReward):
+        return {
+            "kind": "mlp",
+            "features": names,
+            "mean": reward.mean.tolist(),
+            "std": reward.std.tolist(),
+            "bound": reward.bound,
+            "layers": [_pair(p) for p in reward.layers],
+            "skip": None if reward.skip is None else _pair(reward.skip),
+        }
+    raise TypeError(f"not a reward model: {type(reward).__name__}")
+
+
+def reward_from_state(state: dict[str, Any]) -> RewardModel:
+    """The reward model :func:`reward_state` wrote; a one-line error for another feature set or
+    inconsistent shapes (missing keys raise KeyError: the loader calls that a corrupt model)."""
+    if list(state["features"]) != list(REWARD_FEATURES):
+        raise DriveILError(
+            "the reward model was trained on other reward features "
+            f"({len(state['features'])} vs {N_FEATURES})"
+        )
+    kind = state["kind"]
+    if kind == "linear":
+        w = tuple(float(x) for x in state["weights"])
+        if len(w) != N_FEATURES:
+            raise DriveILError(f"linear reward has {len(w)} weights, expected {N_FEATURES}")
+        return LinearReward(w)
+    if kind == "mlp":
+        skip = state["skip"]
+        return LearnedReward(
+            np.asarray(state["mean"], dtype=np.float64),
+            np.asarray(state["std"], dtype=np.float64),
+            float(state["bound"]),
+            [(np.asarray(w), np.asarray(b)) for w, b in state["layers"]],
+            None if skip is None else (np.asarray(skip[0]), np.asarray(skip[1])),
+        )
+    raise DriveILError(f"unknown reward model kind {kind!r}")

@@ -1,0 +1,103 @@
+"""Every reward learner through the registry on the tiny preset, and their configs' bad input
+through the console script (one line, exit 2, before any demonstration is collected)."""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from drive_il.algos import registry
+from drive_il.algos.base import SUMMARY_KEYS, Demos
+
+REWARD_LEARNERS = [n for n, e in registry.LEARNERS.items() if e.family == "reward"]
+
+
+def test_the_reward_family_is_registered_as_planner_based():
+    from drive_il.bench.sweeps import build_sweep, is_planner_based
+
+    assert REWARD_LEARNERS == ["apprenticeship", "maxent", "maxent-linear"]
+    assert all(registry.get(n).planner_based for n in REWARD_LEARNERS)
+    assert registry.get("maxent-linear").default_config().model == "linear"
+    assert is_planner_based("maxent") and not is_planner_based("bc")
+    assert not is_planner_based("no-such-learner")
+    # planner-based learners run at the sweep's largest budget only
+    specs = build_sweep("quick", {"learners": ["bc", "maxent"], "budgets": [2, 5]})
+    assert sorted(s.budget for s in specs if s.algo == "maxent") == [5]
+    assert sorted(s.budget for s in specs if s.algo == "bc") == [2, 2, 2, 5, 5, 5]
+
+
+@pytest.fixture(scope="module")
+def demos(tiny_expert_episodes):
+    trajs = tuple(e.trajectory for e in tiny_expert_episodes[:2])
+    return Demos(trajs, expert="fast", preset="tiny", source={"test": "tiny"})
+
+
+@pytest.mark.parametrize("name", REWARD_LEARNERS)
+def test_train_save_load_act_through_the_registry(name, demos, tmp_path):
+    from drive_il.envs import make_env
+
+    entry = registry.get(name)
+    cfg = dataclasses.replace(entry.config_class().fast(), **dict(entry.defaults))
+    cfg.validate()
+    module = entry.load()
+    res = module.train(cfg, demos, seed=0)
+    assert res.algo == name
+    summary = res.summary()
+    assert list(summary)[: len(SUMMARY_KEYS)] == list(SUMMARY_KEYS)
+    assert summary["demos"] == 2 and summary["expert_labels"] == demos.steps
+    # the bench's row keeps its own keys (the saved model's path, the evaluation)
+    assert not set(summary) & {"model", "policy", "episodes", "return", "crash_rate", "curves"}
+    assert res.records and all(isinstance(r, dict) for r in res.records)
+    for c in module.bench_curves(res):
+        assert {"plot", "label", "x", "y", "xlabel", "ylabel"} <= set(c)
+        assert len(c["x"]) == len(c["y"]) == len(res.records)
+    assert isinstance(module.bench_tables(res), dict)
+    path = res.save(tmp_path / f"{name}.pt")
+    policy = registry.load_model(path)
+    assert policy.name == name
+    env = make_env("tiny")
+    obs, _ = env.reset(seed=1_000_000)
+    p = policy.action_probs(obs, env)
+    np.testing.assert_allclose(p, res.policy.action_probs(obs, env))
+    assert p.shape == (5,) and p.sum() == pytest.approx(1.0) and (p >= 0).all()
+    a = policy.act(obs, env, np.random.default_rng(0))
+    assert p[a] > 0
+    env.close()
+
+
+def _console(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "drive_il", *args], capture_output=True, text=True, timeout=300
+    )
+
+
+@pytest.mark.parametrize(
+    ("learner", "flags", "needle"),
+    [
+        ("maxent", ("--epochs", "0"), "epochs must be >= 1"),
+        ("maxent", ("--hidden-sizes", "abc"), "--hidden-sizes"),
+        ("maxent-linear", ("--soft-temperature", "0"), "temperature must be > 0"),
+        ("maxent", ("--planner-gamma", "1.5"), "gamma must lie in (0, 1)"),
+        ("apprenticeship", ("--variant", "nope"), "invalid choice: 'nope'"),
+        ("apprenticeship", ("--feature-scales", "collision=nan"), "--feature-scales"),
+        ("apprenticeship", ("--feature-scales", "collision=-2"), "positive"),
+        ("apprenticeship", ("--mu-episodes", "0"), "episodes must be >= 1"),
+        ("apprenticeship", ("--features", "speed,lane_change"), "must include 'collision'"),
+    ],
+)
+def test_bad_config_is_one_line_before_any_demonstration(tmp_path, learner, flags, needle):
+    out = tmp_path / "model.pt"
+    p = _console(
+        "train", learner, "--expert", "fast", "--episodes", "1", "--preset", "tiny",
+        "--out", str(out), *flags,
+    )  # fmt: skip
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("drive-il: error:"), p.stderr
+    assert needle in lines[0] and "Traceback" not in p.stderr
+    assert "collect" not in p.stderr  # no demonstration was collected (its progress bar)
+    assert not out.exists() and list(tmp_path.iterdir()) == []
