@@ -15,6 +15,7 @@ from drive_il.algos.reward.apprenticeship import (
     Apprentice,
     ApprenticeshipConfig,
     IterationRecord,
+    for_budget,
     load_policy,
     train,
 )
@@ -252,6 +253,18 @@ def test_feature_scales_parse_and_bad_input():
         ApprenticeshipConfig(feature_scales=(("on_road", 2.0),)).validate()
     with pytest.raises(DriveILError, match="finite"):
         ApprenticeshipConfig(feature_scales=(("collision", float("nan")),)).validate()
+
+
+def test_defaults_are_the_validated_settings():
+    """Projection, collision scaled by 26, 12 rollouts per mu estimate, at most 12 policies,
+    the per-step mixture saved (``reports/apprenticeship-fast-collision26-12``); the bench
+    pairs no more rollouts than demonstrations."""
+    cfg = ApprenticeshipConfig()
+    assert (cfg.variant, cfg.iterations, cfg.episodes, cfg.policy) == (
+        "projection", 12, 12, "mixture"
+    )  # fmt: skip
+    assert cfg.feature_scales == (("collision", 26.0),)
+    assert for_budget(cfg, 4).episodes == 4 and for_budget(cfg, 50).episodes == 12
 
 
 def test_cli_bad_feature_scale_fails_before_any_rollout(tmp_path, monkeypatch, capsys):

@@ -82,18 +82,18 @@ class ApprenticeshipConfig:
 
     variant: Literal["projection", "max-margin"] = "projection"
     """``projection`` (closed-form update) or ``max-margin`` (QP over all previous policies)."""
-    iterations: int = 20
+    iterations: int = 12
     """Cap on the number of policies pi_0 (random reward), pi_1, ... (one mu estimate each)."""
     eps: float = 0.01
     """Stop when the margin t <= eps * ||mu_E|| (relative, so independent of feature scale)."""
-    episodes: int = dataclasses.field(default=10, metadata={"flags": ("--mu-episodes",)})
+    episodes: int = dataclasses.field(default=12, metadata={"flags": ("--mu-episodes",)})
     """Rollouts per feature-expectation estimate mu(pi_i), on the demonstrations' seeds first
     (the bench caps it at the demonstration budget)."""
     gamma: float = 0.99
     """Discount of the feature expectations (expert and apprentice alike)."""
     features: tuple[str, ...] = DEFAULT_FEATURES
     """Reward features (names from REWARD_FEATURES); must include ``collision``."""
-    feature_scales: tuple[tuple[str, float], ...] = ()
+    feature_scales: tuple[tuple[str, float], ...] = (("collision", 26.0),)
     """(name, scale) pairs: phi_name is multiplied by scale in mu and in the planner reward;
     others scale 1. Abbeel & Ng's guarantee assumes features of one range, but the collision
     indicator fires at most once an episode while per-step features sum over the horizon H:
