@@ -195,8 +195,11 @@ def _evaluated(policy: Any, spec: RunSpec, model: Path, extra: dict) -> dict[str
     """The row of a trained learner: its evaluation, model path, extras, and (when the sweep asks
     for it at this budget) the compounding-error curves."""
     row = eval_row(policy, spec, getattr(policy, "obs_type", "features"))
-    row["model"] = str(model)
+    clash = sorted((set(row) | {"model"}) & set(extra) - {"curves", "tables"})
+    if clash:  # a learner's summary must not shadow the row's own columns
+        raise AssertionError(f"{spec.algo} summary keys {clash} shadow the bench row's")
     row.update(extra)
+    row["model"] = str(model)
     n = int(spec.opts.get("compounding", 0))
     if n and spec.budget == spec.opts.get("curves_budget", spec.budget):
         row.setdefault("curves", []).extend(compounding_curves(policy, spec, "", n))

@@ -155,7 +155,6 @@ def test_light_modules_import_nothing_heavy(module: str) -> None:
     assert _heavy_after(f"import {module}") == []
 
 
-@LEGACY
 def test_learner_modules_and_the_parser_are_light() -> None:
     """Building the whole command line and importing every learner module (their configs)
     loads neither torch nor the simulator: ``--help`` and bad input answer at once."""
