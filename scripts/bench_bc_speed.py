@@ -49,11 +49,12 @@ LEARNERS = ("bc", "imitation-bc")
 
 def train_history(learner: str, demos: Sequence[Trajectory], seed: int) -> dict[str, Any]:
     """Train ``learner`` with its default config on ``demos``; its history (with wall_time_s)."""
-    from drive_il.algos import bc, peers
+    from drive_il.algos.base import Demos
+    from drive_il.algos.registry import get
 
-    if learner == "bc":
-        return bc.train(bc.BCConfig(), demos, seed=seed).history
-    return peers.train_bc(peers.ImitationBCConfig(), demos, seed=seed).history
+    entry = get(learner)
+    res = entry.load().train(entry.default_config(), Demos(tuple(demos)), seed=seed)
+    return {"wall_time_s": res.train_time_s, "epochs": res.stats["epochs"]}
 
 
 def time_runs(

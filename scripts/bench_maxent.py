@@ -32,8 +32,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from drive_il.algos import bc
 from drive_il.algos import maxent_irl as M
+from drive_il.algos.base import Demos
+from drive_il.algos.cloning import bc
 from drive_il.cli import exit_code
 from drive_il.data.io import git_commit, package_versions
 from drive_il.data.rollout import collect
@@ -267,7 +268,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     if not args.no_bc:
         t0 = time.perf_counter()
-        bres = bc.train(bc.BCConfig(), demos, seed=args.seed, name="bc")
+        bres = bc.train(bc.BCConfig(), Demos(tuple(demos)), seed=args.seed)
         walls["train_bc_s"] = time.perf_counter() - t0
         policies["bc"] = bres.policy
 

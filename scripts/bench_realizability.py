@@ -50,7 +50,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from drive_il.algos import bc
+from drive_il.algos.cloning import bc
+from drive_il.algos.cloning.arrays import softmax
 from drive_il.cli import exit_code
 from drive_il.data.io import git_commit, package_versions
 from drive_il.data.rollout import collect, replay
@@ -133,7 +134,7 @@ def fit_bc(x: np.ndarray, acts: np.ndarray, q: np.ndarray, g: np.ndarray, seed: 
 def fit_bc_soft(
     x: np.ndarray, acts: np.ndarray, q: np.ndarray, g: np.ndarray, seed: int
 ) -> Predictor:
-    labels = bc.softmax(q / SOFT_TEMPERATURE).astype(np.float32)
+    labels = softmax(q / SOFT_TEMPERATURE).astype(np.float32)
     pol = bc.train_on_arrays(bc.BCConfig(), x, labels, seed=seed, obs_type="table", groups=g).policy
     return lambda z: pol.batch_probs(z).argmax(axis=1)
 

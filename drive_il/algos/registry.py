@@ -63,15 +63,43 @@ LEARNERS: dict[str, Learner] = {
         Learner(
             "bc", "drive_il.algos.cloning.bc", "BCConfig", "cloning", "behavioral cloning (MLP)"
         ),
+        Learner(
+            "dagger",
+            "drive_il.algos.cloning.dagger",
+            "DAggerConfig",
+            "cloning",
+            "DAgger (Ross et al. 2011): the expert labels the learner's own states",
+            min_demos=0,
+            queries_expert=True,
+        ),
+        Learner(
+            "imitation-bc",
+            "drive_il.algos.peers.bc",
+            "ImitationBCConfig",
+            "peers",
+            "imitation library's BC on the same data",
+        ),
+        Learner(
+            "imitation-dagger",
+            "drive_il.algos.peers.dagger",
+            "ImitationDAggerConfig",
+            "peers",
+            "imitation library's DAgger with the planner expert",
+            min_demos=0,
+            queries_expert=True,
+        ),
+        Learner(
+            "imitation-gail",
+            "drive_il.algos.peers.gail",
+            "ImitationGAILConfig",
+            "peers",
+            "imitation library's GAIL (Ho & Ermon 2016) with a PPO generator",
+        ),
     )
 }
 
 
 _LEGACY_LOADERS: dict[str, str] = {
-    "dagger": "drive_il.algos.bc:policy_from_checkpoint",
-    "imitation-bc": "drive_il.algos.bc:policy_from_checkpoint",
-    "imitation-dagger": "drive_il.algos.bc:policy_from_checkpoint",
-    "imitation-gail": "drive_il.algos.bc:policy_from_checkpoint",
     "apprenticeship": "drive_il.algos.apprenticeship:policy_from_checkpoint",
     "maxent": "drive_il.algos.maxent_irl:policy_from_checkpoint",
 }

@@ -28,6 +28,7 @@ from drive_il.errors import DriveILError
 
 BACKENDS = ("local", "ray")
 COST_HINT = {
+    "imitation-gail": 10,
     "ope": 9,
     "apprenticeship": 8,
     "imitation-dagger": 7,

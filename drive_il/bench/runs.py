@@ -137,19 +137,13 @@ def _learner_setup(spec: RunSpec, ctx: RunContext) -> tuple[list[Trajectory], st
     return demos, obs_type
 
 
-def _dagger_shape(budget: int) -> tuple[int, int]:
-    """(rounds, episodes per round) spending ``budget`` expert-labeled episodes in total."""
-    rounds = max(1, min(budget, 5))
-    return rounds, max(1, budget // rounds)
-
-
 def compounding_curves(policy: Policy, spec: RunSpec, label: str, episodes: int) -> list[dict]:
     """Per time step: the learner's disagreement with the expert on its own states (up to
-    equivalent actions, :func:`~drive_il.algos.dagger.disagrees`), and the cumulative crash
+    equivalent actions, :func:`~drive_il.algos.cloning.labels.disagrees`), and the cumulative crash
     probability (episodes labeled by the expert, on evaluation seeds)."""
     import numpy as np
 
-    from drive_il.algos.dagger import disagrees, tie_labeler
+    from drive_il.algos.cloning.labels import disagrees, tie_labeler
     from drive_il.data.rollout import collect
     from drive_il.experts import load_expert
 
@@ -203,7 +197,11 @@ def _evaluated(policy: Any, spec: RunSpec, model: Path, extra: dict) -> dict[str
     return row
 
 
-SWEEP_OPTION_FIELDS = {"mu_episodes": "episodes", "round_eval": "eval_episodes"}
+SWEEP_OPTION_FIELDS = {
+    "mu_episodes": "episodes",
+    "round_eval": "eval_episodes",
+    "timesteps": "total_timesteps",
+}
 """Sweep options named otherwise than the config field they set."""
 RUN_OPTIONS = ("expert", "label", "compounding", "curves_budget", "transfer", "transfer_episodes")
 """Sweep options that steer the run itself, not the learner's config."""
@@ -235,7 +233,8 @@ def learner_config(entry: Any, spec: RunSpec) -> Any:
 def run_learner(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
     """Any registered learner: its demonstrations (the first ``budget`` of the training seed's,
     none for a learner that starts without any), its config, training, the saved model, and the
-    evaluation row with the learner's summary and records."""
+    evaluation row with the learner's summary, its module's ``bench_curves`` and its records
+    (:func:`records_table`)."""
     from drive_il.algos.base import Demos
     from drive_il.algos.registry import get
 
@@ -254,128 +253,25 @@ def run_learner(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
         obs_type=obs_type,
         source={"bench": spec.run_id, "expert": expert, "preset": spec.preset},
     )
-    res = entry.load().train(cfg, demos, seed=spec.seed, workers=ctx.workers)
+    mod = entry.load()
+    res = mod.train(cfg, demos, seed=spec.seed, workers=ctx.workers)
     path = res.save(ctx.model_path(spec.run_id), extra={"seed": spec.seed, "run_id": spec.run_id})
     extra: dict[str, Any] = {k: v for k, v in res.summary().items() if k != "algo"}
-    curves = getattr(entry.load(), "bench_curves", None)
+    curves = getattr(mod, "bench_curves", None)
     if curves is not None:
         extra["curves"] = curves(res)
     if res.records:
-        extra["tables"] = {f"{spec.algo}_records": res.records}
+        extra["tables"] = records_table(mod, spec.algo, res.records)
     return _evaluated(res.policy, spec, path, extra)
 
 
-def run_imitation_bc(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
-    from drive_il.algos import peers
-
-    demos, obs_type = _learner_setup(spec, ctx)
-    res = peers.train_bc(peers.ImitationBCConfig(), demos, seed=spec.seed, obs_type=obs_type)
-    path = res.policy.save(ctx.model_path(spec.run_id), kind="imitation-bc")
-    extra = {"train_time_s": res.wall_time_s, "expert_labels": sum(len(t) for t in demos)}
-    return _evaluated(res.policy, spec, path, extra)
-
-
-def _dagger_curves(records: list[dict], label: str) -> list[dict]:
-    rounds = [r for r in records if r.get("eval_return") is not None]
-    if not rounds:
-        return []
-    return [
-        {
-            "plot": "dagger_rounds",
-            "label": label,
-            "x": [r["labels_cumulative"] for r in rounds],
-            "y": [r["eval_return"] for r in rounds],
-            "xlabel": "expert labels used",
-            "ylabel": "evaluation return",
-        }
-    ]
-
-
-def run_dagger(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
-    import dataclasses
-
-    from drive_il.algos import dagger
-    from drive_il.experts import load_expert
-
-    rounds, per_round = _dagger_shape(spec.budget)
-    cfg = dataclasses.replace(
-        dagger.DAggerConfig(),
-        rounds=rounds,
-        episodes_per_round=per_round,
-        beta_rampdown=max(1, rounds - 1),
-        eval_episodes=int(spec.opts.get("round_eval", 0)),
-        preset=spec.preset,
-        obs_type=spec.opts.get("obs_type", "features"),
-    )
-    res = dagger.train(cfg, expert=load_expert(expert_of(spec)), seed=spec.seed * DEMO_SEED_STRIDE)
-    path = ctx.model_path(spec.run_id)
-    res.save(path)
-    return _evaluated(res.policy, spec, path, _dagger_extra(res.records, res.wall_time_s))
-
-
-def _dagger_extra(records: list[dict[str, Any]], wall_time_s: float) -> dict[str, Any]:
-    """A DAgger run's labels, training time, per-round table and curves (ours and the peer's
-    records share these keys)."""
-    keys = (
-        "round",
-        "beta",
-        "labels_cumulative",
-        "disagreement",
-        "regret",
-        "eval_return",
-        "eval_crash_rate",
-    )
-    return {
-        "expert_labels": records[-1]["labels_cumulative"],
-        "train_time_s": wall_time_s,
-        "curves": _dagger_curves(records, ""),
-        "tables": {"dagger_rounds": [{k: r[k] for k in keys if k in r} for r in records]},
-    }
-
-
-def run_imitation_dagger(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
-    import dataclasses
-
-    from drive_il.algos import peers
-    from drive_il.experts import load_expert
-
-    rounds, per_round = _dagger_shape(spec.budget)
-    cfg = dataclasses.replace(
-        peers.ImitationDAggerConfig(),
-        rounds=rounds,
-        episodes_per_round=per_round,
-        beta_rampdown=max(1, rounds - 1),
-        eval_episodes=0,
-        preset=spec.preset,
-        obs_type=spec.opts.get("obs_type", "features"),
-    )
-    res = peers.train_dagger(
-        cfg, expert=load_expert(expert_of(spec)), seed=spec.seed * DEMO_SEED_STRIDE
-    )
-    path = ctx.model_path(spec.run_id)
-    res.policy.save(path, kind="imitation-dagger")
-    return _evaluated(res.policy, spec, path, _dagger_extra(res.records, res.wall_time_s))
-
-
-def run_gail(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
-    """imitation's GAIL on the demonstrations (``full`` sweep: ~10^5 generator steps)."""
-    import dataclasses
-
-    from drive_il.algos import peers
-
-    demos, obs_type = _learner_setup(spec, ctx)
-    base = peers.ImitationGAILConfig()
-    cfg = dataclasses.replace(
-        base,
-        preset=spec.preset,
-        obs_type=obs_type,
-        total_timesteps=int(spec.opts.get("timesteps", base.total_timesteps)),
-    )
-    res = peers.train_gail(cfg, demos, seed=spec.seed * DEMO_SEED_STRIDE)
-    path = ctx.model_path(spec.run_id)
-    res.save(path, kind="imitation-gail")
-    extra = {"train_time_s": res.wall_time_s, "total_timesteps": res.history["total_timesteps"]}
-    return _evaluated(res.policy, spec, path, extra)
+def records_table(mod: Any, algo: str, records: list[dict[str, Any]]) -> dict[str, Any]:
+    """A learner's records as one report table: named by its module's ``RECORDS_TABLE`` (else
+    ``ALGO_records``; DAgger and the peer's DAgger share ``dagger_rounds``), with the keys of its
+    ``RECORDS_COLUMNS`` (else all)."""
+    columns = getattr(mod, "RECORDS_COLUMNS", None)
+    rows = records if columns is None else [{k: r[k] for k in columns if k in r} for r in records]
+    return {str(getattr(mod, "RECORDS_TABLE", f"{algo}_records")): rows}
 
 
 def run_apprenticeship(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
@@ -605,10 +501,6 @@ RUNS.update(
         "maxent": run_maxent,
         "maxent-linear": run_maxent_linear,
         "apprenticeship": run_apprenticeship,
-        "imitation-bc": run_imitation_bc,
-        "dagger": run_dagger,
-        "imitation-dagger": run_imitation_dagger,
-        "gail": run_gail,
     }
 )
 RUNS.update(_registered_learners())

@@ -111,7 +111,7 @@ SWEEPS: dict[str, SweepPreset] = {
             "apprenticeship",
             "maxent",
             "maxent-linear",
-            "gail",
+            "imitation-gail",
         ),
         styles=("fast", "right_lane", "cautious", "middle_lane", "nasty"),
         compounding_episodes=30,

@@ -1,7 +1,9 @@
-"""drive_il.algos.bc (and the pure pieces of dagger / train_cli) on synthetic arrays."""
+"""Behavioral cloning (drive_il.algos.cloning: bc, arrays, mlp) and the pure pieces of DAgger
+(cloning.labels, cloning.dagger's config) on synthetic arrays; the configs' command-line options."""
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import pickle
 
@@ -9,7 +11,8 @@ import numpy as np
 import pytest
 import torch
 
-from drive_il.algos import bc, dagger
+from drive_il.algos.base import Demos, Result
+from drive_il.algos.cloning import arrays, bc, dagger, labels, mlp
 from drive_il.errors import DriveILError
 from drive_il.spaces import N_ACTIONS, N_FEATURES
 from drive_il.types import Trajectory
@@ -52,30 +55,40 @@ def feature_demos(n_eps: int = 4, t: int = 6, shape: tuple[int, ...] = (125,)) -
     ]
 
 
+def demos_of(trajs: list[Trajectory]) -> Demos:
+    return Demos(tuple(trajs), obs_type=trajs[0].obs_type if trajs else "features")
+
+
+def save_model(policy: mlp.BCPolicy, path, kind: str = "bc", extra: dict | None = None):  # noqa: ANN001
+    """Save a policy as learner ``kind`` would (its model is the policy's payload)."""
+    res = Result(kind, policy, policy.config, policy.payload(), train_time_s=0.0)
+    return res.save(path, extra=extra)
+
+
 @pytest.fixture(scope="module")
-def fitted() -> bc.TrainResult:
+def fitted() -> mlp.Fit:
     x, y = separable()
     return bc.train_on_arrays(CFG, x, y, seed=0, obs_type="synthetic")
 
 
-def test_fits_a_separable_labeling(fitted: bc.TrainResult) -> None:
+def test_fits_a_separable_labeling(fitted: mlp.Fit) -> None:
     h = fitted.history
     assert h["train_loss"][-1] < 0.5 * h["train_loss"][0]
-    assert fitted.summary()["train_accuracy"] == h["final_train_acc"] > 0.95
+    assert bc.fit_stats(fitted)["train_accuracy"] == h["final_train_acc"] > 0.95
     assert h["val_acc"][h["best_epoch"] - 1] > 0.85
     assert h["n_train"] + h["n_val"] == 300 and h["n_val"] == 60  # 20 % held out
     assert len(h["train_loss"]) == len(h["val_loss"]) == h["epochs"]
     assert h["wall_time_s"] > 0
 
 
-def test_normalization_stored_in_the_model(fitted: bc.TrainResult) -> None:
+def test_normalization_stored_in_the_model(fitted: mlp.Fit) -> None:
     state = fitted.policy.model.state_dict()
     assert {"obs_mean", "obs_std"} <= set(state)
     np.testing.assert_allclose(state["obs_mean"].numpy(), 1.0, atol=0.6)
     np.testing.assert_allclose(state["obs_std"].numpy(), 3.0, atol=0.6)
 
 
-def test_probabilities(fitted: bc.TrainResult) -> None:
+def test_probabilities(fitted: mlp.Fit) -> None:
     x, _ = separable(n=20, seed=5)
     pol = fitted.policy
     batch = pol.batch_probs(x)
@@ -116,7 +129,7 @@ def test_early_stopping_restores_the_best_epoch() -> None:
     assert h["stopped_early"] and h["epochs"] < 200
     assert h["epochs"] == h["best_epoch"] + cfg.patience
     # the returned weights are the best epoch's: recompute its validation loss
-    _, val = bc.split_groups(groups, cfg.val_fraction, np.random.default_rng(0))
+    _, val = arrays.split_groups(groups, cfg.val_fraction, np.random.default_rng(0))
     assert h["n_val"] == val.sum() == 40  # whole episodes (groups of 10)
     logits = res.policy.logits(x[val])
     loss = torch.nn.functional.cross_entropy(torch.from_numpy(logits), torch.from_numpy(y[val]))
@@ -125,14 +138,14 @@ def test_early_stopping_restores_the_best_epoch() -> None:
 
 def test_split_groups_holds_out_whole_groups() -> None:
     g = np.repeat([3, 1, 4, 1, 5, 9, 2, 6], 4)
-    tr, va = bc.split_groups(g, 0.25, np.random.default_rng(0))
+    tr, va = arrays.split_groups(g, 0.25, np.random.default_rng(0))
     assert (tr ^ va).all()
     assert not set(g[tr]) & set(g[va])
     assert len(set(g[va])) == round(0.25 * len(set(g)))
     # one group: nothing held out; two groups: one each way
-    tr, va = bc.split_groups(np.zeros(5, int), 0.2, np.random.default_rng(0))
+    tr, va = arrays.split_groups(np.zeros(5, int), 0.2, np.random.default_rng(0))
     assert tr.all() and not va.any()
-    tr, va = bc.split_groups(np.array([0, 0, 1]), 0.01, np.random.default_rng(0))
+    tr, va = arrays.split_groups(np.array([0, 0, 1]), 0.01, np.random.default_rng(0))
     assert tr.any() and va.any()
 
 
@@ -148,27 +161,28 @@ def test_train_on_trajectories_flattens_any_obs_type() -> None:
         traj(np.random.default_rng(i).uniform(0, 1, (6, 3, 3, 10)), np.arange(5) % 5, i, "ttc")
         for i in range(3)
     ]
-    res = bc.train(bc.BCConfig.fast(), demos, seed=0)
+    res = bc.train(bc.BCConfig.fast(), demos_of(demos), seed=0)
     pol = res.policy
     assert pol.obs_type == "ttc" and pol.obs_shape == (3, 3, 10) and pol.input_dim == 90
     assert pol.action_probs(demos[0].obs[0], None).shape == (N_ACTIONS,)
-    assert res.history["n_train"] + res.history["n_val"] == 15
+    assert res.stats["n_train"] + res.stats["n_val"] == 15
     with pytest.raises(DriveILError, match="expects ttc observations"):
         pol.action_probs(np.zeros(125), None)
 
 
-def test_save_load_round_trip(fitted: bc.TrainResult, tmp_path) -> None:
+def test_save_load_round_trip(fitted: mlp.Fit, tmp_path) -> None:
+    from drive_il.algos.registry import policy_from_checkpoint
     from drive_il.checkpoints import load_checkpoint
     from drive_il.policies import load_policy
 
     pol = fitted.policy
     extra = {"note": "x", "score": np.float32(0.5), "seeds": np.arange(3), "nested": (1, 2.0)}
-    for kind in ("dagger",):
-        path = pol.save(tmp_path / f"{kind}.pt", kind=kind, extra=extra)
+    for kind in ("bc", "dagger"):
+        path = save_model(pol, tmp_path / f"{kind}.pt", kind=kind, extra=extra)
         raw = torch.load(path, weights_only=True)  # plain containers and tensors only
         assert raw["kind"] == kind and raw["extra"]["seeds"] == [0, 1, 2]
         ckpt = load_checkpoint(path)
-        back = bc.policy_from_checkpoint(ckpt, name="back")
+        back = policy_from_checkpoint(ckpt, "back")
         x, _ = separable(n=30, seed=9)
         np.testing.assert_array_equal(back.batch_probs(x), pol.batch_probs(x))
         np.testing.assert_array_equal(back.action_probs(x[0], None), pol.action_probs(x[0], None))
@@ -178,13 +192,13 @@ def test_save_load_round_trip(fitted: bc.TrainResult, tmp_path) -> None:
         np.testing.assert_array_equal(via_cli.batch_probs(x), pol.batch_probs(x))
 
 
-def test_greedy_policy_takes_the_most_likely_action(fitted: bc.TrainResult, tmp_path) -> None:
+def test_greedy_policy_takes_the_most_likely_action(fitted: mlp.Fit, tmp_path) -> None:
     """``greedy``: the same network, one-hot on the softmax's argmax, in memory and on disk."""
     from drive_il.policies import load_policy
 
     stochastic = fitted.policy
     cfg = dataclasses.replace(stochastic.config, greedy=True)
-    greedy = bc.BCPolicy(stochastic.model, obs_type="synthetic", obs_shape=(6,), config=cfg)
+    greedy = mlp.BCPolicy(stochastic.model, obs_type="synthetic", obs_shape=(6,), config=cfg)
     x, _ = separable(n=50, seed=4)
     soft, hard = stochastic.batch_probs(x), greedy.batch_probs(x)
     assert (soft.max(1) < 1).all()  # the softmax itself is not one-hot here
@@ -192,10 +206,10 @@ def test_greedy_policy_takes_the_most_likely_action(fitted: bc.TrainResult, tmp_
     np.testing.assert_array_equal(greedy.action_probs(x[0]), hard[0])
     rng = np.random.default_rng(0)
     assert {greedy.act(x[0], None, rng) for _ in range(20)} == {int(soft[0].argmax())}
-    back = load_policy(str(greedy.save(tmp_path / "greedy.pt", kind="dagger")))
+    back = load_policy(str(save_model(greedy, tmp_path / "greedy.pt", kind="dagger")))
     np.testing.assert_array_equal(back.batch_probs(x), hard)
     # greedy:PATH makes any saved stochastic model act the same way.
-    saved = stochastic.save(tmp_path / "stochastic.pt", kind="dagger")
+    saved = save_model(stochastic, tmp_path / "stochastic.pt", kind="dagger")
     wrapped = load_policy("greedy:" + str(saved))
     assert wrapped.name.startswith("greedy:") and wrapped.obs_type == "synthetic"
     np.testing.assert_array_equal(wrapped.batch_probs(x), hard)
@@ -207,14 +221,19 @@ def test_greedy_policy_takes_the_most_likely_action(fitted: bc.TrainResult, tmp_
 
 
 def test_corrupt_checkpoint() -> None:
-    with pytest.raises(DriveILError, match="architecture"):
-        bc.policy_from_checkpoint({"kind": "bc"})
-    ckpt = {"kind": "bc", "arch": {"family": bc.ARCH_FAMILY, "input_dim": 3}}
-    with pytest.raises(DriveILError, match="corrupt bc checkpoint"):
-        bc.policy_from_checkpoint(ckpt)
+    from drive_il.algos.registry import policy_from_checkpoint
+
+    with pytest.raises(DriveILError, match="no model payload"):
+        policy_from_checkpoint({"kind": "bc"}, "m")
+    for kind in ("bc", "dagger"):
+        with pytest.raises(DriveILError, match="architecture"):
+            bc.load_policy({"arch": {"family": "other"}, "config": {}}, "m")
+        ckpt = {"kind": kind, "model": {"arch": {"family": mlp.ARCH_FAMILY, "input_dim": 3}}}
+        with pytest.raises(DriveILError, match=f"corrupt {kind} model"):
+            policy_from_checkpoint(ckpt, "m")
 
 
-def test_pickle_round_trip(fitted: bc.TrainResult) -> None:
+def test_pickle_round_trip(fitted: mlp.Fit) -> None:
     back = pickle.loads(pickle.dumps(fitted.policy))
     x, _ = separable(n=10, seed=3)
     np.testing.assert_array_equal(back.batch_probs(x), fitted.policy.batch_probs(x))
@@ -229,8 +248,8 @@ def test_final_train_figures_are_the_returned_policys() -> None:
     probs = res.policy.batch_probs(x)
     acc = float(np.mean(probs.argmax(1) == y))
     loss = float(-np.mean(np.log(probs[np.arange(len(y)), y])))
-    assert res.summary()["train_accuracy"] == pytest.approx(acc, abs=1e-6)
-    assert res.summary()["train_loss"] == pytest.approx(loss, rel=1e-4)
+    assert bc.fit_stats(res)["train_accuracy"] == pytest.approx(acc, abs=1e-6)
+    assert bc.fit_stats(res)["train_loss"] == pytest.approx(loss, rel=1e-4)
     assert res.history["best_epoch"] == res.history["epochs"] == 3
 
 
@@ -255,7 +274,7 @@ def test_fused_adam_is_torchs_adam_bit_for_bit() -> None:
 
     x, y = (torch.from_numpy(a) for a in separable(n=64))
     ours, ref = model(), model()
-    opt = bc.FusedAdam(list(ours.parameters()), lr=3e-3, weight_decay=1e-2)
+    opt = mlp.FusedAdam(list(ours.parameters()), lr=3e-3, weight_decay=1e-2)
     ref_opt = torch.optim.Adam(ref.parameters(), lr=3e-3, weight_decay=1e-2, fused=True)
     for _ in range(5):
         for m, o in ((ours, opt), (ref, ref_opt)):
@@ -270,7 +289,7 @@ def test_fused_adam_is_torchs_adam_bit_for_bit() -> None:
         opt.step()
 
 
-def test_warm_start_continues_from_init(fitted: bc.TrainResult) -> None:
+def test_warm_start_continues_from_init(fitted: mlp.Fit) -> None:
     x, y = separable()
     cfg = dataclasses.replace(CFG, max_epochs=1)
     res = bc.train_on_arrays(cfg, x, y, seed=1, obs_type="synthetic", init=fitted.policy)
@@ -304,14 +323,26 @@ def test_warm_start_continues_from_init(fitted: bc.TrainResult) -> None:
     ],
 )
 def test_bad_demonstrations(demos: list[Trajectory], match: str) -> None:
+    def call() -> object:
+        return bc.train(bc.BCConfig.fast(), demos_of(demos), seed=0)
+
+    if match == "empty dataset":  # the learner refuses these before building arrays
+        with pytest.raises(DriveILError, match="bc needs at least 1 non-empty demonstration"):
+            call()
+
+        def call() -> object:
+            return arrays.demos_to_arrays(demos)
+
     with pytest.raises(DriveILError, match=match) as e:
-        bc.train(bc.BCConfig.fast(), demos, seed=0)
+        call()
     assert "\n" not in str(e.value)
 
 
 def test_requested_obs_type_must_match() -> None:
     with pytest.raises(DriveILError, match="'features' observations but 'ttc' was requested"):
-        bc.train(bc.BCConfig.fast(), feature_demos(2), seed=0, obs_type="ttc")
+        arrays.demos_to_arrays(feature_demos(2), obs_type="ttc")
+    with pytest.raises(DriveILError, match="carry 'features' observations, not 'ttc'"):
+        bc.train(bc.BCConfig.fast(), Demos(tuple(feature_demos(2)), obs_type="ttc"), seed=0)
 
 
 def test_bad_arrays_and_config() -> None:
@@ -332,7 +363,7 @@ def test_bad_arrays_and_config() -> None:
         bc.train_on_arrays(CFG, x, np.eye(N_ACTIONS)[y][:, :3], seed=0, obs_type="synthetic")
 
 
-def test_one_hot_soft_labels_train_like_integer_labels(fitted: bc.TrainResult) -> None:
+def test_one_hot_soft_labels_train_like_integer_labels(fitted: mlp.Fit) -> None:
     """Cross-entropy against a one-hot distribution is the integer-label loss: same seed, same
     model (up to float rounding)."""
     x, y = separable()
@@ -356,9 +387,9 @@ def test_label_costs_are_the_q_gaps_of_boltzmann_labels() -> None:
     q = np.array([[1.0, 0.0, -5.0, 0.5, 1.0], [2.0, 2.0, 2.0, -3.0, 0.0]])
     y = np.exp(q / 0.5) / np.exp(q / 0.5).sum(1, keepdims=True)
     expected = (q.max(1, keepdims=True) - q) / 0.5
-    np.testing.assert_allclose(bc.label_costs(y), expected, atol=1e-9)
+    np.testing.assert_allclose(arrays.label_costs(y), expected, atol=1e-9)
     with pytest.raises(DriveILError, match="action-distribution labels"):
-        bc.label_costs(np.array([1, 2]))
+        arrays.label_costs(np.array([1, 2]))
 
 
 def test_regret_weight_moves_probability_off_the_costly_action() -> None:
@@ -391,9 +422,9 @@ def test_regret_weight_moves_probability_off_the_costly_action() -> None:
 
 # -- dagger pieces -------------------------------------------------------------------------------
 def test_beta_schedules() -> None:
-    lin = dagger.linear_beta(4)
+    lin = labels.linear_beta(4)
     assert [lin(i) for i in range(6)] == [1.0, 0.75, 0.5, 0.25, 0.0, 0.0]
-    exp = dagger.exponential_beta(0.5)
+    exp = labels.exponential_beta(0.5)
     assert [exp(i) for i in range(4)] == [1.0, 0.5, 0.25, 0.125]
     assert dagger.DAggerConfig(beta="exponential", beta_decay=0.3).schedule()(2) == pytest.approx(
         0.09
@@ -401,7 +432,7 @@ def test_beta_schedules() -> None:
     with pytest.raises(DriveILError, match="unknown beta"):
         dagger.DAggerConfig(beta="cosine").schedule()
     with pytest.raises(DriveILError, match="rampdown"):
-        dagger.linear_beta(0)
+        labels.linear_beta(0)
 
 
 class FixedPolicy:
@@ -435,21 +466,21 @@ def test_mixture_is_the_exact_behavior_distribution() -> None:
         (0.0, learner.p),
         (0.25, 0.25 * expert.p + 0.75 * learner.p),
     ]:
-        p = dagger.MixturePolicy(expert, learner, beta).action_probs(obs, None)
+        p = labels.BetaMixture(expert, learner, beta).action_probs(obs, None)
         np.testing.assert_allclose(p, want)
         assert abs(p.sum() - 1) < 1e-12
     # no learner yet: the expert alone
     np.testing.assert_allclose(
-        dagger.MixturePolicy(expert, None, 0.3).action_probs(obs, None), expert.p
+        labels.BetaMixture(expert, None, 0.3).action_probs(obs, None), expert.p
     )
     with pytest.raises(DriveILError):
-        dagger.MixturePolicy(expert, learner, 1.5)
+        labels.BetaMixture(expert, learner, 1.5)
 
 
 def test_expert_cache_queries_once_per_state() -> None:
     expert = FixedPolicy([0, 0, 0, 1, 0])
-    cache = dagger.ExpertCache(expert)
-    mix = dagger.MixturePolicy(cache, FixedPolicy([0.2] * 5), 0.5)
+    cache = labels.ExpertCache(expert)
+    mix = labels.BetaMixture(cache, FixedPolicy([0.2] * 5), 0.5)
     env = FakeEnv()
     obs = np.zeros(3)
     cache.action_probs(obs, env)  # the labeler
@@ -470,82 +501,105 @@ def test_expert_cache_queries_once_per_state() -> None:
 
 
 def test_training_seeds_skip_and_stay_in_range() -> None:
-    from drive_il.seeds import EVAL_SEED_BASE
+    """Training seed s's episodes come from its own block [s * 10000, (s + 1) * 10000): never
+    another seed's, never the validation or evaluation seeds."""
+    from drive_il.seeds import DEMO_SEED_STRIDE, EVAL_SEED_BASE, MAX_TRAINING_SEED, TRAINING
 
-    assert dagger.training_seeds(0, 4, {1, 2}) == [0, 3, 4, 5]
-    with pytest.raises(DriveILError, match="below"):
-        dagger.training_seeds(EVAL_SEED_BASE - 2, 3, set())
+    assert labels.training_seeds(0, 4, {1, 2}) == [0, 3, 4, 5]
+    assert labels.training_seeds(3, 2, {1, 30000}) == [30001, 30002]
+    last = labels.training_seeds(MAX_TRAINING_SEED, DEMO_SEED_STRIDE)
+    assert last[-1] == TRAINING.stop - 1 < EVAL_SEED_BASE  # the whole last block, no further
+    with pytest.raises(DriveILError, match="do not fit in the 10000 episode seeds"):
+        labels.training_seeds(1, DEMO_SEED_STRIDE - 1, {10000, 10001})
+    with pytest.raises(DriveILError, match="out of range"):
+        labels.training_seeds(MAX_TRAINING_SEED + 1, 3)
     with pytest.raises(DriveILError):
-        dagger.training_seeds(-1, 3, set())
+        labels.training_seeds(-1, 3, set())
 
 
 def test_disagreement_counts_equivalent_actions_as_agreeing() -> None:
     learner = FixedPolicy([0, 0, 1, 0, 0])  # always LANE_RIGHT
     one_hot = np.eye(N_ACTIONS)[[2, 2, 1, 0]]
-    assert dagger.disagreement(learner, np.zeros((4, 3)), one_hot) == 0.5
+    assert labels.disagreement(learner, np.zeros((4, 3)), one_hot) == 0.5
     # Boltzmann labels of planner Q-values: LANE_RIGHT equivalent to IDLE (rightmost lane),
     # a near-tie that is not exact, and LANE_RIGHT second.
     q = np.array([[0.0, 1.0, 1.0, 0.5, 0.2], [0.0, 1.0, 1.0 - 1e-9, 0.0, 0.0], [0, 1, 0.5, 0, 0]])
-    labels = np.exp(q) / np.exp(q).sum(1, keepdims=True)
-    np.testing.assert_array_equal(dagger.disagrees(np.array([2, 2, 2]), labels), [0, 1, 1])
-    np.testing.assert_array_equal(dagger.disagrees(np.array([1, 1, 1]), labels), [0, 0, 0])
-    assert dagger.disagreement(learner, np.zeros((3, 3)), labels) == pytest.approx(2 / 3)
+    probs = np.exp(q) / np.exp(q).sum(1, keepdims=True)
+    np.testing.assert_array_equal(labels.disagrees(np.array([2, 2, 2]), probs), [0, 1, 1])
+    np.testing.assert_array_equal(labels.disagrees(np.array([1, 1, 1]), probs), [0, 0, 0])
+    assert labels.disagreement(learner, np.zeros((3, 3)), probs) == pytest.approx(2 / 3)
     # regret: 0 (equivalent), 1e-9 (near-tie), 0.5 (second best); labels at T = 1
-    assert dagger.expert_regret(learner, np.zeros((3, 3)), labels, 1.0) == pytest.approx(
+    assert labels.expert_regret(learner, np.zeros((3, 3)), probs, 1.0) == pytest.approx(
         (0 + 1e-9 + 0.5) / 3, abs=1e-7
     )
     cooler = np.exp(q / 0.1) / np.exp(q / 0.1).sum(1, keepdims=True)
-    assert dagger.expert_regret(learner, np.zeros((3, 3)), cooler, 0.1) == pytest.approx(
+    assert labels.expert_regret(learner, np.zeros((3, 3)), cooler, 0.1) == pytest.approx(
         (0 + 1e-9 + 0.5) / 3, abs=1e-7
     )
 
 
-# -- the CLI reads config fields from source ------------------------------------------------------
-def test_cli_fields_match_the_dataclasses() -> None:
-    from drive_il.algos import peers, train_cli
+# -- the configs as command-line options ---------------------------------------------------------
+LEARNERS = ("bc", "dagger", "imitation-bc", "imitation-dagger", "imitation-gail")
 
-    for cls in (
-        bc.BCConfig,
-        dagger.DAggerConfig,
-        peers.ImitationBCConfig,
-        peers.ImitationDAggerConfig,
-    ):
-        specs = {f.name: f for f in train_cli.config_fields(cls.__name__)}
-        fields = dataclasses.fields(cls)
-        assert list(specs) == [f.name for f in fields]
-        default = cls()
-        for f in fields:
-            spec = specs[f.name]
-            assert spec.doc, f"{cls.__name__}.{f.name} has no docstring"
-            if spec.nested is None:
-                assert spec.default == getattr(default, f.name), f.name
-            else:
-                nested_cls, overrides = spec.nested
-                value = getattr(default, f.name)
-                assert type(value).__name__ == nested_cls
-                for k, v in overrides.items():
-                    assert getattr(value, k) == v
+
+def _subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    (sub,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    return dict(sub.choices)
+
+
+def test_cli_fields_match_the_dataclasses() -> None:
+    """Every field of the cloning and peer configs (nested ones too) has a docstring, its --help
+    text, and an option of ``drive-il train NAME`` showing the default it keeps when unset."""
+    from drive_il.algos.registry import get
+    from drive_il.cli import build_parser
+    from drive_il.cli.options import _show, config_from_args, field_docs
+
+    parser = build_parser()
+    commands = _subcommands(_subcommands(parser)["train"])
+
+    def walk(cfg: object, actions: dict[str, argparse.Action], prefix: str) -> None:
+        assert dataclasses.is_dataclass(cfg)
+        docs = field_docs(type(cfg))
+        for f in dataclasses.fields(cfg):
+            assert docs.get(f.name), f"{type(cfg).__name__}.{f.name} has no docstring"
+            value = getattr(cfg, f.name)
+            if dataclasses.is_dataclass(value):
+                walk(value, actions, f"{prefix}{f.name}.")
+                continue
+            action = actions[prefix + f.name]
+            assert action.default is None  # unset: the config's own default
+            assert f"(default: {_show(value)})" in (action.help or ""), f.name
+
+    for name in LEARNERS:
+        entry = get(name)
+        default = entry.default_config()
+        walk(default, {a.dest: a for a in commands[name]._actions}, "cfg.")
+        args = parser.parse_args(["train", name, "--expert", "fast", "--out", "m.pt"])
+        assert config_from_args(default, args) == default
+    # DAgger's retraining keeps its own BC defaults (all labels, 30 epochs, greedy)
+    nested = dagger.DAggerConfig().bc
+    assert (nested.val_fraction, nested.max_epochs, nested.greedy) == (0.0, 30, True)
 
 
 def test_selective_labeler_queries_lane_changes_and_a_share_within_its_budget() -> None:
     expert = FixedPolicy([0.1, 0.6, 0.1, 0.1, 0.1], name="expert")
     changer = FixedPolicy([0.0, 0.0, 1.0, 0.0, 0.0])  # always LANE_RIGHT
     obs = [np.full(3, float(i), dtype=np.float32) for i in range(10)]
-    lab = dagger.SelectiveLabeler(expert, changer, share=0.0, budget=3, salt=0)
+    lab = labels.SelectiveLabeler(expert, changer, share=0.0, budget=3, salt=0)
     answers = [lab.action_probs(o, None) for o in obs]
     assert [a is not None for a in answers] == [True] * 3 + [False] * 7  # the budget runs out
     np.testing.assert_array_equal(answers[0], expert.p)
     assert expert.calls == 3 and lab.remaining == 0
     idle = FixedPolicy([0.0, 1.0, 0.0, 0.0, 0.0])
-    never = dagger.SelectiveLabeler(expert, idle, share=0.0, budget=100, salt=0)
-    always = dagger.SelectiveLabeler(expert, idle, share=1.0, budget=100, salt=0)
+    never = labels.SelectiveLabeler(expert, idle, share=0.0, budget=100, salt=0)
+    always = labels.SelectiveLabeler(expert, idle, share=1.0, budget=100, salt=0)
     assert all(never.action_probs(o, None) is None for o in obs)
     assert all(always.action_probs(o, None) is not None for o in obs)
-    draws = [dagger.uniform_draw(o, 7) for o in obs]
-    assert draws == [dagger.uniform_draw(o, 7) for o in obs]  # a function of obs and salt
+    draws = [labels.uniform_draw(o, 7) for o in obs]
+    assert draws == [labels.uniform_draw(o, 7) for o in obs]  # a function of obs and salt
     assert all(0.0 <= d < 1.0 for d in draws) and len(set(draws)) == len(draws)
-    assert draws != [dagger.uniform_draw(o, 8) for o in obs]
-    half = dagger.SelectiveLabeler(expert, idle, share=0.5, budget=100, salt=7)
+    assert draws != [labels.uniform_draw(o, 8) for o in obs]
+    half = labels.SelectiveLabeler(expert, idle, share=0.5, budget=100, salt=7)
     picked = [half.action_probs(o, None) is not None for o in obs]
     assert picked == [d < 0.5 for d in draws]
 

@@ -1,3 +1,4 @@
+import dataclasses
 import json
 
 import pandas as pd
@@ -216,24 +217,66 @@ def test_every_preset_learner_is_registered():
     from drive_il.bench.sweeps import SWEEPS, skipped_learners
 
     assert {n: list(skipped_learners(sw)) for n, sw in SWEEPS.items()} == {n: [] for n in SWEEPS}
-    assert any(s.algo == "gail" for s in build_sweep("full"))
+    assert any(s.algo == "imitation-gail" for s in build_sweep("full"))
 
 
-def test_dagger_extra_records_labels_for_ours_and_the_peer():
-    """Both DAgger learners report the expert labels they used and their per-round table; a
-    curve needs per-round evaluations (the peer's bench runs have none)."""
-    from drive_il.bench.runs import _dagger_extra
+def test_dagger_records_table_and_curve_for_ours_and_the_peer():
+    """Both DAgger learners report their per-round table under one name with the same keys, and
+    the expert labels they used; a curve needs per-round evaluations (the peer's bench runs have
+    none). A learner without a table name of its own gets ``ALGO_records`` with every key."""
+    from types import SimpleNamespace
+
+    from drive_il.algos.base import Result
+    from drive_il.algos.cloning import dagger
+    from drive_il.algos.peers import dagger as peer_dagger
+    from drive_il.bench.runs import records_table
 
     peer = [
         {"round": r, "beta": 1.0 - r / 2, "labels_cumulative": 30 * (r + 1), "steps": 30}
         for r in range(3)
     ]
-    extra = _dagger_extra(peer, 4.5)
-    assert extra["expert_labels"] == 90 and extra["train_time_s"] == 4.5
-    assert extra["curves"] == []
-    assert [set(row) for row in extra["tables"]["dagger_rounds"]] == [
-        {"round", "beta", "labels_cumulative"}
-    ] * 3
     ours = [dict(r, eval_return=10.0 + r["round"], eval_crash_rate=0.1) for r in peer]
-    (curve,) = _dagger_extra(ours, 1.0)["curves"]
-    assert curve["x"] == [30, 60, 90] and curve["y"] == [10.0, 11.0, 12.0]
+    for mod in (dagger, peer_dagger):
+        table = records_table(mod, "x", peer)
+        assert [set(row) for row in table["dagger_rounds"]] == [
+            {"round", "beta", "labels_cumulative"}
+        ] * 3
+        res = Result("x", None, None, {}, train_time_s=4.5, expert_labels=90, records=peer)  # type: ignore[arg-type]
+        assert res.summary()["expert_labels"] == 90 and res.summary()["train_time_s"] == 4.5
+        assert mod.bench_curves(res) == []
+        (curve,) = mod.bench_curves(dataclasses.replace(res, records=ours))
+        assert curve["x"] == [30, 60, 90] and curve["y"] == [10.0, 11.0, 12.0]
+        assert curve["plot"] == "dagger_rounds"
+    assert records_table(SimpleNamespace(), "bc", peer) == {"bc_records": peer}
+
+
+@pytest.mark.parametrize(
+    "budget, shape",
+    [
+        (1, (1, 1, 1)),
+        (2, (2, 1, 1)),
+        (4, (4, 1, 3)),
+        (5, (5, 1, 4)),
+        (20, (5, 4, 4)),
+        (50, (5, 10, 4)),
+    ],
+)
+def test_dagger_configs_for_a_budget(budget, shape):
+    """A budget of b expert-labeled episodes: up to 5 rounds of b // rounds episodes, beta
+    reaching 0 in the last round; the sweep's ``round_eval`` sets the per-round evaluations."""
+    from drive_il.algos.registry import get
+    from drive_il.bench.runs import learner_config
+
+    for name in ("dagger", "imitation-dagger"):
+        spec = make_spec(
+            name,
+            seed=0,
+            budget=budget,
+            preset="tiny",
+            eval_preset="tiny",
+            eval_episodes=1,
+            options={"expert": "fast", "round_eval": 2, "compounding": 2},
+        )
+        cfg = learner_config(get(name), spec)
+        assert (cfg.rounds, cfg.episodes_per_round, cfg.beta_rampdown) == shape
+        assert cfg.eval_episodes == 2

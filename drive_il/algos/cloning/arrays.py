@@ -4,6 +4,7 @@ only; shared by behavioral cloning, DAgger and the imitation peers)."""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -93,6 +94,20 @@ def check_obs_shape(obs_type: str, shape: tuple[int, ...]) -> None:
         raise DriveILError(
             f"{obs_type!r} observations must have shape {OBS_SHAPES[obs_type]}, got {tuple(shape)}"
         )
+
+
+def flat_inputs(policy: Any, obs: np.ndarray, *, batched: bool) -> np.ndarray:
+    """``obs`` as float32 rows of ``policy.input_dim`` entries (C order; one row unless
+    ``batched``); a one-line error naming the ``obs_type`` and ``obs_shape`` the policy expects
+    when the size does not fit (the MLP and SB3 policies' input check)."""
+    x = np.asarray(obs, dtype=np.float32)
+    n = x.shape[0] if batched and x.ndim > 0 else 1
+    if x.size != n * policy.input_dim:
+        raise DriveILError(
+            f"policy {policy.name} expects {policy.obs_type} observations of shape "
+            f"{policy.obs_shape}, got shape {x.shape}"
+        )
+    return x.reshape(n, policy.input_dim)
 
 
 def check_arrays(obs: np.ndarray, acts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

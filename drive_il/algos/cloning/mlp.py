@@ -19,6 +19,7 @@ from drive_il.algos.cloning.arrays import (
     OBS_SHAPES,
     check_arrays,
     check_obs_shape,
+    flat_inputs,
     label_costs,
     softmax,
     split_groups,
@@ -83,19 +84,9 @@ class BCPolicy(ProbsPolicy):
         self.history = history or {}
 
     # -- inference ---------------------------------------------------------------------------
-    def _check(self, obs: np.ndarray, batched: bool) -> np.ndarray:
-        x = np.asarray(obs, dtype=np.float32)
-        n = x.shape[0] if batched and x.ndim > 0 else 1
-        if x.size != n * self.input_dim:
-            raise DriveILError(
-                f"policy {self.name} expects {self.obs_type} observations of shape "
-                f"{self.obs_shape}, got shape {x.shape}"
-            )
-        return x.reshape(n, self.input_dim)
-
     def logits(self, obs: np.ndarray) -> np.ndarray:
         """Logits of a batch of observations (N, ...) -> (N, N_ACTIONS)."""
-        x = self._check(obs, batched=True)
+        x = flat_inputs(self, obs, batched=True)
         with torch.inference_mode():
             return self.model(torch.from_numpy(x)).numpy()
 
@@ -105,7 +96,7 @@ class BCPolicy(ProbsPolicy):
         return self._decide(softmax(self.logits(obs)))
 
     def action_probs(self, obs: np.ndarray, env: Any = None) -> np.ndarray:
-        x = self._check(obs, batched=False)
+        x = flat_inputs(self, obs, batched=False)
         with torch.inference_mode():
             z = self.model(torch.from_numpy(x)).numpy()[0]
         return self._decide(softmax(z))

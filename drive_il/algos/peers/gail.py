@@ -1,0 +1,191 @@
+"""The imitation library's GAIL (Ho & Ermon 2016; imitation 1.0.1) with an SB3 PPO generator, on
+our demonstrations.
+
+A discriminator ``D(s, a)`` (imitation's ``BasicRewardNet`` with a running input normalization)
+is trained to tell the generator's transitions from the expert's, and the generator is trained
+by PPO on the reward ``-log(1 - D(s, a))``:
+
+    min_pi max_D  E_pi[log D(s, a)] + E_expert[log(1 - D(s, a))] - lambda H(pi).
+
+The generator's actor has our BC's architecture; episodes end early on crashes, so
+variable-horizon episodes are allowed. GAIL needs on the order of 10^5 environment steps: the
+benchmark runs it in the ``full`` sweep only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any
+
+from drive_il.algos.base import Demos, Result, check_finite_fields, require
+from drive_il.algos.peers.bc import Activation, check_activation, check_widths
+from drive_il.algos.peers.bc import load_policy as load_policy
+from drive_il.seeds import DEMO_SEED_STRIDE
+
+
+@dataclasses.dataclass(frozen=True)
+class ImitationGAILConfig:
+    """imitation's GAIL (Ho & Ermon 2016) with an SB3 PPO generator."""
+
+    total_timesteps: int = 200_000
+    """Generator environment steps in all (GAIL needs many: sized for the ``full`` sweep)."""
+    n_envs: int = 4
+    """Environments of the generator's ``DummyVecEnv`` (stepped in turn, one process)."""
+    ppo_n_steps: int = 256
+    """PPO rollout length per environment and update."""
+    ppo_batch_size: int = 64
+    """PPO minibatch size."""
+    ppo_lr: float = 3e-4
+    """PPO learning rate."""
+    ppo_ent_coef: float = 0.01
+    """PPO entropy bonus."""
+    demo_batch_size: int = 256
+    """Expert transitions per discriminator update."""
+    n_disc_updates_per_round: int = 4
+    """Discriminator updates per generator rollout."""
+    hidden_sizes: tuple[int, ...] = (256, 256)
+    """Policy and value network widths (the same as our BC's)."""
+    activation: Activation = "relu"
+    """Hidden activation: relu or tanh."""
+
+    @classmethod
+    def fast(cls) -> ImitationGAILConfig:
+        """Tiny preset for tests."""
+        return cls(
+            total_timesteps=128,
+            n_envs=2,
+            ppo_n_steps=32,
+            ppo_batch_size=32,
+            demo_batch_size=16,
+            n_disc_updates_per_round=1,
+            hidden_sizes=(16,),
+        )
+
+    def validate(self) -> None:
+        check_finite_fields(self)
+        for name in (
+            "total_timesteps",
+            "n_envs",
+            "ppo_n_steps",
+            "ppo_batch_size",
+            "demo_batch_size",
+            "n_disc_updates_per_round",
+        ):
+            value = getattr(self, name)
+            require(value >= 1, f"{name} must be >= 1, got {value}")
+        require(
+            self.n_envs <= DEMO_SEED_STRIDE,
+            f"n_envs must be <= {DEMO_SEED_STRIDE} (the episode seeds of a training seed), "
+            f"got {self.n_envs}",
+        )
+        require(self.ppo_lr > 0, f"ppo_lr must be > 0, got {self.ppo_lr}")
+        require(self.ppo_ent_coef >= 0, f"ppo_ent_coef must be >= 0, got {self.ppo_ent_coef}")
+        check_widths("hidden_sizes", self.hidden_sizes)
+        check_activation("activation", self.activation)
+
+
+def train(
+    cfg: ImitationGAILConfig, demos: Demos, *, seed: int, progress: bool = False, workers: int = 1
+) -> Result:
+    """imitation's ``GAIL`` on ``demos`` (``features`` observations). The generator's
+    environments are seeded ``first, first + 1, ...`` at their first reset (``first``: the first
+    episode seed of training seed ``seed``'s block, which also seeds torch and PPO) and continue
+    their own random streams afterwards."""
+    import contextlib
+    import io
+    import sys
+    import tempfile
+
+    import torch
+    from imitation.algorithms.adversarial.gail import GAIL
+    from imitation.rewards.reward_nets import BasicRewardNet
+    from imitation.util.networks import RunningNorm
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from drive_il.algos.base import config_dict
+    from drive_il.algos.cloning.arrays import OBS_SHAPES, demos_to_arrays
+    from drive_il.algos.cloning.labels import training_seeds
+    from drive_il.algos.peers.common import (
+        ACTIVATIONS,
+        ImitationPolicy,
+        demos_result,
+        flat_trajectories,
+        quiet,
+        quiet_logger,
+    )
+    from drive_il.data import to_imitation
+    from drive_il.envs import make_env
+
+    cfg.validate()
+    demos.require(1, "imitation-gail")
+    require(
+        demos.obs_type == "features",
+        f"imitation-gail is wired for the 'features' observation only, not {demos.obs_type!r}",
+    )
+    obs, _, _, kind = demos_to_arrays(demos.trajectories, obs_type=demos.obs_type)
+    require(
+        len(obs) >= cfg.demo_batch_size,
+        f"GAIL needs at least demo_batch_size={cfg.demo_batch_size} demonstrated transitions, "
+        f"got {len(obs)}",
+    )
+    first = training_seeds(seed, cfg.n_envs)[0]
+    preset, obs_type = demos.preset, demos.obs_type
+    t0 = time.perf_counter()
+    with (
+        tempfile.TemporaryDirectory(prefix="drive-il-gail-") as scratch,
+        torch.random.fork_rng(devices=[]),
+        quiet(),
+    ):
+        torch.manual_seed(first)
+        venv = DummyVecEnv([lambda: make_env(preset, obs_type=obs_type)] * cfg.n_envs)
+        venv.seed(first)
+        learner = PPO(
+            "MlpPolicy",
+            venv,
+            n_steps=cfg.ppo_n_steps,
+            batch_size=cfg.ppo_batch_size,
+            learning_rate=cfg.ppo_lr,
+            ent_coef=cfg.ppo_ent_coef,
+            policy_kwargs={
+                "net_arch": [int(h) for h in cfg.hidden_sizes],
+                "activation_fn": ACTIVATIONS[cfg.activation],
+            },
+            seed=first,
+            device="cpu",
+            verbose=0,
+        )
+        reward_net = BasicRewardNet(
+            venv.observation_space, venv.action_space, normalize_input_layer=RunningNorm
+        )
+        trainer = GAIL(
+            demonstrations=to_imitation(flat_trajectories(demos.trajectories)),
+            demo_batch_size=cfg.demo_batch_size,
+            gen_replay_buffer_capacity=cfg.ppo_n_steps * cfg.n_envs,
+            n_disc_updates_per_round=cfg.n_disc_updates_per_round,
+            venv=venv,
+            gen_algo=learner,
+            reward_net=reward_net,
+            allow_variable_horizon=True,
+            log_dir=scratch,
+            custom_logger=quiet_logger(scratch),
+        )
+        with contextlib.redirect_stderr(sys.stderr if progress else io.StringIO()):
+            trainer.train(cfg.total_timesteps)  # its round bar writes to stderr
+        venv.close()
+    wall = time.perf_counter() - t0
+    steps = int(learner.num_timesteps)
+    hist: dict[str, Any] = {"total_timesteps": steps, "wall_time_s": wall}
+    policy = ImitationPolicy.snapshot(
+        learner.policy,
+        obs_type=kind,
+        obs_shape=OBS_SHAPES[kind],
+        hidden_sizes=cfg.hidden_sizes,
+        activation=cfg.activation,
+        name="imitation-gail",
+        config=config_dict(cfg),
+        history=hist,
+    )
+    stats = {"total_timesteps": steps}
+    return demos_result("imitation-gail", policy, cfg, demos, wall, stats, env_steps=steps)
