@@ -1,9 +1,12 @@
-"""Imitation learners, one algorithm a file.
+"""The learners, a folder per family, one algorithm a file.
 
-* :mod:`drive_il.algos.bc` -- behavioral cloning (an MLP over any observation type).
-* :mod:`drive_il.algos.dagger` -- DAgger (Ross, Gordon & Bagnell 2011) with a beta mixture.
-* :mod:`drive_il.algos.peers` -- the imitation library's BC and DAgger on the same data.
-* :mod:`drive_il.algos.train_cli` -- the ``drive-il train ...`` commands.
+* :mod:`drive_il.algos.base` -- the learner contract (configs, ``train``, ``Result``, ``Demos``).
+* :mod:`drive_il.algos.registry` -- one line per learner; the CLI, the bench and the loader read it.
+* :mod:`drive_il.algos.cloning` -- behavioral cloning and DAgger (policies from expert actions).
+* :mod:`drive_il.algos.reward` -- apprenticeship learning, MaxEnt IRL and the other reward
+  learners (a learned reward drives the planner).
+* :mod:`drive_il.algos.peers` -- the imitation library's learners on the same data.
+* :mod:`drive_il.algos.example` -- the README's example learner.
 
-Modules are imported on demand (the imitation library is slow to import).
+Modules are light to import (torch, the simulator and imitation load inside functions).
 """

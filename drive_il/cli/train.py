@@ -41,12 +41,6 @@ def add_parser(sub: Any) -> None:
         _common_options(p)
         options.add_config_options(p, entry.default_config(), title=f"{entry.name} options")
         p.set_defaults(func=run, learner=entry.name)
-    try:  # the learners not yet on the contract keep their own parsers for now
-        from drive_il.algos.train_cli import add_legacy_parsers
-
-        add_legacy_parsers(names, skip=set(LEARNERS))
-    except ImportError:  # pragma: no cover
-        pass
 
 
 def _source_options(p: argparse.ArgumentParser, entry: Any) -> None:

@@ -65,7 +65,12 @@ def import_graph() -> dict[str, set[str]]:
                 if node.level:
                     up = package.split(".")[: len(package.split(".")) - node.level + 1]
                     base = ".".join([*up, base]) if base else ".".join(up)
-                targets = [f"{base}.{a.name}" for a in node.names] + [base]
+                # ``from pkg import sub`` imports the submodule (and the package's face, which
+                # is not an edge of logic); ``from mod import name`` imports the module.
+                subs = [f"{base}.{a.name}" for a in node.names]
+                targets = [t for t in subs if t in modules] or [base]
+                if len(targets) < len(subs):
+                    targets.append(base)
             for t in targets:
                 while t and t not in modules:
                     t = t.rpartition(".")[0]
@@ -106,14 +111,6 @@ def test_find_cycle_finds_one() -> None:
     assert find_cycle({"a": {"b"}, "b": set()}) is None
 
 
-LEGACY = pytest.mark.xfail(
-    reason="the learners not yet on the contract (algos/bc, dagger, peers, train_cli) still "
-    "close cycles and import torch while the parser is built",
-    strict=True,
-)
-
-
-@LEGACY
 def test_no_import_cycles() -> None:
     # A package importing its own submodules (its face) is not a cycle of logic: the package's
     # __init__ re-exporting names is resolved to the submodules themselves above.
