@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
@@ -28,9 +29,24 @@ def _one_torch_thread() -> None:
 def _load_script(name: str) -> ModuleType:
     spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
     assert spec is not None and spec.loader is not None
+    if name in sys.modules:
+        return sys.modules[name]
     mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    # Registered before it runs: dataclasses look their module up in sys.modules.
+    sys.modules[name] = mod
+    try:
+        spec.loader.exec_module(mod)
+    except BaseException:
+        del sys.modules[name]
+        raise
     return mod
+
+
+def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
+    """``probe_name`` runs over every row of ``scripts/probe_bad_input.py``'s table."""
+    if "probe_name" in metafunc.fixturenames:
+        names = [p.name for p in _load_script("probe_bad_input").probes()]
+        metafunc.parametrize("probe_name", names)
 
 
 @pytest.fixture(scope="session")

@@ -22,20 +22,8 @@ def fixtures(probe_script, tmp_path_factory) -> Path:
     return folder
 
 
-def _names() -> list[str]:
-    import importlib.util
-
-    path = Path(__file__).resolve().parents[2] / "scripts" / "probe_bad_input.py"
-    spec = importlib.util.spec_from_file_location("probe_bad_input", path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return [p.name for p in mod.probes()]
-
-
-@pytest.mark.parametrize("name", _names())
-def test_bad_input_is_one_line_and_writes_nothing(name, probe_script, fixtures, tmp_path):
-    (probe,) = [p for p in probe_script.probes() if p.name == name]
+def test_bad_input_is_one_line_and_writes_nothing(probe_name, probe_script, fixtures, tmp_path):
+    (probe,) = [p for p in probe_script.probes() if p.name == probe_name]
     outcome = probe_script.run_probe(probe, fixtures, tmp_path / "work")
     assert outcome.problems == [], f"{probe.args}: {outcome.stderr}"
 
