@@ -46,6 +46,7 @@ from drive_il.features import (
     reward_features,
     ttc_grid,
 )
+from drive_il.planners import fast_sim
 
 RewardFn = Callable[[np.ndarray], np.ndarray]
 """Maps features (..., N_FEATURES) to rewards (...)."""
@@ -255,15 +256,31 @@ class Rollouts:
     rep: np.ndarray
 
 
-def lookahead_rollouts(
+RolloutFn = Callable[[Any, PlannerConfig, tuple[int, int, int], dict[int, list[int]]], Rollouts]
+"""``(env, cfg, grid shape, candidate groups) -> Rollouts``: a lookahead simulator."""
+
+
+def _policy_timing(env: Any) -> tuple[int, float]:
+    frames = int(env.config["simulation_frequency"] // env.config["policy_frequency"])
+    return frames, 1.0 / env.config["simulation_frequency"]
+
+
+def _end_cell(h: int, lane: int, n_k: int, shape: tuple[int, int, int]) -> int:
+    """Raveled grid cell ``(clip(h), clip(lane), min(K, T - 1))`` where a rollout ends."""
+    n_v, n_l, n_t = shape
+    h = int(np.clip(h, 0, n_v - 1))
+    lane = int(np.clip(lane, 0, n_l - 1))
+    return int(np.ravel_multi_index((h, lane, min(n_k, n_t - 1)), shape))
+
+
+def reference_rollouts(
     env: Any, cfg: PlannerConfig, shape: tuple[int, int, int], groups: dict[int, list[int]]
 ) -> Rollouts:
     """Simulate each distinct candidate of ``groups`` ({representative: [equivalent actions]})
     for ``cfg.lookahead_steps`` policy steps on a :func:`light_copy` of ``env`` (the env and its
-    random generator are untouched)."""
-    frames = int(env.config["simulation_frequency"] // env.config["policy_frequency"])
-    dt = 1.0 / env.config["simulation_frequency"]
-    n_v, n_l, n_t = shape
+    random generator are untouched): highway-env's own vehicle objects, one copy per candidate.
+    The definition that :func:`lookahead_rollouts` reproduces."""
+    frames, dt = _policy_timing(env)
     n_k = cfg.lookahead_steps
     phi = np.zeros((N_ACTIONS, n_k, len(REWARD_FEATURES)))
     steps = np.zeros(N_ACTIONS, dtype=np.int64)
@@ -281,12 +298,45 @@ def lookahead_rollouts(
             if sim.vehicle.crashed:
                 crashed[a] = True
                 break
-        h = int(np.clip(sim.vehicle.speed_index, 0, n_v - 1))
-        lane = int(np.clip(sim.vehicle.target_lane_index[2], 0, n_l - 1))
-        end[a] = np.ravel_multi_index((h, lane, min(n_k, n_t - 1)), shape)
+        end[a] = _end_cell(sim.vehicle.speed_index, sim.vehicle.target_lane_index[2], n_k, shape)
         for b in same:
             phi[b], steps[b], crashed[b], end[b], rep[b] = phi[a], steps[a], crashed[a], end[a], a
     return Rollouts(phi, steps, crashed, end, rep)
+
+
+def fast_rollouts(
+    env: Any, cfg: PlannerConfig, shape: tuple[int, int, int], groups: dict[int, list[int]]
+) -> Rollouts | None:
+    """:func:`reference_rollouts` computed by :func:`drive_il.planners.fast_sim.simulate`, all
+    candidates at once on arrays over candidates x vehicles (bit for bit the same values), or
+    None where that model does not cover the scene."""
+    frames, dt = _policy_timing(env)
+    n_k = cfg.lookahead_steps
+    reps = list(groups)
+    near = nearby_vehicles(env.road, env.vehicle, cfg.lookahead_radius)
+    res = fast_sim.simulate(env, near, reps, n_k, frames, dt)
+    if res is None:
+        return None
+    phi = np.zeros((N_ACTIONS, n_k, len(REWARD_FEATURES)))
+    steps = np.zeros(N_ACTIONS, dtype=np.int64)
+    crashed = np.zeros(N_ACTIONS, dtype=bool)
+    end = np.zeros(N_ACTIONS, dtype=np.int64)
+    rep = np.arange(N_ACTIONS)
+    for c, a in enumerate(reps):
+        cell = _end_cell(res.speed_index[c], res.target_lane[c], n_k, shape)
+        for b in groups[a]:
+            phi[b], steps[b], crashed[b] = res.phi[c], res.steps[c], res.crashed[c]
+            end[b], rep[b] = cell, a
+    return Rollouts(phi, steps, crashed, end, rep)
+
+
+def lookahead_rollouts(
+    env: Any, cfg: PlannerConfig, shape: tuple[int, int, int], groups: dict[int, list[int]]
+) -> Rollouts:
+    """The lookahead of :func:`reference_rollouts`, by :func:`fast_rollouts` where it covers the
+    scene (the same values), by the reference otherwise."""
+    ro = fast_rollouts(env, cfg, shape, groups)
+    return ro if ro is not None else reference_rollouts(env, cfg, shape, groups)
 
 
 @dataclasses.dataclass
@@ -300,11 +350,18 @@ class TTCPlanner:
     """Value iteration on the TTC grid plus lookahead, for any reward; see the module doc."""
 
     def __init__(
-        self, reward: RewardFn, cfg: PlannerConfig = PlannerConfig(), name: str = "planner"
+        self,
+        reward: RewardFn,
+        cfg: PlannerConfig = PlannerConfig(),
+        name: str = "planner",
+        *,
+        rollouts: RolloutFn | None = None,
     ):
         self.reward = reward
         self.cfg = cfg
         self.name = name
+        self.rollouts: RolloutFn = rollouts or lookahead_rollouts
+        """The lookahead simulator (:func:`reference_rollouts` gives the same values, slower)."""
         self.timings = PlanTimings()
 
     # -- value iteration -----------------------------------------------------------------
@@ -330,7 +387,7 @@ class TTCPlanner:
 
     def lookahead_q(self, env: Any, v_grid: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
         """``Q_look(a)`` of every action (see the module doc) from :func:`lookahead_rollouts`."""
-        ro = lookahead_rollouts(env, self.cfg, shape, self.candidates(env))
+        ro = self.rollouts(env, self.cfg, shape, self.candidates(env))
         q = np.zeros(N_ACTIONS)
         for a in range(N_ACTIONS):
             total, disc = 0.0, 1.0
