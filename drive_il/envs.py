@@ -85,13 +85,24 @@ def get_preset(preset: str | EnvPreset) -> EnvPreset:
 
 
 class FeatureObservation(gym.ObservationWrapper):
-    """Replace the native observation by :func:`drive_il.features.observation_features`."""
+    """Replace the native observation by :func:`drive_il.features.observation_features`.
+
+    The native TimeToCollision observation underneath takes its grid from the features' per-step
+    cache (:func:`drive_il.features.share_ttc_grid`: the same values, computed once a step).
+    """
 
     def __init__(self, env: gym.Env) -> None:
         super().__init__(env)
         from drive_il.features import OBS_DIM
 
         self.observation_space = gym.spaces.Box(-1.0, 1.0, shape=(OBS_DIM,), dtype=np.float32)
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        from drive_il.features import share_ttc_grid
+
+        obs, info = self.env.reset(**kwargs)
+        share_ttc_grid(self.env.unwrapped)
+        return self.observation(obs), info
 
     def observation(self, observation: Any) -> np.ndarray:
         from drive_il.features import observation_features

@@ -35,6 +35,8 @@ from typing import Any
 import numpy as np
 from highway_env import utils
 from highway_env.envs.common.finite_mdp import compute_ttc_grid
+from highway_env.envs.common.observation import TimeToCollisionObservation
+from highway_env.road.lane import StraightLane
 
 REWARD_FEATURES: tuple[str, ...] = (
     "collision",
@@ -116,6 +118,108 @@ def _leader_gap_speed(env: Any, vehicle: Any, lane_id: int) -> tuple[float, floa
     return out[0], out[1], out[2], out[3]
 
 
+def _straight_lanes(env: Any) -> tuple[tuple[float, float, float, float, float], ...] | None:
+    """``(sx, y_l, w_l / 2 + 1, -VL, len + VL)`` of each lane of the ego's road when they are all
+    straight lanes along +x (on them ``local_coordinates(p) = (x - sx, y - y_l)`` exactly) and the
+    road holds no objects; else None. Cached on the network per road."""
+    net = env.road.network
+    road = tuple(env.vehicle.lane_index[:2])
+    cache = net.__dict__.setdefault("_drive_il_straight", {})
+    if road not in cache:
+        lanes = net.graph[road[0]][road[1]]
+        ok = all(
+            type(lane) is StraightLane
+            and float(lane.direction[0]) == 1.0
+            and float(lane.direction[1]) == 0.0
+            and float(lane.direction_lateral[0]) == 0.0
+            and float(lane.direction_lateral[1]) == 1.0
+            for lane in lanes
+        )
+        cache[road] = (
+            tuple(
+                (
+                    float(lane.start[0]),
+                    float(lane.start[1]),
+                    lane.width_at(0) / 2 + 1.0,
+                    -lane.VEHICLE_LENGTH,
+                    lane.length + lane.VEHICLE_LENGTH,
+                )
+                for lane in lanes
+            )
+            if ok
+            else None
+        )
+    return None if env.road.objects else cache[road]
+
+
+def _state_key(env: Any) -> tuple:
+    """What the leader gaps depend on: the road, the ego and its lane, every vehicle's identity,
+    position, speed and heading (vehicles moved in place without a step change the key too)."""
+    v = env.vehicle
+    return (
+        id(env.road),
+        id(v),
+        tuple(v.lane_index),
+        tuple(
+            (id(o), float(o.position[0]), float(o.position[1]), float(o.speed), float(o.heading))
+            for o in env.road.vehicles
+        ),
+    )
+
+
+def leader_gaps(env: Any) -> np.ndarray:
+    """:func:`_leader_gap_speed` of the ego on every lane of its road, array (lanes, 4): front gap,
+    front speed, rear gap, rear speed; computed once per simulator state (cached on ``env``).
+
+    On straight lanes along +x all lanes come from one pass over the vehicles, with the selection
+    of ``Road.neighbour_vehicles`` (on lane l: ``|y - y_l| <= w_l / 2 + 1``, ``-VL <= s < len +
+    VL``; the front is the nearest at ``s_v >= s``, the last of ties, the rear the nearest at
+    ``s_v < s``, the first of ties) and the same arithmetic; elsewhere lane by lane."""
+    key = _state_key(env)
+    cached = env.__dict__.get("_drive_il_gaps")
+    if cached is not None and cached[0] == key:
+        return cached[1]
+    v = env.vehicle
+    geometry = _straight_lanes(env)
+    if geometry is None:
+        gaps = np.array([_leader_gap_speed(env, v, lane) for lane in range(len(_lanes(env)))])
+    else:
+        gaps = _straight_leader_gaps(env, geometry)
+    gaps.setflags(write=False)
+    env.__dict__["_drive_il_gaps"] = (key, gaps)
+    return gaps
+
+
+def _straight_leader_gaps(
+    env: Any, geometry: tuple[tuple[float, float, float, float, float], ...]
+) -> np.ndarray:
+    v = env.vehicle
+    px = float(v.position[0])
+    others = [
+        (float(o.position[0]), float(o.position[1]), o) for o in env.road.vehicles if o is not v
+    ]
+    out = np.empty((len(geometry), 4))
+    for lane, (sx, sy, half_width, lo, hi) in enumerate(geometry):
+        s = px - sx
+        s_front = s_rear = front = rear = None
+        for qx, qy, o in others:
+            s_o = qx - sx
+            if not (abs(qy - sy) <= half_width and lo <= s_o < hi):
+                continue
+            if s <= s_o and (s_front is None or s_o <= s_front):
+                s_front, front = s_o, o
+            if s_o < s and (s_rear is None or s_o > s_rear):
+                s_rear, rear = s_o, o
+        row: list[float] = []
+        for other, s_n in ((front, s_front), (rear, s_rear)):
+            if other is None or s_n is None:
+                row += [np.inf, v.speed]
+            else:
+                row += [abs(s_n - s) - v.LENGTH, other.speed * float(np.cos(other.heading))]
+        out[lane] = row
+    return out
+
+
 def lane_ttc(env: Any, ego_speeds: np.ndarray | None = None) -> np.ndarray:
     """Time to collision [s] with the leader of every lane, for each ego speed: array
     (speeds, lanes); ``inf`` when not closing in, -1 when already overlapping.
@@ -127,10 +231,11 @@ def lane_ttc(env: Any, ego_speeds: np.ndarray | None = None) -> np.ndarray:
         if ego_speeds is None
         else np.asarray(ego_speeds, dtype=float)
     )
-    n_lanes = len(_lanes(env))
+    gaps = leader_gaps(env)
+    n_lanes = len(gaps)
     ttcs = np.zeros((speeds.size, n_lanes))
     for lane_id in range(n_lanes):
-        gap, v_front, _, _ = _leader_gap_speed(env, vehicle, lane_id)
+        gap, v_front = gaps[lane_id, 0], gaps[lane_id, 1]
         closing = speeds - v_front
         with np.errstate(divide="ignore", invalid="ignore"):
             ttc = np.where(closing > 1e-6, gap / np.maximum(closing, 1e-6), np.inf)
@@ -184,6 +289,45 @@ def ttc_grid(env: Any) -> np.ndarray:
     grid = compute_ttc_grid(env, time_quantization=GRID_DT, horizon=GRID_HORIZON)
     env._drive_il_ttc = (key, grid)
     return grid
+
+
+class SharedTTCObservation(TimeToCollisionObservation):
+    """highway-env's TimeToCollision observation (``TimeToCollisionObservation.observe`` of
+    1.9.1, the same values) whose grid is :func:`ttc_grid`'s, computed once per simulation step
+    for the observation, the features and the planner, when it is the same grid (observed by the
+    ego, ``1 / policy_frequency == GRID_DT`` and ``horizon == GRID_HORIZON``)."""
+
+    def observe(self) -> np.ndarray:
+        env, ego = self.env, self.observer_vehicle
+        if (
+            not env.road
+            or ego is not env.vehicle
+            or 1 / env.config["policy_frequency"] != GRID_DT
+            or self.horizon != GRID_HORIZON
+        ):
+            return super().observe()
+        grid = ttc_grid(env)
+        padding = np.ones(np.shape(grid))
+        padded_grid = np.concatenate([padding, grid, padding], axis=1)
+        obs_lanes = 3
+        l0 = grid.shape[1] + ego.lane_index[2] - obs_lanes // 2
+        lf = grid.shape[1] + ego.lane_index[2] + obs_lanes // 2
+        clamped_grid = padded_grid[:, l0 : lf + 1, :]
+        repeats = np.ones(clamped_grid.shape[0])
+        repeats[np.array([0, -1])] += clamped_grid.shape[0]
+        padded_grid = np.repeat(clamped_grid, repeats.astype(int), axis=0)
+        obs_speeds = 3
+        v0 = grid.shape[0] + ego.speed_index - obs_speeds // 2
+        vf = grid.shape[0] + ego.speed_index + obs_speeds // 2
+        clamped_grid = padded_grid[v0 : vf + 1, :, :]
+        return clamped_grid.astype(np.float32)
+
+
+def share_ttc_grid(env: Any) -> None:
+    """Make a highway-env env's native TimeToCollision observation a
+    :class:`SharedTTCObservation` (its state kept; highway-env re-creates it at every reset)."""
+    if type(env.observation_type) is TimeToCollisionObservation:
+        env.observation_type.__class__ = SharedTTCObservation
 
 
 def grid_features(env: Any, grid: np.ndarray, next_state: np.ndarray) -> np.ndarray:
@@ -240,10 +384,11 @@ def observation_features(env: Any) -> np.ndarray:
     out = np.zeros(OBS_DIM, dtype=np.float32)
     out[0:OBS_STATE_DIM] = phi[list(OBS_STATE_PHI)]
     i = OBS_STATE_DIM
+    gaps = leader_gaps(env)
     for d in (0, -1, 1):
         j = lane + d
         if 0 <= j < n_lanes:
-            fg, fv, rg, rv = _leader_gap_speed(env, v, j)
+            fg, fv, rg, rv = gaps[j]
             out[i : i + 7] = [
                 1.0,
                 float(np.isfinite(fg)),
