@@ -330,24 +330,23 @@ def share_ttc_grid(env: Any) -> None:
         env.observation_type.__class__ = SharedTTCObservation
 
 
-def grid_features(env: Any, grid: np.ndarray, next_state: np.ndarray) -> np.ndarray:
-    """phi on the TTC-grid MDP: array (speeds, lanes, times, actions, N_FEATURES).
+_GRID_TEMPLATES: dict[tuple[Any, ...], tuple[np.ndarray, tuple[np.ndarray, ...]]] = {}
 
-    Entry ``[h, l, t, a]`` describes arriving in ``next_state[h, l, t, a]`` (a raveled grid index)
-    by action ``a`` from grid state (h, l, t). ``collision`` is the grid's collision likelihood;
-    ``ttc_risk`` uses the leader's TTC at the cell's speed, shortened by the cell's time.
-    """
-    n_v, n_l, n_t = grid.shape
-    h2, l2, t2 = np.unravel_index(next_state, grid.shape)
+
+def _grid_template(
+    shape: tuple[int, int, int], next_state: np.ndarray, speed_frac: np.ndarray
+) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    """The columns of :func:`grid_features` that do not depend on the traffic (on_road, speed,
+    speed bins, lane position, lane change; collision and TTC risks left 0), and the successor
+    cells ``(h2, l2, t2)``, per (grid shape, transitions, speed fractions)."""
+    key = (shape, next_state.tobytes(), speed_frac.tobytes())
+    hit = _GRID_TEMPLATES.get(key)
+    if hit is not None:
+        return hit
+    n_v, n_l, n_t = shape
+    h2, l2, t2 = np.unravel_index(next_state, shape)
     l0 = np.arange(n_l)[None, :, None, None]
-    speeds = env.vehicle.target_speeds
-    speed_frac = np.clip(utils.lmap(speeds, env.config["reward_speed_range"], [0, 1]), 0, 1)
-    # TTC at each (speed, lane) at time 0, shortened by the cell's elapsed time.
-    ttc0 = lane_ttc(env, speeds)
-    ttc_t = ttc0[:, :, None] - GRID_DT * np.arange(n_t)[None, None, :]
-    risk = ttc_risk(np.where(ttc0[:, :, None] < 0, -1.0, ttc_t))  # (speeds, lanes, times)
     phi = np.zeros((n_v, n_l, n_t, N_ACTIONS, N_FEATURES))
-    phi[..., 0] = grid[h2, l2, t2]
     phi[..., 1] = 1.0
     phi[..., 2] = speed_frac[h2]
     for b in range(3):
@@ -357,6 +356,31 @@ def grid_features(env: Any, grid: np.ndarray, next_state: np.ndarray) -> np.ndar
     phi[..., 9] = l2 == n_l - 1
     phi[..., 8] = (l2 != 0) & (l2 != n_l - 1)
     phi[..., 10] = l2 != l0
+    phi.setflags(write=False)
+    if len(_GRID_TEMPLATES) >= 32:
+        _GRID_TEMPLATES.clear()
+    _GRID_TEMPLATES[key] = (phi, (h2, l2, t2))
+    return phi, (h2, l2, t2)
+
+
+def grid_features(env: Any, grid: np.ndarray, next_state: np.ndarray) -> np.ndarray:
+    """phi on the TTC-grid MDP: array (speeds, lanes, times, actions, N_FEATURES).
+
+    Entry ``[h, l, t, a]`` describes arriving in ``next_state[h, l, t, a]`` (a raveled grid index)
+    by action ``a`` from grid state (h, l, t). ``collision`` is the grid's collision likelihood;
+    ``ttc_risk`` uses the leader's TTC at the cell's speed, shortened by the cell's time. The
+    columns that do not depend on the traffic come from a cached template.
+    """
+    n_v, n_l, n_t = grid.shape
+    speeds = env.vehicle.target_speeds
+    speed_frac = np.clip(utils.lmap(speeds, env.config["reward_speed_range"], [0, 1]), 0, 1)
+    template, (h2, l2, t2) = _grid_template(grid.shape, next_state, speed_frac)
+    # TTC at each (speed, lane) at time 0, shortened by the cell's elapsed time.
+    ttc0 = lane_ttc(env, speeds)
+    ttc_t = ttc0[:, :, None] - GRID_DT * np.arange(n_t)[None, None, :]
+    risk = ttc_risk(np.where(ttc0[:, :, None] < 0, -1.0, ttc_t))  # (speeds, lanes, times)
+    phi = template.copy()
+    phi[..., 0] = grid[h2, l2, t2]
     risk_rel = np.zeros((n_v, n_l, n_t, 3))
     for lane in range(n_l):
         risk_rel[:, lane, :, :] = _relative(risk.transpose(0, 2, 1), lane)

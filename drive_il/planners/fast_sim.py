@@ -112,6 +112,10 @@ class Lanes:
     def n(self) -> int:
         return int(self.sy.size)
 
+    @property
+    def uniform_heading(self) -> bool:
+        return bool((self.heading == self.heading[0]).all())
+
 
 def road_lanes(network: Any) -> Lanes | None:
     """The :class:`Lanes` of a network holding a single road of straight lanes along +x with one
@@ -195,6 +199,10 @@ class Scene:
     ego: int
     speed_index: np.ndarray
     """(C,) the ego's target-speed index."""
+    row_base: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((1, 1), int))
+    """(C, 1) ``c N``: flat index of row c's vehicle 0 in a (C, N) array."""
+    cell_base: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((1, 1), int))
+    """(C, N) ``(c N + i) L``: flat index of (c, i, lane 0) in a (C, N, L) array."""
 
     @property
     def mobil_ready(self) -> np.ndarray:
@@ -266,8 +274,10 @@ def read_scene(vehicles: Sequence[Any], ego: Any, lanes: Lanes, horizon: float) 
     )
 
 
-def replicate(sc: Scene, n: int) -> Scene:
-    """The scene repeated over ``n`` candidate rows."""
+def replicate(sc: Scene, c_n: int, n_lanes: int) -> Scene:
+    """The scene repeated over ``c_n`` candidate rows (with the flat-index helpers for
+    ``n_lanes`` lanes)."""
+    n = sc.x.shape[1]
     per_vehicle = (
         "delta",
         "idm",
@@ -282,8 +292,10 @@ def replicate(sc: Scene, n: int) -> Scene:
     for f in dataclasses.fields(Scene):
         val = getattr(sc, f.name)
         if isinstance(val, np.ndarray) and f.name not in per_vehicle:
-            val = np.repeat(val, n, axis=0)
+            val = np.repeat(val, c_n, axis=0)
         out[f.name] = val
+    out["row_base"] = (np.arange(c_n) * n)[:, None]
+    out["cell_base"] = np.arange(c_n * n).reshape(c_n, n) * n_lanes
     return Scene(**out)
 
 
@@ -400,9 +412,7 @@ def idm_interaction(gap: np.ndarray, d: np.ndarray) -> np.ndarray:
 def speed_ratio(sc: Scene, inv_target: np.ndarray) -> np.ndarray:
     """``max(v, 0) / |not_zero(clip(v0, 0, v_limit(lane)))|`` with the denominators per lane
     (C, N, L) fixed for the rollout (targets change only at the first action)."""
-    c_n, n = sc.x.shape
-    flat = (np.arange(c_n * n) * inv_target.shape[-1]).reshape(c_n, n) + sc.lane
-    return np.maximum(sc.speed, 0) / inv_target.reshape(-1)[flat]
+    return np.maximum(sc.speed, 0) / inv_target.reshape(-1)[sc.cell_base + sc.lane]
 
 
 def target_denominators(sc: Scene, lanes: Lanes) -> np.ndarray:
@@ -413,9 +423,8 @@ def target_denominators(sc: Scene, lanes: Lanes) -> np.ndarray:
 def own_accelerations(sc: Scene, k: Kin, ratio: np.ndarray) -> np.ndarray:
     """``A[c, i, l]``: IDM acceleration of vehicle i behind its leader on lane l (free road where
     none), i.e. ``IDMVehicle.acceleration(self, front_vehicle=front[c, i, l])``."""
-    c_n, n = sc.x.shape
     free = idm_free(ratio, sc.delta)[..., None]
-    flat = k.front + (np.arange(c_n) * n)[:, None, None]
+    flat = k.front + sc.row_base[..., None]
     vel_f = k.velocity.reshape(-1, 2)[flat]
     dv = np.vecdot(k.velocity[:, :, None, :] - vel_f, k.direction[:, :, None, :])
     v = sc.speed
@@ -447,21 +456,22 @@ def pair_accelerations(
 
 
 def mobil_targets(
-    sc: Scene, k: Kin, lanes: Lanes, own: np.ndarray, ratio: np.ndarray
+    sc: Scene, k: Kin, lanes: Lanes, own: np.ndarray, ratio: np.ndarray, keeping: np.ndarray
 ) -> np.ndarray:
     """Targets after ``change_lane_policy`` for the IDM vehicles not changing lane whose timer
     exceeds ``LANE_CHANGE_DELAY`` (their timer is reset): each reachable side lane (left, then
     right, which wins) is taken when MOBIL accepts it: the new follower's acceleration behind the
-    vehicle ``>= -b_safe`` and ``a(self | new leader) - a(self | old leader) + p (...) >= a_th``."""
+    vehicle ``>= -b_safe`` and ``a(self | new leader) - a(self | old leader) + p (...) >= a_th``.
+    ``keeping``: the acting IDM vehicles in their target lane."""
     target = sc.target.copy()
-    due = sc.mobil_ready & (sc.lane == sc.target) & (sc.timer > IDM.LANE_CHANGE_DELAY)
+    due = keeping & (sc.timer > IDM.LANE_CHANGE_DELAY)
     if not due.any():
         return target
     sc.timer = np.where(due, 0.0, sc.timer)
     cs, vs = np.nonzero(due & ~(np.abs(sc.speed) < 1))
     if cs.size == 0:
         return target
-    n, n_l = sc.x.shape[1], lanes.n
+    n_l = lanes.n
     lane = sc.lane[cs, vs]
     lp = lane[:, None] + _SIDES  # (J, 2): side_lanes order, left then right
     lpc = clip(lp, 0, n_l - 1)
@@ -473,20 +483,19 @@ def mobil_targets(
         & (0 <= s)
         & (s < lanes.length + lanes.vehicle_length)
     )
-    base = ((cs * n + vs) * n_l)[:, None]
+    base = sc.cell_base[cs, vs][:, None]
     new_f, new_r = k.front.reshape(-1)[base + lpc], k.rear.reshape(-1)[base + lpc]
     own_lane = base + lane[:, None]
-    old_f = np.broadcast_to(k.front.reshape(-1)[own_lane], lp.shape)
-    old_r = np.broadcast_to(k.rear.reshape(-1)[own_lane], lp.shape)
-    me = np.broadcast_to(vs[:, None], lp.shape)
+    old_f, old_r = k.front.reshape(-1)[own_lane], k.rear.reshape(-1)[own_lane]
+    # (driver, leader) of: the new follower behind its leader, then behind this vehicle; the old
+    # follower behind this vehicle, then behind its old leader.
+    drivers = np.empty(lp.shape + (4,), dtype=np.int64)
+    leaders = np.empty(lp.shape + (4,), dtype=np.int64)
+    drivers[..., 0], drivers[..., 1], drivers[..., 2], drivers[..., 3] = new_r, new_r, old_r, old_r
+    leaders[..., 0], leaders[..., 1] = new_f, vs[:, None]
+    leaders[..., 2], leaders[..., 3] = vs[:, None], old_f
     acc = pair_accelerations(
-        sc,
-        k,
-        ratio,
-        cs[:, None, None],
-        sc.delta[vs][:, None, None],
-        np.stack([new_r, new_r, old_r, old_r], axis=-1),
-        np.stack([new_f, me, me, old_f], axis=-1),
+        sc, k, ratio, cs[:, None, None], sc.delta[vs][:, None, None], drivers, leaders
     )
     nf_a, nf_pred, of_a, of_pred = acc[..., 0], acc[..., 1], acc[..., 2], acc[..., 3]
     self_pred, self_a = own.reshape(-1)[base + lpc], own.reshape(-1)[own_lane]
@@ -501,12 +510,12 @@ def mobil_targets(
     return target
 
 
-def abort_lane_changes(sc: Scene, k: Kin, target: np.ndarray) -> None:
+def abort_lane_changes(sc: Scene, k: Kin, target: np.ndarray, active: np.ndarray) -> None:
     """``change_lane_policy`` of the IDM vehicles changing lane, in road order (each sees the
     targets of the vehicles before it as already decided in this frame): abort (target = own
-    lane) when another vehicle, not in that lane but heading for it, is ahead by ``0 < d < d*``."""
+    lane) when another vehicle, not in that lane but heading for it, is ahead by ``0 < d < d*``.
+    ``active``: the acting IDM vehicles changing lane."""
     n = sc.x.shape[1]
-    active = sc.mobil_ready & (sc.lane != sc.target)
     if not active.any():
         return
     before = np.arange(n)
@@ -543,17 +552,16 @@ def act(sc: Scene, k: Kin, lanes: Lanes, inv_target: np.ndarray) -> tuple[np.nda
     """``Road.act``: targets (MOBIL, aborts), steering and acceleration of every vehicle: IDM
     ``clip(min(A_lane, A_target), +-ACC_MAX)`` for IDM vehicles, ``K_a (v0 - v)`` for the ego.
     Crashed IDM vehicles do not act (their command is overridden in :func:`step`)."""
-    c_n, n = sc.x.shape
     ratio = speed_ratio(sc, inv_target)
     own = own_accelerations(sc, k, ratio)
-    target = mobil_targets(sc, k, lanes, own, ratio)
-    abort_lane_changes(sc, k, target)
+    ready = sc.lane_change & ~sc.crashed
+    changing = sc.lane != sc.target
+    target = mobil_targets(sc, k, lanes, own, ratio, ready & ~changing)
+    abort_lane_changes(sc, k, target, ready & changing)
     sc.target = target  # only acting IDM vehicles were changed
     steer = steering(sc, lanes)
-    n_l = own.shape[-1]
-    base = np.arange(c_n * n).reshape(c_n, n) * n_l
-    acc = own.reshape(-1)[base + sc.lane]
-    acc_t = own.reshape(-1)[base + sc.target]
+    acc = own.reshape(-1)[sc.cell_base + sc.lane]
+    acc_t = own.reshape(-1)[sc.cell_base + sc.target]
     acc = clip(
         np.where((sc.lane != sc.target) & (acc_t < acc), acc_t, acc), -IDM.ACC_MAX, IDM.ACC_MAX
     )
@@ -592,11 +600,17 @@ def step(sc: Scene, lanes: Lanes, steer: np.ndarray, acc: np.ndarray, dt: float)
 
 def closest_lanes(sc: Scene, lanes: Lanes) -> np.ndarray:
     """``RoadNetwork.get_closest_lane_index``: argmin over lanes (the first of ties) of
-    ``|r| + max(s - len, 0) + max(0 - s, 0) + 1.0 |wrap(psi - psi_l)|``."""
-    s = (sc.x - lanes.sx)[..., None]
-    r = sc.y[..., None] - lanes.sy
+    ``|r| + max(s - len, 0) + max(0 - s, 0) + 1.0 |wrap(psi - psi_l)|``. With one lane heading
+    and every vehicle within ``0 <= s <= len`` the two max terms are exactly 0 and the angle
+    term is common, so ``|r| + 1.0 |wrap(psi - psi_0)|`` has the same floating-point values."""
+    s = sc.x - lanes.sx
+    r = np.abs(sc.y[..., None] - lanes.sy)
+    if lanes.uniform_heading and ((0 <= s) & (s <= lanes.length)).all():
+        angle = np.abs(wrap_to_pi(sc.heading - lanes.heading[0]))
+        return (r + (1.0 * angle)[..., None]).argmin(axis=-1)
+    s = s[..., None]
     angle = np.abs(wrap_to_pi(sc.heading[..., None] - lanes.heading))
-    dist = np.abs(r) + np.maximum(s - lanes.length, 0) + np.maximum(0 - s, 0) + 1.0 * angle
+    dist = r + np.maximum(s - lanes.length, 0) + np.maximum(0 - s, 0) + 1.0 * angle
     return dist.argmin(axis=-1)
 
 
@@ -799,7 +813,7 @@ def simulate(
     if one is None:
         return None
     c_n = len(candidates)
-    sc = replicate(one, c_n)
+    sc = replicate(one, c_n, lanes.n)
     acts = np.asarray(candidates, dtype=np.int64)
     idle = np.full(c_n, 1)
     phi = np.zeros((c_n, n_steps, N_FEATURES))

@@ -91,3 +91,49 @@ def test_one_ttc_grid_and_one_leader_search_per_step(monkeypatch):
         # Once a state: the decision's state was computed for the previous observation.
         assert calls == {"grid": 1, "gaps": 1}
         np.testing.assert_array_equal(ttc_grid(u), grid(u, time_quantization=1.0, horizon=10.0))
+
+
+def _grid_features_367b62a(env, grid, next_state):
+    """grid_features as of 367b62a, verbatim: the oracle for the cached template."""
+    from highway_env import utils
+
+    from drive_il.features import GRID_DT, N_ACTIONS, N_FEATURES, _relative, lane_ttc, ttc_risk
+
+    n_v, n_l, n_t = grid.shape
+    h2, l2, t2 = np.unravel_index(next_state, grid.shape)
+    l0 = np.arange(n_l)[None, :, None, None]
+    speeds = env.vehicle.target_speeds
+    speed_frac = np.clip(utils.lmap(speeds, env.config["reward_speed_range"], [0, 1]), 0, 1)
+    ttc0 = lane_ttc(env, speeds)
+    ttc_t = ttc0[:, :, None] - GRID_DT * np.arange(n_t)[None, None, :]
+    risk = ttc_risk(np.where(ttc0[:, :, None] < 0, -1.0, ttc_t))
+    phi = np.zeros((n_v, n_l, n_t, N_ACTIONS, N_FEATURES))
+    phi[..., 0] = grid[h2, l2, t2]
+    phi[..., 1] = 1.0
+    phi[..., 2] = speed_frac[h2]
+    for b in range(3):
+        phi[..., 3 + b] = h2 == min(b, n_v - 1) if n_v >= 3 else 0.0
+    phi[..., 6] = l2 / max(n_l - 1, 1)
+    phi[..., 7] = l2 == 0
+    phi[..., 9] = l2 == n_l - 1
+    phi[..., 8] = (l2 != 0) & (l2 != n_l - 1)
+    phi[..., 10] = l2 != l0
+    risk_rel = np.zeros((n_v, n_l, n_t, 3))
+    for lane in range(n_l):
+        risk_rel[:, lane, :, :] = _relative(risk.transpose(0, 2, 1), lane)
+    phi[..., 11:14] = risk_rel[h2, l2, t2]
+    return phi
+
+
+@pytest.mark.parametrize("preset,seed", [("tiny", 8), ("fast", 9)])
+def test_grid_features_template_gives_the_same_features(preset, seed):
+    from drive_il.features import grid_features
+    from drive_il.planners.ttc_vi import grid_transitions
+
+    for u in _visited(preset, seed, 8):
+        grid = ttc_grid(u)
+        nxt = grid_transitions(grid.shape)
+        new = grid_features(u, grid, nxt)
+        np.testing.assert_array_equal(new, _grid_features_367b62a(u, grid, nxt))
+        new[..., 0] = -1.0  # the caller's copy; the template is untouched
+        np.testing.assert_array_equal(grid_features(u, grid, nxt)[..., 1], 1.0)
