@@ -522,7 +522,11 @@ def main() -> None:
             "command": args.command,
             "new": new,
             "old": old,
-            "runs": {"new": new_runs, "old": old_runs},
+            "paired_ratios": ratios,
+            "per_run": {
+                "new": [headline(r) for r in new_runs],
+                "old": [headline(r) for r in old_runs],
+            },
         }
         (args.out / "perf.json").write_text(json.dumps(payload, indent=1) + "\n")
         (args.out / "perf.md").write_text(text)
