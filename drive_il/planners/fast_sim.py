@@ -112,9 +112,15 @@ class Lanes:
     def n(self) -> int:
         return int(self.sy.size)
 
-    @property
+    @functools.cached_property
     def uniform_heading(self) -> bool:
         return bool((self.heading == self.heading[0]).all())
+
+    @functools.cached_property
+    def keep_lane_radius(self) -> float:
+        """``D / 2 - 1e-6``, D the least distance between two lane centres (inf for one lane)."""
+        d = np.abs(self.sy[:, None] - self.sy)[~np.eye(self.n, dtype=bool)]
+        return float(d.min()) / 2 - 1e-6 if d.size else float("inf")
 
 
 def road_lanes(network: Any) -> Lanes | None:
@@ -600,9 +606,16 @@ def step(sc: Scene, lanes: Lanes, steer: np.ndarray, acc: np.ndarray, dt: float)
 
 def closest_lanes(sc: Scene, lanes: Lanes) -> np.ndarray:
     """``RoadNetwork.get_closest_lane_index``: argmin over lanes (the first of ties) of
-    ``|r| + max(s - len, 0) + max(0 - s, 0) + 1.0 |wrap(psi - psi_l)|``. With one lane heading
-    and every vehicle within ``0 <= s <= len`` the two max terms are exactly 0 and the angle
-    term is common, so ``|r| + 1.0 |wrap(psi - psi_0)|`` has the same floating-point values."""
+    ``|r| + max(s - len, 0) + max(0 - s, 0) + 1.0 |wrap(psi - psi_l)|``.
+
+    With one lane heading every term but ``|r| = |y - y_l|`` is common to all lanes, so where
+    ``|y - y_lane| < D / 2 - 1e-6`` (D the least distance between lane centres) for every vehicle,
+    each keeps its lane: any other lane is farther by more than 2e-6, far above the rounding of
+    these sums. Where moreover ``0 <= s <= len``, the two max terms are exactly 0 and
+    ``|r| + 1.0 |wrap(psi - psi_0)|`` has the same floating-point values."""
+    r_own = np.abs(sc.y - lanes.sy[sc.lane])
+    if lanes.uniform_heading and (r_own < lanes.keep_lane_radius).all():
+        return sc.lane
     s = sc.x - lanes.sx
     r = np.abs(sc.y[..., None] - lanes.sy)
     if lanes.uniform_heading and ((0 <= s) & (s <= lanes.length)).all():
@@ -734,37 +747,48 @@ def near_pairs(sc: Scene, dt: float, live: np.ndarray) -> list[tuple[int, int, i
 
 
 # -- features -----------------------------------------------------------------------------------
+def ego_lane_features(sc: Scene, lanes: Lanes) -> np.ndarray:
+    """The columns of :func:`ego_features` fixed after the first action, (C, N_FEATURES): speed
+    bins of the target-speed index, ``right_lane = l / (L - 1)`` and the lane one-hot of the
+    target lane (zeros elsewhere)."""
+    e, c_n, n_l = sc.ego, sc.x.shape[0], lanes.n
+    target = sc.target[:, e]
+    phi = np.zeros((c_n, N_FEATURES))
+    phi[np.arange(c_n), 3 + clip(sc.speed_index, 0, 2)] = 1.0
+    phi[:, 6] = target / max(n_l - 1, 1)
+    phi[:, 7] = target == 0
+    phi[:, 9] = target == n_l - 1
+    phi[:, 8] = (target != 0) & (target != n_l - 1)
+    return phi
+
+
 def ego_features(
     sc: Scene,
     k: Kin,
     lanes: Lanes,
-    actions: np.ndarray,
-    prev_target: np.ndarray,
+    fixed: np.ndarray,
+    lane_change: np.ndarray,
     speed_range: Sequence[float],
 ) -> np.ndarray:
-    """:func:`drive_il.features.reward_features` of each row's ego, (C, N_FEATURES): collision,
-    on_road, forward speed mapped by ``speed_range``, speed bins, lane position, lane change and
-    the TTC risks ``clip(1 - TTC / TTC_HORIZON, 0, 1)`` with the leader of each lane,
+    """:func:`drive_il.features.reward_features` of each row's ego, (C, N_FEATURES): ``fixed``
+    from :func:`ego_lane_features`, ``lane_change`` (C,) the lane-change flag of this step, and
+    collision, on_road, forward speed mapped by ``speed_range``, and the TTC risks
+    ``clip(1 - TTC / TTC_HORIZON, 0, 1)`` with the leader of the target lane and its neighbours,
     ``TTC = gap / (v_fwd - v_leader)`` while closing in (-1 when overlapping)."""
-    e, (c_n, n), n_l = sc.ego, sc.x.shape, lanes.n
+    e, c_n = sc.ego, sc.x.shape[0]
     rows = np.arange(c_n)
     v, lane, target = sc.speed[:, e], sc.lane[:, e], sc.target[:, e]
     forward = v * k.cos[:, e]
     s = k.s[:, e]
-    phi = np.zeros((c_n, N_FEATURES))
+    phi = fixed.copy()
     phi[:, 0] = sc.crashed[:, e]
     phi[:, 1] = (np.abs(sc.y[:, e] - lanes.sy[lane]) <= lanes.width[lane] / 2 + 0) & (
         (-lanes.vehicle_length <= s) & (s < lanes.length + lanes.vehicle_length)
     )
     phi[:, 2] = clip(utils.lmap(forward, speed_range, [0, 1]), 0, 1)
-    phi[rows, 3 + clip(sc.speed_index, 0, 2)] = 1.0
-    phi[:, 6] = target / max(n_l - 1, 1)
-    phi[:, 7] = target == 0
-    phi[:, 9] = target == n_l - 1
-    phi[:, 8] = (target != 0) & (target != n_l - 1)
-    phi[:, 10] = ((actions == 0) | (actions == 2)) & (target != prev_target)
+    phi[:, 10] = lane_change
     f = k.front[:, e, :]
-    flat = f + (rows * n)[:, None]
+    flat = f + sc.row_base
     has = f >= 0
     gap = np.where(has, np.abs(k.s.reshape(-1)[flat] - s[:, None]) - Vehicle.LENGTH, np.inf)
     v_f = sc.speed.reshape(-1)[flat] * k.cos.reshape(-1)[flat]
@@ -815,7 +839,6 @@ def simulate(
     c_n = len(candidates)
     sc = replicate(one, c_n, lanes.n)
     acts = np.asarray(candidates, dtype=np.int64)
-    idle = np.full(c_n, 1)
     phi = np.zeros((c_n, n_steps, N_FEATURES))
     steps = np.zeros(c_n, dtype=np.int64)
     done = np.zeros(c_n, dtype=bool)
@@ -823,10 +846,13 @@ def simulate(
     for c, a in enumerate(candidates):
         first_action(sc, c, a, ego, lanes)
     inv_target = target_denominators(sc, lanes)
+    fixed = ego_lane_features(sc, lanes)
+    # phi's lane_change: a lane-change action that moved the target lane (IDLE after step 0).
+    moved = ((acts == 0) | (acts == 2)) & (sc.target[:, sc.ego] != one.target[0, sc.ego])
+    no_change = np.zeros(c_n, dtype=bool)
     k = kinematics(sc, lanes)
     for step_k in range(n_steps):
-        step_acts = acts if step_k == 0 else idle
-        prev_target = one.target[0, sc.ego] if step_k == 0 else sc.target[:, sc.ego].copy()
+        lane_change = moved if step_k == 0 else no_change
         for _ in range(frames):
             live = ~done
             steer, acc = act(sc, k, lanes, inv_target)
@@ -835,18 +861,14 @@ def simulate(
             k = kinematics(sc, lanes)
             hit = live & sc.crashed[:, sc.ego]
             if hit.any():
-                phi[hit, step_k] = ego_features(sc, k, lanes, step_acts, prev_target, speed_range)[
-                    hit
-                ]
+                phi[hit, step_k] = ego_features(sc, k, lanes, fixed, lane_change, speed_range)[hit]
                 steps[hit] = step_k + 1
                 done |= hit
                 if done.all():
                     break
         live = ~done
         if live.any():
-            phi[live, step_k] = ego_features(sc, k, lanes, step_acts, prev_target, speed_range)[
-                live
-            ]
+            phi[live, step_k] = ego_features(sc, k, lanes, fixed, lane_change, speed_range)[live]
             steps[live] = step_k + 1
         if done.all():
             break

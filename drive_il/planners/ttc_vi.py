@@ -102,6 +102,14 @@ def grid_transitions(shape: tuple[int, int, int]) -> np.ndarray:
     return nxt
 
 
+@functools.lru_cache(maxsize=16)
+def last_time_cells(shape: tuple[int, int, int]) -> np.ndarray:
+    """Raveled grid cells ``(h, l, T - 1)``: the last time cell, absorbing."""
+    last = np.broadcast_to(np.arange(shape[2]), shape).reshape(-1) == shape[2] - 1
+    last.setflags(write=False)
+    return last
+
+
 def value_iteration(
     rewards: np.ndarray,
     next_state: np.ndarray,
@@ -372,11 +380,9 @@ class TTCPlanner:
         nxt = grid_transitions(shape)
         phi = grid_features(env, grid, nxt)
         r = np.asarray(self.reward(phi), dtype=float).reshape(-1, N_ACTIONS)
-        n_v, n_l, n_t = shape
-        t_idx = np.broadcast_to(np.arange(n_t), shape).reshape(-1)
-        done = (grid.reshape(-1) >= 1.0) | (t_idx == n_t - 1)
+        done = (grid.reshape(-1) >= 1.0) | last_time_cells(shape)
         q, v = value_iteration(
-            r, nxt.reshape(-1, N_ACTIONS), done, self.cfg.gamma, n_t, soft=self.cfg.soft_vi
+            r, nxt.reshape(-1, N_ACTIONS), done, self.cfg.gamma, shape[2], soft=self.cfg.soft_vi
         )
         return q, v, shape
 
@@ -388,16 +394,16 @@ class TTCPlanner:
     def lookahead_q(self, env: Any, v_grid: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
         """``Q_look(a)`` of every action (see the module doc) from :func:`lookahead_rollouts`."""
         ro = self.rollouts(env, self.cfg, shape, self.candidates(env))
-        q = np.zeros(N_ACTIONS)
-        for a in range(N_ACTIONS):
+        q_rep: dict[int, float] = {}  # equivalent actions share their representative's rollout
+        for a in dict.fromkeys(int(r) for r in ro.rep):
             total, disc = 0.0, 1.0
             for k in range(int(ro.steps[a])):
                 total += disc * float(self.reward(ro.phi[a, k]))
                 disc *= self.cfg.gamma
             if not ro.crashed[a]:
                 total += disc * v_grid[ro.end[a]]
-            q[a] = total
-        return q
+            q_rep[a] = total
+        return np.array([q_rep[int(r)] for r in ro.rep])
 
     # -- policy interface -----------------------------------------------------------------
     def q_values(self, env: Any) -> np.ndarray:

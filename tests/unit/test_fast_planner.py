@@ -144,3 +144,63 @@ def test_separated_pairs_never_collide_in_highway_envs_test():
             intersecting, will, _ = _Box(*a).is_colliding(_Box(*b), 0.2)
             assert not intersecting and not will
     assert seen > 1000
+
+
+def test_closest_lanes_match_highway_env_also_at_lane_boundaries():
+    import types
+
+    env = make_env("tiny")
+    env.reset(seed=0)
+    net = env.unwrapped.road.network
+    lanes = fast_sim.road_lanes(net)
+    rng = np.random.default_rng(1)
+    y = np.concatenate([rng.uniform(-3, 11, 300), 2.0 + rng.normal(0, 1e-6, 100), [2.0, 6.0]])
+    x = rng.uniform(-20, 300, y.size)
+    x[:20] = rng.uniform(lanes.length - 10, lanes.length + 20, 20)  # past the end: max terms
+    h = rng.normal(0, 0.2, y.size)
+    expected = np.array(
+        [net.get_closest_lane_index(np.array([a, b]), c)[2] for a, b, c in zip(x, y, h)]
+    )
+    stale = (expected + 1) % lanes.n  # the lane the vehicles were in at the previous frame
+    for previous in (expected, stale):
+        sc = types.SimpleNamespace(x=x[None], y=y[None], heading=h[None], lane=previous[None])
+        np.testing.assert_array_equal(fast_sim.closest_lanes(sc, lanes)[0], expected)
+    near = types.SimpleNamespace(
+        x=x[None, 30:],
+        y=np.full((1, y.size - 30), 5.0),
+        heading=h[None, 30:],
+        lane=np.ones((1, y.size - 30), int),
+    )
+    np.testing.assert_array_equal(fast_sim.closest_lanes(near, lanes), 1)  # the shortcut
+
+
+def _lookahead_q_367b62a(planner, ro, v_grid):
+    """TTCPlanner.lookahead_q's scoring as of 367b62a, verbatim (one sum per action)."""
+    q = np.zeros(5)
+    for a in range(5):
+        total, disc = 0.0, 1.0
+        for k in range(int(ro.steps[a])):
+            total += disc * float(planner.reward(ro.phi[a, k]))
+            disc *= planner.cfg.gamma
+        if not ro.crashed[a]:
+            total += disc * v_grid[ro.end[a]]
+        q[a] = total
+    return q
+
+
+@pytest.mark.parametrize("seed", [21, 22])
+def test_lookahead_q_scores_each_representative_once_with_the_same_values(seed):
+    env = make_env("tiny")
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    for name in ("fast", "cautious"):
+        planner = load_expert(name)
+        for _ in range(4):
+            u = env.unwrapped
+            _, v_grid, shape = planner.grid_values(u)
+            ro = lookahead_rollouts(u, planner.cfg, shape, candidate_groups(u))
+            fixed = TTCPlanner(planner.reward, planner.cfg, rollouts=lambda *_, r=ro: r)
+            np.testing.assert_array_equal(
+                fixed.lookahead_q(u, v_grid, shape), _lookahead_q_367b62a(planner, ro, v_grid)
+            )
+            env.step(int(rng.integers(5)))
