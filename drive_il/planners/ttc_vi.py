@@ -18,6 +18,11 @@ One planner, parameterized by a reward over :data:`drive_il.features.REWARD_FEAT
    a crash ends the sum (the episode terminates). There is no crash veto: whatever the reward
    says about the ``collision`` feature is all the planner knows about collisions.
 
+   The simulation runs on :mod:`drive_il.planners.fast_sim` (numpy arrays over candidates x
+   vehicles, all candidates at once, highway-env's floating-point operations in its order) where
+   that model covers the scene, on highway-env's own objects (:func:`reference_rollouts`, one
+   light copy per candidate) elsewhere; both give the same :class:`Rollouts` bit for bit.
+
 Action probabilities are one-hot on ``argmax Q_look`` (``temperature == 0``) or
 ``softmax(Q_look / temperature)``.
 """
