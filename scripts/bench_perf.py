@@ -130,7 +130,10 @@ def instrument(meter: Meter) -> None:
     meter.wrap(Road, "step", "env.sim.kinematics", only_in={"env.sim.other"})
     meter.wrap(TimeToCollisionObservation, "observe", "env.native_obs")
     meter.wrap(getattr(features, "SharedTTCObservation", None), "observe", "env.native_obs")
-    meter.wrap(envs.FeatureObservation, "observation", "features.other")
+    wrapper = getattr(envs, "FeatureObservation", None)
+    if wrapper is None and hasattr(envs, "_feature_observation"):  # built lazily in later versions
+        wrapper = envs._feature_observation()
+    meter.wrap(wrapper, "observation", "features.other")
     meter.wrap(features, "compute_ttc_grid", "features.ttc_grid")
     meter.wrap(features, "_leader_gap_speed", "features.leader_search", not_in=look)
     meter.wrap(features, "_straight_leader_gaps", "features.leader_search", not_in=look)
@@ -244,12 +247,17 @@ def bc_forward(reps: int = 300) -> dict[str, Any]:
     import torch
 
     torch.set_num_threads(1)
-    bc = _module("drive_il.algos.bc")
     from drive_il.features import OBS_DIM
 
-    cfg = bc.BCConfig()
-    policy = bc.BCPolicy(
-        bc.MLP(OBS_DIM, cfg.hidden_sizes), obs_type="features", obs_shape=(OBS_DIM,), config=cfg
+    bc = _module("drive_il.algos.bc")  # BC's home at 367b62a; later versions split it
+    cfg_mod = bc if hasattr(bc, "BCPolicy") else _module("drive_il.algos.cloning.bc")
+    net_mod = bc if hasattr(bc, "BCPolicy") else _module("drive_il.algos.cloning.mlp")
+    cfg = cfg_mod.BCConfig()
+    policy = net_mod.BCPolicy(
+        net_mod.MLP(OBS_DIM, cfg.hidden_sizes),
+        obs_type="features",
+        obs_shape=(OBS_DIM,),
+        config=cfg,
     )
     obs = np.random.default_rng(0).uniform(-1, 1, (reps, OBS_DIM)).astype(np.float32)
     for o in obs[:20]:
