@@ -25,7 +25,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
@@ -116,6 +116,45 @@ def _feature_observation() -> type:
     return FeatureObservation
 
 
+_STEPS = [0]
+"""Environment steps taken in this process (every env :func:`make_env` built)."""
+
+
+def env_steps_taken() -> int:
+    """Environment steps taken so far by the envs :func:`make_env` built, in this process and in
+    the pool workers it ran through :func:`counted_imap` (the planner's lookahead simulates on
+    copies of the road and is not counted)."""
+    return _STEPS[0]
+
+
+def _counted(fn: Callable[[Any], Any], job: Any) -> tuple[Any, int]:
+    before = _STEPS[0]
+    out = fn(job)
+    return out, _STEPS[0] - before
+
+
+def counted_imap(pool: Any, fn: Callable[[Any], Any], jobs: Iterable[Any]) -> Iterator[Any]:
+    """``pool.imap(fn, jobs)`` (in order, one job a task) that adds the env steps each job took
+    in its worker to this process's :func:`env_steps_taken`."""
+    for out, steps in pool.imap(functools.partial(_counted, fn), jobs, chunksize=1):
+        _STEPS[0] += steps
+        yield out
+
+
+@functools.cache
+def _step_counter() -> type:
+    """The wrapper that counts :func:`env_steps_taken` (built on first use, as
+    :func:`_feature_observation`)."""
+    import gymnasium as gym
+
+    class StepCounter(gym.Wrapper):
+        def step(self, action: Any) -> Any:
+            _STEPS[0] += 1
+            return self.env.step(action)
+
+    return StepCounter
+
+
 def quiet_sdl() -> None:
     """Default SDL to drivers that need no display or sound card (the user's settings win)."""
     import os
@@ -144,6 +183,7 @@ def make_env(
             config=p.config(obs_type, render),
             render_mode="rgb_array" if render else None,
         )
+    env = _step_counter()(env)
     if obs_type == "features":
         env = _feature_observation()(env)
     env.drive_il_obs_type = obs_type  # type: ignore[attr-defined]  # labels trajectories

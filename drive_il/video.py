@@ -289,6 +289,52 @@ def write_video(
     return path
 
 
+def _tile(
+    frames: Sequence[np.ndarray], t: int, summary: dict[str, Any], scale: float
+) -> np.ndarray:
+    """Frame ``t`` of one episode (its last frame once it has ended), scaled, under a caption
+    ``<policy> | return R`` and framed red from the step it crashed."""
+    last = len(frames) - 1
+    img = np.asarray(frames[min(t, last)])[..., :3]
+    if scale != 1.0:
+        img = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    h, w = img.shape[:2]
+    out = np.empty((h + BANNER_HEIGHT, w, 3), dtype=np.uint8)
+    out[:BANNER_HEIGHT] = _BANNER_BG
+    out[BANNER_HEIGHT:] = img
+    crashed = bool(summary.get("crashed")) and t >= last
+    text = f"{summary['policy']} | return {summary['return']:.2f}"
+    cv2.putText(out, text, (6, BANNER_HEIGHT - 9), _FONT, _FONT_SCALE, _TEXT, 1, cv2.LINE_AA)
+    if crashed:
+        cv2.rectangle(out, (0, 0), (w - 1, h + BANNER_HEIGHT - 1), _CRASH, 4)
+    return out
+
+
+def grid_frames(
+    episodes: Sequence[tuple[Sequence[np.ndarray], dict[str, Any]]],
+    *,
+    columns: int = 2,
+    scale: float = 0.5,
+) -> list[np.ndarray]:
+    """Episodes of :func:`record_episode` side by side, one tile each in a grid of ``columns``,
+    step by step; an episode that ended early holds its last frame (framed red if it crashed).
+    Every tile is captioned with its policy and episode return."""
+    if not episodes:
+        raise DriveILError("no episodes to tile")
+    if columns < 1:
+        raise DriveILError(f"columns must be >= 1, got {columns}")
+    n = max(len(f) for f, _ in episodes)
+    rows = -(-len(episodes) // columns)
+    out = []
+    for t in range(n):
+        tiles = [_tile(f, t, s, scale) for f, s in episodes]
+        blank = np.zeros_like(tiles[0])
+        tiles += [blank] * (rows * columns - len(tiles))
+        grid = [np.concatenate(tiles[r * columns : (r + 1) * columns], axis=1) for r in range(rows)]
+        out.append(np.concatenate(grid, axis=0))
+    return out
+
+
 def render_policy_video(
     policy: Any,
     out_path: str | os.PathLike,

@@ -12,9 +12,8 @@ Normalized scores use the random policy and the demonstrator (the sweep's ``expe
 
 from __future__ import annotations
 
-import base64
+import contextlib
 import datetime
-import html
 import json
 from collections import defaultdict
 from pathlib import Path
@@ -23,8 +22,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from drive_il.bench import stats
+from drive_il.bench.page import Page, interval_text, main_table_display
 from drive_il.data.io import git_commit
-from drive_il.eval import bootstrap_ci
 
 EPISODE_COLS = ("return", "length", "crashed", "mean_speed", "lane_changes", "right_lane_share")
 
@@ -120,103 +120,178 @@ def add_normalized(ep: pd.DataFrame, refs: dict[str, tuple[float, float]]) -> pd
     return ep
 
 
-def iqm(x: np.ndarray) -> float:
-    """Interquartile mean (mean of the middle 50%), as in rliable."""
-    x = np.sort(np.asarray(x, dtype=float))
-    if x.size == 0:
-        return float("nan")
-    lo, hi = int(np.floor(0.25 * x.size)), int(np.ceil(0.75 * x.size))
-    return float(x[lo:hi].mean()) if hi > lo else float(x.mean())
+REFERENCE_ALGOS = ("expert", "random")
+"""Rows that normalize the scores rather than compete."""
+TAUS = np.linspace(-0.25, 1.25, 61)
+"""Normalized-score thresholds of the performance profiles."""
+
+
+def main_preset(ep: pd.DataFrame) -> str:
+    """The sweep's own evaluation preset: the one most episodes were evaluated on."""
+    return str(ep["eval_preset"].value_counts().idxmax())
+
+
+def _units(g: pd.DataFrame, col: str) -> tuple[np.ndarray, str]:
+    """The values intervals are computed over: per-seed means with 3 or more training seeds,
+    else the evaluation episodes."""
+    by_seed = g.groupby("train_seed")[col]
+    if by_seed.ngroups >= 3:
+        return by_seed.mean().to_numpy(float), "seeds"
+    return g[col].to_numpy(float), "episodes"
+
+
+def _with_interval(rec: dict[str, Any], col: str, values: np.ndarray, statistic: str) -> None:
+    key = col if statistic == "mean" else f"{col}_{statistic}"
+    rec[key], rec[f"{key}_lo"], rec[f"{key}_hi"] = stats.interval([values], statistic)
 
 
 def main_table(ep: pd.DataFrame) -> pd.DataFrame:
-    """Per (label, eval preset) at each label's largest budget: mean with a 95% bootstrap interval
-    over training seeds when there are 3 or more, else over evaluation episodes; IQM over seeds'
-    (or episodes') normalized scores."""
+    """Per (label, eval preset) at each label's largest budget: the normalized score's IQM and
+    mean, return, crash rate and speed, each with its 95 % stratified-bootstrap interval
+    (:mod:`drive_il.bench.stats`) over training seeds when there are 3 or more, else over
+    evaluation episodes. Best IQM first, references last."""
+    main = main_preset(ep)
     recs = []
     for (label, preset), g in ep.groupby(["label", "eval_preset"], sort=False):
         g = g[g["budget"] == g["budget"].max()]
-        by_seed = g.groupby("train_seed")
-        unit = "seeds" if by_seed.ngroups >= 3 else "episodes"
+        norm, unit = _units(g, "normalized")
         rec: dict[str, Any] = {
             "algorithm": label,
+            "display": label if preset == main else f"{label} ({preset})",
             "eval_preset": preset,
+            "reference": str(g["algo"].iloc[0]) in REFERENCE_ALGOS,
             "budget": int(g["budget"].max()),
-            "seeds": by_seed.ngroups,
+            "seeds": int(g["train_seed"].nunique()),
             "episodes": len(g),
             "ci_over": unit,
         }
-        for col in ("normalized", "return", "crashed", "mean_speed"):
-            vals = by_seed[col].mean().to_numpy() if unit == "seeds" else g[col].to_numpy()
-            rec[col] = float(np.mean(vals))
-            rec[f"{col}_lo"], rec[f"{col}_hi"] = bootstrap_ci(vals)
-            if col == "normalized":
-                rec["normalized_iqm"] = iqm(vals)
+        _with_interval(rec, "normalized", norm, "iqm")
+        _with_interval(rec, "normalized", norm, "mean")
+        for col in ("return", "crashed", "mean_speed"):
+            _with_interval(rec, col, _units(g, col)[0], "mean")
+        recs.append(rec)
+    mt = pd.DataFrame(recs)
+    if mt.empty:
+        return mt
+    return mt.sort_values(["reference", "normalized_iqm"], ascending=[True, False]).reset_index(
+        drop=True
+    )
+
+
+def budget_table(ep: pd.DataFrame) -> pd.DataFrame:
+    """Per (label, eval preset, budget) of the learners: the mean normalized score and crash
+    rate with their 95 % intervals (over seeds with 3 or more, else episodes)."""
+    learners = ep[ep["budget"] > 0]
+    if learners.empty:
+        return pd.DataFrame()
+    main = main_preset(ep)
+    recs = []
+    for (label, preset, budget), g in learners.groupby(["label", "eval_preset", "budget"]):
+        rec: dict[str, Any] = {
+            "algorithm": label,
+            "display": label if preset == main else f"{label} ({preset})",
+            "eval_preset": preset,
+            "budget": int(budget),
+            "seeds": int(g["train_seed"].nunique()),
+            "episodes": len(g),
+        }
+        _with_interval(rec, "normalized", _units(g, "normalized")[0], "mean")
+        _with_interval(rec, "crash_rate", _units(g, "crashed")[0], "mean")
         recs.append(rec)
     return pd.DataFrame(recs)
 
 
-def budget_table(ep: pd.DataFrame) -> pd.DataFrame:
-    learners = ep[ep["budget"] > 0]
-    if learners.empty:
+def _learner_groups(ep: pd.DataFrame) -> dict[str, pd.DataFrame]:
+    """Each learner's episodes at its largest budget on the main preset (references left out)."""
+    main = ep[(ep["eval_preset"] == main_preset(ep)) & ~ep["algo"].isin(REFERENCE_ALGOS)]
+    return {
+        str(label): g[g["budget"] == g["budget"].max()]
+        for label, g in main.groupby("label", sort=False)
+    }
+
+
+def improvement_table(ep: pd.DataFrame, baseline: str = "bc") -> pd.DataFrame:
+    """``P(X > baseline)`` on the normalized score for every other learner, over the same units
+    as the main table, with its 95 % stratified-bootstrap interval."""
+    groups = _learner_groups(ep)
+    if baseline not in groups:
         return pd.DataFrame()
-    g = learners.groupby(["label", "eval_preset", "budget"])
-    return g.agg(
-        normalized=("normalized", "mean"),
-        crash_rate=("crashed", "mean"),
-        episodes=("return", "size"),
-        seeds=("train_seed", "nunique"),
-    ).reset_index()
+    base = _units(groups[baseline], "normalized")[0]
+    recs = []
+    for label, g in groups.items():
+        if label == baseline:
+            continue
+        x, unit = _units(g, "normalized")
+        p, lo, hi = stats.probability_of_improvement([x], [base])
+        recs.append({"algorithm": label, "p": p, "lo": lo, "hi": hi, "over": unit})
+    return pd.DataFrame(recs)
 
 
-# -- plots ---------------------------------------------------------------------------------------
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def plot_budget(bt: pd.DataFrame, path: Path, col: str, ylabel: str) -> Path | None:
-    if bt.empty or bt["budget"].nunique() < 1:
-        return None
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for (label, preset), g in bt.groupby(["label", "eval_preset"]):
-        g = g.sort_values("budget")
-        ax.plot(g["budget"], g[col], marker="o", label=f"{label} ({preset})")
-    ax.set_xscale("log")
-    ax.set_xlabel("expert demonstration episodes")
-    ax.set_ylabel(ylabel)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+def profile_curves(ep: pd.DataFrame) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Each learner's performance profile over its evaluation episodes; the band resamples the
+    episodes within each training seed (stratified by seed)."""
+    return {
+        label: stats.performance_profile(
+            [s["normalized"].to_numpy(float) for _, s in g.groupby("train_seed")], TAUS
+        )
+        for label, g in _learner_groups(ep).items()
+    }
 
 
-def plot_curves(curves: list[dict[str, Any]], path: Path) -> Path:
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for c in curves:
-        ax.plot(c["x"], c["y"], marker=".", label=c.get("label", ""))
-    ax.set_xlabel(curves[0].get("xlabel", ""))
-    ax.set_ylabel(curves[0].get("ylabel", ""))
-    ax.set_title(curves[0]["plot"].replace("_", " "))
-    ax.grid(alpha=0.3)
-    if any(c.get("label") for c in curves):
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+def reading(mt: pd.DataFrame, poi: pd.DataFrame, expert: str) -> str:
+    """One paragraph read off the main table: the best learner by IQM, which of its differences
+    the intervals resolve, the crash rates, and the probability of improvement over BC."""
+    learners = mt[~mt["reference"] & (mt["display"] == mt["algorithm"])]
+    if learners.empty:
+        return "No learner in this sweep: the table holds the references only."
+    best = learners.iloc[0]
+    unit = "training seeds" if best["ci_over"] == "seeds" else "evaluation episodes"
+    parts = [
+        f"The best learner by interquartile mean is **{best['algorithm']}**: normalized IQM "
+        f"{interval_text(best, 'normalized_iqm')} (1 is the demonstrator `{expert}`, 0 the random "
+        f"policy; intervals are 95 % stratified-bootstrap over {unit}), crash rate "
+        f"{best['crashed']:.0%}."
+    ]
+    above = [
+        r["algorithm"]
+        for _, r in learners.iloc[1:].iterrows()
+        if r["normalized_iqm_hi"] < best["normalized_iqm_lo"]
+    ]
+    ties = [
+        r["algorithm"]
+        for _, r in learners.iloc[1:].iterrows()
+        if r["normalized_iqm_hi"] >= best["normalized_iqm_lo"]
+    ]
+    if above:
+        parts.append(f"Its interval lies above those of {', '.join(above)} (resolved).")
+    if ties:
+        parts.append(
+            f"It overlaps {', '.join(ties)}: those differences are not resolved by this sweep."
+        )
+    ref = mt[mt["algorithm"] == f"expert:{expert}"]
+    if len(ref):
+        parts.append(f"The demonstrator crashes in {ref.iloc[0]['crashed']:.0%} of its episodes.")
+    if not poi.empty:
+        resolved = poi[(poi["lo"] > 0.5) | (poi["hi"] < 0.5)]
+        sentence = "; ".join(
+            f"{r['algorithm']} {r['p']:.2f} [{r['lo']:.2f}, {r['hi']:.2f}]"
+            for _, r in poi.iterrows()
+        )
+        parts.append(
+            f"Probability of improvement over bc: {sentence}"
+            + (
+                f" (resolved for {', '.join(resolved['algorithm'])})."
+                if len(resolved)
+                else " (none resolved)."
+            )
+        )
+    return " ".join(parts)
 
 
 # -- manifest, videos ----------------------------------------------------------------------------
-def manifest(rows: list[dict[str, Any]], sweep: str, wall: float) -> dict[str, Any]:
+def manifest(
+    rows: list[dict[str, Any]], sweep: str, wall: float, throughput: dict[str, Any] | None = None
+) -> dict[str, Any]:
     from drive_il.data.io import package_versions
 
     return {
@@ -225,12 +300,15 @@ def manifest(rows: list[dict[str, Any]], sweep: str, wall: float) -> dict[str, A
         "git_commit": git_commit(),
         "package_versions": package_versions(),
         "wall_time_s": wall,
+        "throughput": throughput,
         "runs": [
             {
                 "run_id": r["run_id"],
                 "spec": r["spec"],
                 "status": r.get("status"),
                 "wall_time_s": r.get("wall_time_s"),
+                "env_steps_taken": r.get("env_steps_taken"),
+                "peak_rss_mb": r.get("peak_rss_mb"),
                 "error": r.get("error"),
             }
             for r in rows
@@ -252,56 +330,75 @@ def policy_for_row(row: dict[str, Any]):
     return None
 
 
-def make_videos(rows: list[dict[str, Any]], out: Path, preset: str, seed: int) -> dict[str, str]:
-    """One short video per algorithm label (its first run that has a policy)."""
-    from drive_il.video import render_policy_video
+def make_grid_video(
+    rows: list[dict[str, Any]], out: Path, preset: str, seed: int
+) -> tuple[str, list[dict[str, Any]]] | None:
+    """One video of every algorithm (its first run that has a policy) driving the same
+    evaluation episode ``seed``, tiled side by side (:func:`drive_il.video.grid_frames`), at
+    ``videos/grid.mp4``; reused when ``videos/grid.json`` says it shows the same runs and seed.
+    Returns the path relative to ``out`` and the episodes' summaries."""
+    from drive_il.video import grid_frames, record_episode, write_video
 
-    vids: dict[str, str] = {}
-    (out / "videos").mkdir(parents=True, exist_ok=True)
+    chosen: dict[str, dict[str, Any]] = {}
     for r in rows:
-        if r.get("status") != "ok" or r["spec"]["algo"] == "demos":
+        if r.get("status") == "ok" and r["spec"]["algo"] != "demos":
+            chosen.setdefault(label_of(r), r)
+    key = {"seed": seed, "preset": preset, "runs": [r["run_id"] for r in chosen.values()]}
+    folder = out / "videos"
+    folder.mkdir(parents=True, exist_ok=True)
+    meta, path = folder / "grid.json", folder / "grid.mp4"
+    if path.exists() and meta.exists():
+        old = json.loads(meta.read_text())
+        if old.get("key") == key:
+            return str(path.relative_to(out)), old["episodes"]
+    episodes = []
+    for label, r in chosen.items():
+        policy = policy_for_row(r)
+        if policy is None:
             continue
-        label = label_of(r)
-        if label in vids:
-            continue
-        path = out / "videos" / f"{label.replace(':', '_')}.mp4"
-        if not path.exists():
-            policy = policy_for_row(r)
-            if policy is None:
-                continue
-            render_policy_video(
-                policy, path, preset, seed=seed, obs_type=getattr(policy, "obs_type", "features")
-            )
-        vids[label] = str(path.relative_to(out))
-    return vids
+        with contextlib.suppress(AttributeError):
+            policy.name = label  # the frames' banner names the algorithm, not the model file
+        frames, summary = record_episode(
+            policy, preset, seed=seed, obs_type=getattr(policy, "obs_type", "features")
+        )
+        summary["policy"] = label
+        episodes.append((frames, summary))
+    if not episodes:
+        return None
+    write_video(grid_frames(episodes, columns=2, scale=1.0), path)
+    summaries = [s for _, s in episodes]
+    meta.write_text(json.dumps({"key": key, "episodes": summaries}, indent=1))
+    return str(path.relative_to(out)), summaries
 
 
 # -- writing -------------------------------------------------------------------------------------
-def _fmt_ci(r: pd.Series, col: str) -> str:
-    return f"{r[col]:.3f} [{r[col + '_lo']:.3f}, {r[col + '_hi']:.3f}]"
-
-
-def main_table_display(mt: pd.DataFrame) -> pd.DataFrame:
-    """The main table with "mean [lo, hi]" cells, as shown in summary.md and report.html."""
-    return pd.DataFrame(
-        {
-            "algorithm": mt["algorithm"],
-            "eval": mt["eval_preset"],
-            "demos": mt["budget"],
-            "seeds": mt["seeds"],
-            "episodes": mt["episodes"],
-            "normalized (95% CI)": [_fmt_ci(r, "normalized") for _, r in mt.iterrows()],
-            "IQM": mt["normalized_iqm"].map(lambda x: f"{x:.3f}"),
-            "return": [_fmt_ci(r, "return") for _, r in mt.iterrows()],
-            "crash rate": [_fmt_ci(r, "crashed") for _, r in mt.iterrows()],
-            "mean speed": mt["mean_speed"].map(lambda x: f"{x:.2f}"),
-            "CI over": mt["ci_over"],
-        }
-    )
-
-
 def main_table_markdown(mt: pd.DataFrame) -> str:
     return main_table_display(mt).to_markdown(index=False)
+
+
+def _collect_extras(
+    rows: list[dict[str, Any]],
+) -> tuple[dict[str, list[dict[str, Any]]], dict[str, list[dict[str, Any]]]]:
+    """The rows' per-run curves (grouped by plot; ``group`` names the learner and budget, so
+    seeds average) and extra tables (grouped by name)."""
+    curves: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    tables: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for r in rows:
+        if r.get("status") != "ok":
+            continue
+        spec = r["spec"]
+        run = f"{label_of(r)} b{spec['budget']}"
+        for c in r.get("curves", []):
+            curves[c["plot"]].append({**c, "group": f"{run} {c.get('label', '')}".strip()})
+        for name, recs in (r.get("tables") or {}).items():
+            tables[name].extend(
+                {"run": label_of(r), "budget": spec["budget"], "seed": spec["seed"], **x}
+                for x in recs
+            )
+    return curves, tables
+
+
+OPE_TABLE = "ope_estimates"
 
 
 def write_report(
@@ -313,9 +410,13 @@ def write_report(
     video_preset: str | None = None,
     videos: bool = True,
     notes: list[str] | None = None,
+    throughput: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Write results.{parquet,csv}, runs.csv, manifest.json, plots/, videos/, summary.md and
-    report.html under ``out``; return a small summary."""
+    report.html under ``out``; return a small summary with the main table. ``throughput``: the
+    sweep's figures from :func:`drive_il.bench.throughput.throughput`, shown in the header."""
+    from drive_il.bench import figures
+    from drive_il.bench.throughput import throughput_lines
     from drive_il.seeds import EVAL_SEED_BASE
 
     out = Path(out)
@@ -330,115 +431,71 @@ def write_report(
     runs = runs_frame(rows)
     runs.to_csv(out / "runs.csv", index=False)
     (out / "manifest.json").write_text(
-        json.dumps(manifest(rows, sweep, wall), indent=1, default=str)
+        json.dumps(manifest(rows, sweep, wall, throughput), indent=1, default=str)
     )
+    scored = not ep.empty and ep["normalized"].notna().any()
+    mt = main_table(ep) if scored else pd.DataFrame()
+    bt = budget_table(ep) if scored else pd.DataFrame()
+    poi = improvement_table(ep) if scored else pd.DataFrame()
+    text = reading(mt, poi, ref_expert) if not mt.empty else "No scored results."
+    plots: dict[str, list[tuple[str, Path]]] = defaultdict(list)
 
-    mt = main_table(ep) if not ep.empty else pd.DataFrame()
-    bt = budget_table(ep) if not ep.empty else pd.DataFrame()
-    plots: list[tuple[str, Path]] = []
-    for col, ylabel in (("normalized", "normalized score"), ("crash_rate", "crash rate")):
-        p = plot_budget(bt, out / "plots" / f"{col}_vs_demos.png", col, ylabel)
-        if p is not None:
-            plots.append((f"{ylabel} vs demonstrations", p))
-    curves: dict[str, list[dict[str, Any]]] = defaultdict(list)
-    tables: dict[str, list[dict[str, Any]]] = defaultdict(list)
-    for r in rows:
-        if r.get("status") != "ok":
-            continue
-        for c in r.get("curves", []):
-            spec = r["spec"]
-            run = f"{label_of(r)} b{spec['budget']} s{spec['seed']}"
-            curves[c["plot"]].append({**c, "label": f"{run} {c.get('label', '')}".strip()})
-        for name, recs in (r.get("tables") or {}).items():
-            spec = r["spec"]
-            tables[name].extend(
-                {"run": label_of(r), "budget": spec["budget"], "seed": spec["seed"], **x}
-                for x in recs
+    def add(section: str, title: str, path: Path | None) -> None:
+        if path is not None:
+            plots[section].append((title, path))
+
+    plot_dir = out / "plots"
+    if not mt.empty:
+        add("headline", "normalized score", figures.headline(mt, plot_dir / "headline.png"))
+    if not bt.empty and bt["budget"].nunique() > 1:
+        for col, ylabel in (("normalized", "normalized score"), ("crash_rate", "crash rate")):
+            path = plot_dir / f"{col}_vs_demos.png"
+            add(
+                "curves", f"{ylabel} vs demonstrations", figures.budget_bands(bt, path, col, ylabel)
             )
+    if scored:
+        profiles = figures.profiles(profile_curves(ep), TAUS, plot_dir / "profiles.png")
+        add("curves", "performance profiles", profiles)
+        better = figures.improvement(poi, "bc", plot_dir / "improvement.png")
+        add("curves", "probability of improvement over bc", better)
+    curves, tables = _collect_extras(rows)
     for name, cs in curves.items():
-        plots.append((name.replace("_", " "), plot_curves(cs, out / "plots" / f"{name}.png")))
-    vids = {}
-    if videos:
-        vids = make_videos(
+        add("runs", name.replace("_", " "), figures.averaged_curves(cs, plot_dir / f"{name}.png"))
+    if OPE_TABLE in tables:
+        scatter = figures.ope_scatter(pd.DataFrame(tables[OPE_TABLE]), plot_dir / "ope.png")
+        add("ope", "off-policy estimate against truth", scatter)
+    grid = None
+    if videos and rows:
+        grid = make_grid_video(
             rows, out, video_preset or rows[0]["spec"]["eval_preset"], EVAL_SEED_BASE
         )
-
     failed = runs[runs["status"] != "ok"] if not runs.empty else runs
-    md = [f"# drive-il benchmark: `{sweep}`", ""]
-    md += [
-        f"- runs: {len(runs)} ({len(failed)} failed); wall time {wall:.0f} s",
-        f"- git commit: `{git_commit()}`",
+    header = [
+        f"runs: {len(runs)} ({len(failed)} failed); wall time {wall:.0f} s",
+        f"git commit: `{git_commit()}`",
+        *(
+            f"references on `{preset}`: random {r0:.2f}, expert:{ref_expert} {r1:.2f}"
+            for preset, (r0, r1) in refs.items()
+        ),
+        *(throughput_lines(throughput) if throughput else []),
+        *(notes or []),
     ]
-    for preset, (r0, r1) in refs.items():
-        md.append(f"- references on `{preset}`: random {r0:.2f}, expert:{ref_expert} {r1:.2f}")
-    md += [f"- {n}" for n in notes or []]
-    md += ["", "## Main table", "", main_table_markdown(mt) if not mt.empty else "(no results)", ""]
-    md += [
-        "BC and DAgger policies decide from observations alone, without simulator access; "
-        "apprenticeship and IRL policies are the planner (with simulator lookahead) driven by "
-        "a learned reward, like the expert.",
-        "",
-    ]
-    if not bt.empty:
-        md += ["## Score vs demonstrations", "", bt.to_markdown(index=False, floatfmt=".3f"), ""]
-    for name, recs in tables.items():
-        md += [
-            f"## {name.replace('_', ' ')}",
-            "",
-            pd.DataFrame(recs).to_markdown(index=False, floatfmt=".4g"),
-            "",
-        ]
-    if len(failed):
-        md += ["## Failed runs", "", failed[["run_id", "error"]].to_markdown(index=False), ""]
-    md += ["## Plots", ""] + [f"![{t}]({p.relative_to(out)})" for t, p in plots]
-    md += ["", "## Videos", ""] + [f"- [{k}]({v})" for k, v in vids.items()]
-    (out / "summary.md").write_text("\n".join(md) + "\n")
-    (out / "report.html").write_text(_html(sweep, md, mt, bt, tables, plots, vids, out, failed))
+    page = Page(sweep, ref_expert, header, text, mt, bt, poi, tables, plots, grid, failed, out)
+    (out / "summary.md").write_text(page.markdown())
+    (out / "report.html").write_text(page.html())
     return {
         "out": str(out),
         "runs": len(runs),
         "failed": int(len(failed)),
         "main_table": mt.to_dict(orient="records") if not mt.empty else [],
+        "reading": text,
+        "throughput": throughput,
     }
 
 
-def _html(sweep, md, mt, bt, tables, plots, vids, out: Path, failed) -> str:
-    def table(df: pd.DataFrame) -> str:
-        return df.to_html(index=False, float_format=lambda x: f"{x:.3f}", border=0, classes="t")
-
-    intro = md[: next(i for i, x in enumerate(md) if x.startswith("## "))]
-    head = "\n".join(f"<li>{html.escape(x[2:])}</li>" for x in intro if x.startswith("- "))
-    parts = [
-        "<!doctype html><html><head><meta charset='utf-8'>",
-        f"<title>drive-il {html.escape(sweep)}</title><style>body{{font-family:sans-serif;"
-        "max-width:1100px;margin:2em auto;padding:0 1em}} table.t{{border-collapse:collapse;"
-        "font-size:13px}} .t td,.t th{{border-bottom:1px solid #ddd;padding:3px 8px}}"
-        " img{{max-width:540px;margin:4px}} video{{width:540px;margin:4px}}</style></head><body>",
-        f"<h1>drive-il benchmark: {html.escape(sweep)}</h1><ul>{head}</ul>",
-        "<h2>Main table</h2>",
-        table(mt) if not mt.empty else "<p>(no results)</p>",
-        "<p>BC and DAgger decide from observations alone, without simulator access; "
-        "apprenticeship and IRL policies are the planner driven by a learned reward.</p>",
-    ]
-    if not bt.empty:
-        parts += ["<h2>Score vs demonstrations</h2>", table(bt)]
-    for name, recs in tables.items():
-        parts += [f"<h2>{html.escape(name.replace('_', ' '))}</h2>", table(pd.DataFrame(recs))]
-    if len(failed):
-        parts += ["<h2>Failed runs</h2>", table(failed[["run_id", "error"]])]
-    parts += ["<h2>Plots</h2>"]
-    for title, p in plots:
-        data = base64.b64encode(p.read_bytes()).decode()
-        parts.append(
-            f"<figure><img src='data:image/png;base64,{data}' alt='{html.escape(title)}'>"
-            f"<figcaption>{html.escape(title)}</figcaption></figure>"
-        )
-    parts += ["<h2>Videos</h2>"]
-    for label, rel in vids.items():
-        parts.append(
-            f"<figure><video controls muted playsinline preload='metadata' "
-            f"src='{html.escape(rel)}'></video><figcaption>{html.escape(label)}"
-            "</figcaption></figure>"
-        )
-    parts.append("</body></html>")
-    return "\n".join(parts)
+def headline_text(summary: dict[str, Any]) -> str:
+    """The main table of a :func:`write_report` summary as plain text, for the terminal."""
+    mt = pd.DataFrame(summary.get("main_table") or [])
+    if mt.empty:
+        return "(no scored results)"
+    return main_table_display(mt).to_string(index=False)

@@ -23,7 +23,7 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from drive_il.bench.store import RowStore, RunContext, RunSpec
+from drive_il.bench.store import RUNNER_KEYS, RowStore, RunContext, RunSpec
 from drive_il.errors import DriveILError
 
 BACKENDS = ("local", "ray")
@@ -42,8 +42,10 @@ COST_HINT = {
 
 
 def execute(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
-    """Run one spec: ``{"run_id", "spec", "status", "wall_time_s", ...algorithm row}``."""
-    from drive_il.bench.runs import RUNS
+    """Run one spec: ``{"run_id", "spec", "status", "wall_time_s", "env_steps_taken",
+    "steps_per_s", "peak_rss_mb", ...algorithm row}`` (the env steps the run took, the peak
+    memory of the process that ran it)."""
+    from drive_il.bench.runs import algorithms
 
     try:
         import torch
@@ -51,17 +53,28 @@ def execute(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
         torch.set_num_threads(1)
     except ImportError:  # pragma: no cover
         pass
+    from drive_il.bench.throughput import peak_rss_mb
+    from drive_il.envs import env_steps_taken
+
+    steps0 = env_steps_taken()
     t0 = time.perf_counter()
     row: dict[str, Any] = {"run_id": spec.run_id, "spec": dataclasses.asdict(spec)}
     try:
-        fn = RUNS[spec.algo]
-        row.update(fn(spec, ctx))
+        fn = algorithms()[spec.algo]
+        result = fn(spec, ctx)
+        clash = sorted(set(result) & set(RUNNER_KEYS))
+        if clash:
+            raise AssertionError(f"run {spec.algo} returned the runner's own keys {clash}")
+        row.update(result)
         row["status"] = "ok"
     except Exception as e:  # a failed run is recorded, never fatal to the sweep
         row["status"] = "failed"
         row["error"] = f"{type(e).__name__}: {e}"
         row["traceback"] = traceback.format_exc(limit=8)
     row["wall_time_s"] = time.perf_counter() - t0
+    row["env_steps_taken"] = env_steps_taken() - steps0
+    row["steps_per_s"] = row["env_steps_taken"] / max(row["wall_time_s"], 1e-9)
+    row["peak_rss_mb"] = peak_rss_mb()
     return row
 
 

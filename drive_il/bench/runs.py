@@ -1,4 +1,4 @@
-"""What each run of a sweep does: name -> ``fn(spec, ctx) -> row`` (:data:`RUNS`).
+"""What each run of a sweep does: name -> ``fn(spec, ctx) -> row`` (:func:`algorithms`).
 
 Every learner in :data:`drive_il.algos.registry.LEARNERS` runs through one function,
 :func:`run_learner` (demonstrations, config, train, save, evaluate); the other run kinds are the
@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from drive_il.bench.store import RunContext, RunSpec
+from drive_il.bench.store import RUNNER_KEYS, RunContext, RunSpec
 from drive_il.errors import DriveILError
 from drive_il.eval import evaluate
 from drive_il.seeds import DEMO_SEED_STRIDE, EVAL_SEED_BASE, demo_seeds
@@ -189,7 +189,7 @@ def _evaluated(policy: Any, spec: RunSpec, model: Path, extra: dict) -> dict[str
     """The row of a trained learner: its evaluation, model path, extras, and (when the sweep asks
     for it at this budget) the compounding-error curves."""
     row = eval_row(policy, spec, getattr(policy, "obs_type", "features"))
-    clash = sorted((set(row) | {"model"}) & set(extra) - {"curves", "tables"})
+    clash = sorted((set(row) | {"model", *RUNNER_KEYS}) & set(extra) - {"curves", "tables"})
     if clash:  # a learner's summary must not shadow the row's own columns
         raise AssertionError(f"{spec.algo} summary keys {clash} shadow the bench row's")
     row.update(extra)
@@ -351,6 +351,8 @@ def run_ope(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
                     "truth": truth,
                     "truth_se": se,
                     "rel_error": abs(e["value"] - truth) / max(abs(truth), 1e-9),
+                    "ci_lo": e["ci_lo"],
+                    "ci_hi": e["ci_hi"],
                     "ci_covers": bool(e["ci_lo"] <= truth <= e["ci_hi"]),
                     "ess_over_n": e["ess_over_n"],
                 }
@@ -372,27 +374,8 @@ def run_ope(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
     return {
         "policy": f"expert:{expert}@T={temp:g} (behavior)",
         "logged_episodes": len(logged),
-        "curves": _ope_curves(recs),
         "tables": {"ope_estimates": recs, "ope_summary": summary},
     }
-
-
-def _ope_curves(recs: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Estimate against truth across the target policies, one curve per estimator."""
-    curves = []
-    for est in sorted({r["estimator"] for r in recs}):
-        rs = sorted((r for r in recs if r["estimator"] == est), key=lambda r: r["truth"])
-        curves.append(
-            {
-                "plot": "ope_estimate_vs_truth",
-                "label": est,
-                "x": [r["truth"] for r in rs],
-                "y": [r["estimate"] for r in rs],
-                "xlabel": "on-policy return (truth)",
-                "ylabel": "off-policy estimate",
-            }
-        )
-    return curves
 
 
 def _registered_learners() -> dict[str, AlgoFn]:
@@ -406,4 +389,9 @@ RUNS.update(
         "ope": run_ope,
     }
 )
-RUNS.update(_registered_learners())
+
+
+def algorithms() -> dict[str, AlgoFn]:
+    """Every run a sweep may name: the fixed runs of :data:`RUNS` and every learner registered
+    at the time of the call (a learner registered after this module's import included)."""
+    return {**RUNS, **_registered_learners()}

@@ -16,6 +16,19 @@ from drive_il.errors import DriveILError
 
 BENCH_FORMAT = 1
 
+RUNNER_KEYS = (
+    "run_id",
+    "spec",
+    "status",
+    "error",
+    "traceback",
+    "wall_time_s",
+    "env_steps_taken",
+    "steps_per_s",
+    "peak_rss_mb",
+)
+"""The keys the runner writes into every row (a run's own row must not use them)."""
+
 
 @dataclasses.dataclass(frozen=True)
 class RunSpec:

@@ -1,6 +1,6 @@
 """Sweep presets: ``smoke`` (CI, < 3 min on 2 cores), ``quick`` (< 20 min), ``full`` (a cluster).
 
-A sweep is built from the algorithms registered in :data:`drive_il.bench.runs.RUNS`; learners
+A sweep is built from the algorithms of :func:`drive_il.bench.runs.algorithms`; learners
 that are not registered (not yet part of this version) are left out, never faked.
 """
 
@@ -130,7 +130,9 @@ def sweep_preset(name: str, overrides: dict[str, Any] | None = None) -> SweepPre
     """The sweep preset ``name`` with ``overrides`` (fields of :data:`OVERRIDABLE`) applied and
     checked: known learners, styles and demonstrator, positive budgets and episode counts, seeds
     >= 0. The demonstrator stays among the styles: the normalized score needs it."""
-    from drive_il.bench.runs import RUNS as ALGOS
+    from drive_il.bench.runs import algorithms
+
+    algos = algorithms()
     from drive_il.experts import DEFAULT_EXPERT, available_experts
 
     if name not in SWEEPS:
@@ -144,9 +146,9 @@ def sweep_preset(name: str, overrides: dict[str, Any] | None = None) -> SweepPre
             ov[key] = tuple(ov[key])
             if not ov[key] and key != "styles":
                 raise DriveILError(f"--{key} needs at least one value")
-    unknown = [a for a in ov.get("learners", ()) if a not in ALGOS or a in REFERENCE_ALGOS]
+    unknown = [a for a in ov.get("learners", ()) if a not in algos or a in REFERENCE_ALGOS]
     if unknown:
-        learners = sorted(a for a in ALGOS if a not in REFERENCE_ALGOS)
+        learners = sorted(a for a in algos if a not in REFERENCE_ALGOS)
         raise DriveILError(f"unknown learner(s) {unknown}; choose from {', '.join(learners)}")
     styles = [s for s in ov.get("styles", ()) if s not in available_experts()]
     if styles:
@@ -185,7 +187,9 @@ def build_sweep(name: str, overrides: dict[str, Any] | None = None) -> list[RunS
 
 def sweep_runs(sw: SweepPreset) -> list[RunSpec]:
     """The runs of a checked sweep (from :func:`sweep_preset`), phase by phase."""
-    from drive_il.bench.runs import RUNS as ALGOS
+    from drive_il.bench.runs import algorithms
+
+    algos = algorithms()
 
     specs: list[RunSpec] = []
     main_eval = sw.eval_presets[0]
@@ -228,7 +232,7 @@ def sweep_runs(sw: SweepPreset) -> list[RunSpec]:
                 options={"expert": sw.expert},
             )
         )
-    learners = [a for a in sw.learners if a in ALGOS]
+    learners = [a for a in sw.learners if a in algos]
     transfer = {}
     if len(sw.eval_presets) > 1 and sw.transfer_eval_episodes > 0:
         transfer = {"transfer": sw.eval_presets[1], "transfer_episodes": sw.transfer_eval_episodes}
@@ -253,7 +257,7 @@ def sweep_runs(sw: SweepPreset) -> list[RunSpec]:
                         options=opts,
                     )
                 )
-    if sw.ope_episodes and "ope" in ALGOS:
+    if sw.ope_episodes and "ope" in algos:
         specs.append(
             make_spec(
                 "ope",
@@ -281,6 +285,8 @@ def is_planner_based(algo: str) -> bool:
 
 def skipped_learners(sw: SweepPreset) -> Sequence[str]:
     """Learners a sweep asks for that this version does not provide."""
-    from drive_il.bench.runs import RUNS as ALGOS
+    from drive_il.bench.runs import algorithms
 
-    return [a for a in sw.learners if a not in ALGOS]
+    algos = algorithms()
+
+    return [a for a in sw.learners if a not in algos]

@@ -28,7 +28,7 @@ __all__ = ["build_parser", "comma_ints", "comma_names", "exit_code", "main"]
 
 
 def build_parser() -> common.Parser:
-    from drive_il.cli import bench, collect, evaluate, ope, train
+    from drive_il.cli import bench, collect, evaluate, ope, report, train
 
     parser = common.Parser(
         prog=common.PROG, description="Autonomous-driving imitation benchmark on highway-env."
@@ -40,6 +40,7 @@ def build_parser() -> common.Parser:
     ope.add_log_parser(sub)
     ope.add_ope_parser(sub)
     bench.add_parser(sub)
+    report.add_parser(sub)
     return parser
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import resource
 import time
 from pathlib import Path
 from typing import Any
@@ -86,6 +87,16 @@ def run(args: argparse.Namespace) -> dict[str, Any] | common.Outcome:
         for s in [skipped_learners(sw)]
         if s
     ]
+    from drive_il.bench.throughput import peak_rss_mb, plain_step_rate, throughput
+
+    tp = throughput(
+        rows,
+        wall=total,
+        workers=args.workers,
+        plain_steps_per_s=plain_step_rate(sw.eval_presets[0]),
+    )
+    tp["parent_peak_rss_mb"] = peak_rss_mb()
+    tp["children_peak_rss_mb"] = peak_rss_mb(resource.RUSAGE_CHILDREN) if args.workers > 1 else None
     summary = write_report(
         rows,
         out,
@@ -94,11 +105,15 @@ def run(args: argparse.Namespace) -> dict[str, Any] | common.Outcome:
         videos=not args.no_videos,
         video_preset=sw.eval_presets[0],
         notes=notes,
+        throughput=tp,
     )
     summary["wall_time_s"] = wall
     summary["total_wall_time_s"] = total
     if not args.json:
-        summary = {k: v for k, v in summary.items() if k != "main_table"}
+        from drive_il.bench.report import headline_text
+
+        print(headline_text(summary))
+        summary = {k: v for k, v in summary.items() if k not in ("main_table", "throughput")}
         summary["summary"] = str(Path(out) / "summary.md")
     failed = [r for r in rows if r.get("status") != "ok"]
     if not failed:

@@ -16,7 +16,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from drive_il.envs import EnvPreset, get_preset, make_env
+from drive_il.envs import EnvPreset, counted_imap, get_preset, make_env
 from drive_il.errors import DriveILError
 from drive_il.features import reward_features
 from drive_il.spaces import N_ACTIONS, N_FEATURES
@@ -237,7 +237,7 @@ def iter_episodes(
     with ctx.Pool(
         min(workers, len(jobs)), initializer=_init_worker, initargs=(p, obs_type)
     ) as pool:
-        yield from pool.imap(_work, jobs, chunksize=1)
+        yield from counted_imap(pool, _work, jobs)
 
 
 def collect(

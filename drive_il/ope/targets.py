@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from drive_il.data.rollout import replay
-from drive_il.envs import get_preset, make_env
+from drive_il.envs import counted_imap, get_preset, make_env
 from drive_il.errors import DriveILError
 from drive_il.ope.estimators import SUM_TOL
 from drive_il.ope.logs import episode_name
@@ -283,7 +283,7 @@ def target_probs_many(
             with mp.get_context("fork").Pool(
                 min(workers, len(jobs)), initializer=_init_resim_worker
             ) as pool:
-                results = _progress(pool.imap(_resim_job, jobs), len(jobs), progress)
+                results = _progress(counted_imap(pool, _resim_job, jobs), len(jobs), progress)
     finally:
         for env in _WORKER.pop("envs", {}).values():
             env.close()
