@@ -105,11 +105,12 @@ def source_from_args(args: argparse.Namespace, entry: Any) -> Any:
         src: Any = DatasetSource(
             args.demos, episodes=args.episodes, obs_type=args.obs_type, expert=args.expert
         )
-        src.check()
+        meta = src.check()
         if entry.queries_expert:
             from drive_il.experts import load_spec
 
-            load_spec(src.expert or _missing_expert(entry))
+            # The expert to query: --expert, else the one that recorded the dataset.
+            load_spec(src.expert or meta.get("expert") or _missing_expert(entry))
         return src
     if args.expert is None:
         raise DriveILError("give --demos DIR or --expert NAME --episodes N")
@@ -135,7 +136,9 @@ def source_from_args(args: argparse.Namespace, entry: Any) -> Any:
 def _missing_expert(entry: Any) -> str:
     from drive_il.errors import DriveILError
 
-    raise DriveILError(f"{entry.name} queries an expert: give --expert NAME")
+    raise DriveILError(
+        f"{entry.name} queries an expert and the dataset names none: give --expert NAME"
+    )
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:

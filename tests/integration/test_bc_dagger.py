@@ -461,6 +461,25 @@ def test_cli_train_dagger_from_an_expert_and_from_a_dataset(demos, tmp_path) -> 
     assert [r["first_seed"] for r in load_checkpoint(out2)["records"]] == [2, 3]
 
 
+def test_dagger_queries_the_expert_that_recorded_its_dataset(demos, tmp_path) -> None:
+    """``train dagger --demos DIR`` without ``--expert``: the dataset's recording expert labels;
+    a dataset that names none is refused before any work, naming the missing option."""
+    from drive_il.algos import registry
+    from drive_il.cli import build_parser
+    from drive_il.cli.train import source_from_args
+    from drive_il.data import save_dataset
+
+    entry, parser = registry.get("dagger"), build_parser()
+    named = save_dataset(tmp_path / "named", demos["features"][:2], {"expert": "cautious"})
+    out = ["--out", str(tmp_path / "m.pt")]
+    args = parser.parse_args(["train", "dagger", "--demos", str(named), *out])
+    assert source_from_args(args, entry).load().expert == "cautious"
+    bare = save_dataset(tmp_path / "bare", demos["features"][:2], {})
+    args = parser.parse_args(["train", "dagger", "--demos", str(bare), *out])
+    with pytest.raises(DriveILError, match="the dataset names none: give --expert NAME"):
+        source_from_args(args, entry)
+
+
 def _run_cli(argv: list[str]) -> int:
     """``drive-il ARGV`` in this process: its exit code (parse errors exit through SystemExit)."""
     from drive_il.cli import main

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import io
+import os
 import shutil
 
 import numpy as np
@@ -36,7 +37,11 @@ def test_missing_report_is_a_check_error(tmp_path, check_report) -> None:
     assert check_report.main([str(tmp_path / "nope.html"), "--chromium", "/bin/true"]) == 2
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed")
+REQUIRE_BROWSER = os.environ.get("DRIVE_IL_REQUIRE_BROWSER") == "1"
+"""Set by .ci/run, which installs Chromium: then these checks fail instead of skipping."""
+
+
+@pytest.mark.skipif(CHROMIUM is None and not REQUIRE_BROWSER, reason="Chromium is not installed")
 def test_image_loads_and_missing_video_fails(tmp_path, check_report) -> None:
     page = tmp_path / "report.html"
     page.write_text(
