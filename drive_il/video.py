@@ -289,6 +289,23 @@ def write_video(
     return path
 
 
+def read_frames(path: str | os.PathLike) -> list[np.ndarray]:
+    """The RGB frames of a video file written by :func:`write_video` (decoded by OpenCV)."""
+    cap = cv2.VideoCapture(str(path))
+    frames = []
+    try:
+        while True:
+            ok, frame = cap.read()
+            if not ok:
+                break
+            frames.append(cv2.cvtColor(frame, cv2.COLOR_BGR2RGB))
+    finally:
+        cap.release()
+    if not frames:
+        raise DriveILError(f"cannot read video frames from {path}")
+    return frames
+
+
 def _tile(
     frames: Sequence[np.ndarray], t: int, summary: dict[str, Any], scale: float
 ) -> np.ndarray:

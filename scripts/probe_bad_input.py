@@ -167,6 +167,9 @@ def probes() -> list[Probe]:
             ("train", "bc", "--demos", "demos", "--nope", "1", "--out", "m.pt"),
             "unrecognized",
         ),
+        # report
+        Probe("report of a missing folder", ("report", "no-such-folder"), "not a folder"),
+        Probe("report of a folder without runs", ("report", "demos"), "no bench runs"),
         # bench
         Probe("bench out is a file", ("bench", "--out", "existing.csv"), "is a file"),
         Probe("bench out unwritable", ("bench", "--out", "/proc/x"), "cannot write"),

@@ -194,10 +194,17 @@ class Page:
             parts.append(_table(self._display(), list(self.mt["reference"].astype(bool))))
         if self.grid:
             rel, eps = self.grid
-            seed = eps[0]["seed"] if eps else ""
+            seed = next((e["seed"] for e in eps if "seed" in e), "")
+            missing = [e["policy"] for e in eps if e.get("missing_model")]
+            note = (
+                f"; not shown (their models are not stored with the report): {', '.join(missing)}"
+                if missing
+                else ""
+            )
             parts += [
                 "<h2>Every algorithm on the same evaluation episode</h2>",
-                f"<p class='context'>seed {seed}; a red frame marks a crash; 4 steps a second</p>",
+                f"<p class='context'>seed {seed}; a red frame marks a crash; 4 steps a second"
+                f"{html.escape(note)}</p>",
                 f"<video controls muted playsinline preload='metadata' src='{html.escape(rel)}'>"
                 "</video>",
             ]

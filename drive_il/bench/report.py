@@ -211,18 +211,26 @@ def _learner_groups(ep: pd.DataFrame) -> dict[str, pd.DataFrame]:
 
 
 def improvement_table(ep: pd.DataFrame, baseline: str = "bc") -> pd.DataFrame:
-    """``P(X > baseline)`` on the normalized score for every other learner, over the same units
-    as the main table, with its 95 % stratified-bootstrap interval."""
+    """``P(X > baseline)`` on the normalized score for every other learner, with its 95 %
+    stratified-bootstrap interval: over per-seed means when both have 3 or more training seeds,
+    else over both's evaluation episodes (one unit for both sides)."""
     groups = _learner_groups(ep)
     if baseline not in groups:
         return pd.DataFrame()
-    base = _units(groups[baseline], "normalized")[0]
+    base = groups[baseline]
     recs = []
     for label, g in groups.items():
         if label == baseline:
             continue
         x, unit = _units(g, "normalized")
-        p, lo, hi = stats.probability_of_improvement([x], [base])
+        y, base_unit = _units(base, "normalized")
+        if unit != base_unit:
+            x, y, unit = (
+                g["normalized"].to_numpy(float),
+                base["normalized"].to_numpy(float),
+                "episodes",
+            )
+        p, lo, hi = stats.probability_of_improvement([x], [y])
         recs.append({"algorithm": label, "p": p, "lo": lo, "hi": hi, "over": unit})
     return pd.DataFrame(recs)
 
@@ -268,6 +276,12 @@ def reading(mt: pd.DataFrame, poi: pd.DataFrame, expert: str) -> str:
         parts.append(
             f"It overlaps {', '.join(ties)}: those differences are not resolved by this sweep."
         )
+    if set(learners["ci_over"]) == {"seeds", "episodes"}:
+        few = ", ".join(learners.loc[learners["ci_over"] == "episodes", "algorithm"])
+        parts.append(
+            f"{few} ran with fewer than 3 training seeds: their intervals are over evaluation "
+            "episodes and leave out the spread between seeds."
+        )
     ref = mt[mt["algorithm"] == f"expert:{expert}"]
     if len(ref):
         parts.append(f"The demonstrator crashes in {ref.iloc[0]['crashed']:.0%} of its episodes.")
@@ -290,14 +304,19 @@ def reading(mt: pd.DataFrame, poi: pd.DataFrame, expert: str) -> str:
 
 # -- manifest, videos ----------------------------------------------------------------------------
 def manifest(
-    rows: list[dict[str, Any]], sweep: str, wall: float, throughput: dict[str, Any] | None = None
+    rows: list[dict[str, Any]],
+    sweep: str,
+    wall: float,
+    throughput: dict[str, Any] | None = None,
+    computed_at: str | None = None,
 ) -> dict[str, Any]:
     from drive_il.data.io import package_versions
 
     return {
         "sweep": sweep,
         "created": datetime.datetime.now(datetime.UTC).isoformat(),
-        "git_commit": git_commit(),
+        "git_commit": computed_at or git_commit(),
+        "rendered_at_commit": git_commit(),
         "package_versions": package_versions(),
         "wall_time_s": wall,
         "throughput": throughput,
@@ -316,7 +335,20 @@ def manifest(
     }
 
 
-def policy_for_row(row: dict[str, Any]):
+def model_path(row: dict[str, Any], out: Path) -> Path | None:
+    """A row's saved model: where the run wrote it, else under ``out/models/`` (a report folder
+    moved or copied); None when neither exists (reports are committed without their models)."""
+    if not row.get("model"):
+        return None
+    path = Path(row["model"])
+    for cand in (path, out / "models" / path.name):
+        if cand.is_file():
+            return cand
+    return None
+
+
+def policy_for_row(row: dict[str, Any], out: Path) -> Any:
+    """The policy a row evaluated (None: a row without one, or whose model is not stored)."""
     from drive_il.policies import load_policy
 
     spec = row["spec"]
@@ -325,9 +357,41 @@ def policy_for_row(row: dict[str, Any]):
         return load_policy(f"expert:{opts.get('expert', 'fast')}")
     if spec["algo"] == "random":
         return load_policy("random")
-    if row.get("model"):
-        return load_policy(row["model"])
-    return None
+    path = model_path(row, out)
+    return load_policy(str(path)) if path is not None else None
+
+
+def stored_episode(
+    runs: list[dict[str, Any]], out: Path, label: str, seed: int
+) -> tuple[list[Any], dict[str, Any]] | None:
+    """Episode ``seed`` of one of a label's ``runs`` from the video an earlier report stored
+    for the label (``videos/<label>.mp4``, recorded on that seed), when the video can be tied to
+    one run: the only run whose episode on that seed has the video's length (frames - 1). The
+    caption's return and crash are that run's; None when no run or several runs fit."""
+    from drive_il.video import read_frames
+
+    path = out / "videos" / f"{label.replace(':', '_')}.mp4"
+    if not path.is_file():
+        return None
+    frames = read_frames(path)
+    fits = [
+        (r, e)
+        for r in runs
+        for e in r.get("episodes", [])
+        if e.get("seed") == seed and int(e.get("length", -1)) == len(frames) - 1
+    ]
+    if len(fits) != 1:
+        return None
+    ((run, ep),) = fits
+    summary = {
+        "policy": label,
+        "seed": seed,
+        "return": float(ep["return"]),
+        "crashed": bool(ep["crashed"]),
+        "run_id": run["run_id"],
+        "from_video": path.name,
+    }
+    return frames, summary
 
 
 def make_grid_video(
@@ -339,10 +403,15 @@ def make_grid_video(
     Returns the path relative to ``out`` and the episodes' summaries."""
     from drive_il.video import grid_frames, record_episode, write_video
 
-    chosen: dict[str, dict[str, Any]] = {}
+    by_label: dict[str, list[dict[str, Any]]] = defaultdict(list)
     for r in rows:
-        if r.get("status") == "ok" and r["spec"]["algo"] != "demos":
-            chosen.setdefault(label_of(r), r)
+        if r.get("status") == "ok" and r.get("episodes"):  # a run that evaluated a policy
+            by_label[label_of(r)].append(r)
+    # Each label's run at its largest budget, first seed: the runs of the main table.
+    chosen = {
+        label: min(rs, key=lambda r: (-r["spec"]["budget"], r["spec"]["seed"]))
+        for label, rs in by_label.items()
+    }
     key = {"seed": seed, "preset": preset, "runs": [r["run_id"] for r in chosen.values()]}
     folder = out / "videos"
     folder.mkdir(parents=True, exist_ok=True)
@@ -351,10 +420,16 @@ def make_grid_video(
         old = json.loads(meta.read_text())
         if old.get("key") == key:
             return str(path.relative_to(out)), old["episodes"]
-    episodes = []
+    episodes: list[tuple[list[Any], dict[str, Any]]] = []
+    missing: list[str] = []
     for label, r in chosen.items():
-        policy = policy_for_row(r)
+        policy = policy_for_row(r, out)
         if policy is None:
+            stored = stored_episode(by_label[label], out, label, seed)
+            if stored is None:
+                missing.append(label)
+            else:
+                episodes.append(stored)
             continue
         with contextlib.suppress(AttributeError):
             policy.name = label  # the frames' banner names the algorithm, not the model file
@@ -366,7 +441,9 @@ def make_grid_video(
     if not episodes:
         return None
     write_video(grid_frames(episodes, columns=2, scale=1.0), path)
-    summaries = [s for _, s in episodes]
+    summaries = [s for _, s in episodes] + [
+        {"policy": label, "missing_model": True} for label in missing
+    ]
     meta.write_text(json.dumps({"key": key, "episodes": summaries}, indent=1))
     return str(path.relative_to(out)), summaries
 
@@ -411,10 +488,13 @@ def write_report(
     videos: bool = True,
     notes: list[str] | None = None,
     throughput: dict[str, Any] | None = None,
+    computed_at: str | None = None,
 ) -> dict[str, Any]:
     """Write results.{parquet,csv}, runs.csv, manifest.json, plots/, videos/, summary.md and
     report.html under ``out``; return a small summary with the main table. ``throughput``: the
-    sweep's figures from :func:`drive_il.bench.throughput.throughput`, shown in the header."""
+    sweep's figures from :func:`drive_il.bench.throughput.throughput`, shown in the header;
+    ``computed_at``: the commit that computed the runs, when it is not this one (a report
+    re-rendered by ``drive-il report``)."""
     from drive_il.bench import figures
     from drive_il.bench.throughput import throughput_lines
     from drive_il.seeds import EVAL_SEED_BASE
@@ -431,7 +511,7 @@ def write_report(
     runs = runs_frame(rows)
     runs.to_csv(out / "runs.csv", index=False)
     (out / "manifest.json").write_text(
-        json.dumps(manifest(rows, sweep, wall, throughput), indent=1, default=str)
+        json.dumps(manifest(rows, sweep, wall, throughput, computed_at), indent=1, default=str)
     )
     scored = not ep.empty and ep["normalized"].notna().any()
     mt = main_table(ep) if scored else pd.DataFrame()
@@ -459,6 +539,7 @@ def write_report(
         better = figures.improvement(poi, "bc", plot_dir / "improvement.png")
         add("curves", "probability of improvement over bc", better)
     curves, tables = _collect_extras(rows)
+    curves.pop("ope_estimate_vs_truth", None)  # runs of earlier versions; the scatter replaces it
     for name, cs in curves.items():
         add("runs", name.replace("_", " "), figures.averaged_curves(cs, plot_dir / f"{name}.png"))
     if OPE_TABLE in tables:
@@ -472,7 +553,8 @@ def write_report(
     failed = runs[runs["status"] != "ok"] if not runs.empty else runs
     header = [
         f"runs: {len(runs)} ({len(failed)} failed); wall time {wall:.0f} s",
-        f"git commit: `{git_commit()}`",
+        f"git commit: `{computed_at or git_commit()}`"
+        + (f" (runs); report rendered at `{git_commit()}`" if computed_at else ""),
         *(
             f"references on `{preset}`: random {r0:.2f}, expert:{ref_expert} {r1:.2f}"
             for preset, (r0, r1) in refs.items()

@@ -45,6 +45,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if not rows:
         raise DriveILError(f"{out}/runs holds no readable run")
     meta = _json(out / "manifest.json") or {}
+    stamp = _json(out / "bench.json") or {}
     walls = _json(out / "invocations.json")
     wall = float(sum(walls)) if isinstance(walls, list) else float(meta.get("wall_time_s") or 0)
     presets = [r["spec"]["eval_preset"] for r in rows if "spec" in r]
@@ -56,6 +57,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         videos=not args.no_videos,
         video_preset=max(set(presets), key=presets.count) if presets else None,
         throughput=meta.get("throughput"),
+        computed_at=stamp.get("git_commit") or meta.get("git_commit"),
     )
     if not args.json:
         print(headline_text(summary))
