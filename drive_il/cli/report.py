@@ -45,6 +45,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if not rows:
         raise DriveILError(f"{out}/runs holds no readable run")
     meta = _json(out / "manifest.json") or {}
+    # The bench's order (its manifest lists the runs as it wrote them); new runs last.
+    order = {r.get("run_id"): i for i, r in enumerate(meta.get("runs") or [])}
+    rows.sort(key=lambda r: order.get(r.get("run_id"), len(order)))
     stamp = _json(out / "bench.json") or {}
     walls = _json(out / "invocations.json")
     wall = float(sum(walls)) if isinstance(walls, list) else float(meta.get("wall_time_s") or 0)

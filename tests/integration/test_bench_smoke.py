@@ -64,7 +64,7 @@ def test_smoke_bench_report_and_resume(smoke):
     assert {f.name: f.stat().st_mtime_ns for f in (out / "runs").glob("*.json")} == stamps
     pd.testing.assert_frame_equal(pd.read_parquet(out / "results.parquet"), first)
     # drive-il report re-renders from the stored runs alone: the same results and main table.
-    again = [sys.executable, "-m", "drive_il", "report", str(out), "--no-videos", "--json"]
+    again = [sys.executable, "-m", "drive_il", "report", str(out), "--json"]  # grid reused
     p = subprocess.run(again, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-2000:]
     pd.testing.assert_frame_equal(pd.read_parquet(out / "results.parquet"), first)
