@@ -143,6 +143,72 @@ def fqe_values(
     in-sample. The inputs are checked once, on all episodes, so an error names the episode as
     given, not its place inside a fold.
     """
+    q_out: list[FloatArray] = []
+    v_out: list[FloatArray] = []
+
+    def keep(i: int, q_all: FloatArray, data: _Episodes) -> None:
+        a = data.acts[i].astype(np.int64)
+        q_out.append(q_all[np.arange(len(a)), a])
+        v_out.append(np.sum(data.pis[i].astype(np.float64) * q_all, axis=1))
+
+    res, _ = _cross_fit(
+        features, actions, rewards, dones, target_dists, keep,
+        gamma=gamma, n_iterations=n_iterations, ridge=ridge, folds=folds,
+        fit_intercept=fit_intercept,
+    )  # fmt: skip
+    if res is not None:  # fitted in-sample
+        return res.q_values, res.v_values
+    return q_out, v_out
+
+
+def fqe_q_rows(
+    features: Sequence[npt.ArrayLike],
+    actions: Sequence[npt.ArrayLike],
+    rewards: Sequence[npt.ArrayLike],
+    dones: Sequence[npt.ArrayLike],
+    target_dists: Sequence[npt.ArrayLike],
+    *,
+    gamma: float = 1.0,
+    n_iterations: int,
+    ridge: float,
+    folds: int = 2,
+    fit_intercept: bool = True,
+) -> list[FloatArray]:
+    """Q(s_t, .) of every action, (T, n_actions) per episode, cross-fitted as in
+    :func:`fqe_values` (which gives the logged action's Q and V from the same fits)."""
+    rows: list[FloatArray] = []
+
+    def keep(i: int, q_all: FloatArray, data: _Episodes) -> None:
+        rows.append(q_all)
+
+    res, data = _cross_fit(
+        features, actions, rewards, dones, target_dists, keep,
+        gamma=gamma, n_iterations=n_iterations, ridge=ridge, folds=folds,
+        fit_intercept=fit_intercept,
+    )  # fmt: skip
+    if res is not None:
+        return [res.q(x) for x in data.xs]
+    return rows
+
+
+def _cross_fit(
+    features: Sequence[npt.ArrayLike],
+    actions: Sequence[npt.ArrayLike],
+    rewards: Sequence[npt.ArrayLike],
+    dones: Sequence[npt.ArrayLike],
+    target_dists: Sequence[npt.ArrayLike],
+    keep: Callable[[int, FloatArray, _Episodes], None],
+    *,
+    gamma: float,
+    n_iterations: int,
+    ridge: float,
+    folds: int,
+    fit_intercept: bool,
+) -> tuple[FQEResult | None, _Episodes]:
+    """Cross-fit FQE over ``folds`` folds of episodes: ``keep(i, Q(s_t, .) rows, data)`` for
+    every episode i in episode order, from the fit on the other folds; returns (None, checked
+    inputs). With ``folds <= 1`` (or one episode) fits in-sample and returns that fit instead
+    of calling ``keep``."""
     _check_settings(gamma, n_iterations, ridge)
     data = _checked(features, actions, rewards, dones, target_dists)
     n = len(data.acts)
@@ -158,19 +224,12 @@ def fqe_values(
         )
 
     if folds <= 1 or n < 2:
-        res = fit(data)
-        return res.q_values, res.v_values
+        return fit(data), data
     folds = min(folds, n)
-    q_out: list[FloatArray] = [np.zeros(0)] * n
-    v_out: list[FloatArray] = [np.zeros(0)] * n
-    for k in range(folds):
-        res = fit(data.subset([i for i in range(n) if i % folds != k]))
-        for i in range(k, n, folds):
-            q_all = res.q(data.xs[i])
-            a = data.acts[i].astype(np.int64)
-            q_out[i] = q_all[np.arange(len(a)), a]
-            v_out[i] = np.sum(data.pis[i].astype(np.float64) * q_all, axis=1)
-    return q_out, v_out
+    fitted = [fit(data.subset([i for i in range(n) if i % folds != k])) for k in range(folds)]
+    for i in range(n):
+        keep(i, fitted[i % folds].q(data.xs[i]), data)
+    return None, data
 
 
 def _check_settings(gamma: float, n_iterations: int, ridge: float) -> None:

@@ -17,18 +17,18 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import multiprocessing as mp
-import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
 from drive_il.data.rollout import replay
-from drive_il.envs import get_preset, make_env
+from drive_il.envs import get_preset
 from drive_il.errors import DriveILError
+from drive_il.ope.classes import merge_equivalent
 from drive_il.ope.estimators import SUM_TOL
 from drive_il.ope.logs import episode_name
+from drive_il.ope.pool import env_for, map_episodes, shared
 from drive_il.planners.config import q_to_probs
 from drive_il.planners.ttc_vi import TTCPlanner
 from drive_il.policies import EpsilonGreedyPolicy, observation_probs
@@ -162,27 +162,6 @@ def action_classes(env: Any) -> np.ndarray:
     return np.array([states.index(st) for st in states], dtype=np.int64)
 
 
-def merge_equivalent(target: np.ndarray, behavior: np.ndarray, classes: np.ndarray) -> np.ndarray:
-    """Spread the target's mass on each class of equivalent actions in proportion to the
-    behavior's probabilities within the class (unchanged where the behavior gives the class 0).
-
-    Rows (T, N_ACTIONS) each. The result is another policy with exactly the same value
-    (equivalent actions have the same effect) whose importance ratio is the class ratio
-    pi_e(class) / pi_b(class): e.g. a greedy target that picks IDLE where FASTER is the same
-    action no longer gets weight 0 from every episode whose behavior took FASTER there.
-    """
-    out = np.array(target, dtype=np.float64, copy=True)
-    for t in range(out.shape[0]):
-        for c in np.unique(classes[t]):
-            members = classes[t] == c
-            if members.sum() < 2:
-                continue
-            mass_b = behavior[t, members].sum()
-            if mass_b > 0:
-                out[t, members] = out[t, members].sum() * behavior[t, members] / mass_b
-    return out
-
-
 def resimulate(
     tr: Trajectory, env: Any, plan: SimPlan, n_policies: int, *, index: int = 0
 ) -> dict[int, np.ndarray]:
@@ -218,21 +197,9 @@ def resimulate(
     return out
 
 
-_WORKER: dict[str, Any] = {}
-
-
 def _resim_job(job: tuple[int, Trajectory]) -> dict[int, np.ndarray]:
     i, tr = job
-    envs = _WORKER["envs"]
-    if tr.obs_type not in envs:
-        envs[tr.obs_type] = make_env(_WORKER["preset"], obs_type=tr.obs_type)
-    return resimulate(tr, envs[tr.obs_type], _WORKER["plan"], _WORKER["n"], index=i)
-
-
-def _init_resim_worker() -> None:
-    if "torch" in sys.modules:
-        sys.modules["torch"].set_num_threads(1)
-    _WORKER["envs"] = {}
+    return resimulate(tr, env_for(tr.obs_type), shared("plan"), shared("n"), index=i)
 
 
 def target_probs_many(
@@ -272,23 +239,16 @@ def target_probs_many(
         out[k] = [_obs_probs(policies[k], tr, i) for i, tr in enumerate(trajs)]
     if plan.empty:
         return out
-    _WORKER.update(preset=preset, plan=plan, n=n)
-    jobs = list(enumerate(trajs))
-    try:
-        if workers <= 1 or len(jobs) == 1:
-            _WORKER["envs"] = {}
-            it: Any = map(_resim_job, jobs)
-            results = _progress(it, len(jobs), progress)
-        else:
-            with mp.get_context("fork").Pool(
-                min(workers, len(jobs)), initializer=_init_resim_worker
-            ) as pool:
-                results = _progress(pool.imap(_resim_job, jobs), len(jobs), progress)
-    finally:
-        for env in _WORKER.pop("envs", {}).values():
-            env.close()
-        for key in ("preset", "plan", "n"):
-            _WORKER.pop(key, None)
+    results = map_episodes(
+        _resim_job,
+        list(enumerate(trajs)),
+        preset=preset,
+        workers=workers,
+        progress=progress,
+        desc="re-simulate",
+        plan=plan,
+        n=n,
+    )
     sim_ks = [k for _, members in plan.groups for k, _ in members] + [
         k for k, _ in plan.env_policies
     ]
@@ -301,14 +261,6 @@ def target_probs_many(
                 p = merge_equivalent(p, np.asarray(tr.behavior_probs, np.float64), res[-1])
             out[k].append(p)
     return out
-
-
-def _progress(it: Any, total: int, show: bool) -> list[Any]:
-    if show:
-        from tqdm import tqdm
-
-        it = tqdm(it, total=total, desc="re-simulate", unit="ep", leave=False)
-    return list(it)
 
 
 def target_probs(
