@@ -311,6 +311,64 @@ def _check_estimator(estimator: str) -> _Spec:
     return _SPECS[estimator]
 
 
+def check_settings(estimator: str, gamma: float, n_bootstrap: int) -> _Spec:
+    """The estimator's spec, with gamma in [0, 1] and n_bootstrap >= 0 checked."""
+    spec = _check_estimator(estimator)
+    if not (isinstance(gamma, numbers.Real) and 0.0 <= gamma <= 1.0):
+        raise OPEInputError(f"gamma must be a number in [0, 1], got {gamma!r}")
+    if not isinstance(n_bootstrap, numbers.Integral) or n_bootstrap < 0:
+        raise OPEInputError(f"n_bootstrap must be an integer >= 0, got {n_bootstrap!r}")
+    return spec
+
+
+def q_and_v(
+    spec: _Spec,
+    estimator: str,
+    r: list[np.ndarray],
+    q_values: Episodes | None,
+    v_values: Episodes | None,
+) -> tuple[FloatArray | None, FloatArray | None]:
+    """Padded, checked Q(s_t, a_t) and V(s_t) of the doubly robust estimators (else None)."""
+    if not spec.doubly_robust:
+        return None, None
+    if q_values is None or v_values is None:
+        raise OPEInputError(
+            f"estimator {estimator!r} needs q_values (Q(s_t, a_t)) and v_values (V(s_t)) "
+            "per episode, e.g. from drive_il.ope.fqe.fit_fqe"
+        )
+    qs, vs = _ragged("q_values", q_values), _ragged("v_values", v_values)
+    for name, eps in (("q_values", qs), ("v_values", vs)):
+        _check_same_shape("rewards", r, name, eps)
+        _check_finite(name, eps)
+    return pad(qs), pad(vs)
+
+
+def result_from_log_weights(
+    rewards: list[np.ndarray],
+    log_w: FloatArray,
+    q: FloatArray | None,
+    v: FloatArray | None,
+    spec: _Spec,
+    *,
+    estimator: str,
+    gamma: float,
+    n_bootstrap: int,
+    seed: int,
+) -> OPEResult:
+    """The estimate, its bootstrap interval and weight diagnostics from checked per-episode
+    rewards and cumulative log weights (n, H)."""
+    num, den = _statistics(pad(rewards), log_w, q, v, spec, float(gamma))
+    ess, max_weight = _weight_diagnostics(log_w[:, -1])
+    return OPEResult(
+        value=float(_ratio_sum(np.ones((1, len(rewards))), num, den)[0]),
+        ess=ess,
+        ci=_bootstrap_ci(num, den, int(n_bootstrap), seed),
+        max_weight=max_weight,
+        n=len(rewards),
+        estimator=estimator,
+    )
+
+
 # --------------------------------------------------------------------------- public API
 
 
@@ -342,11 +400,7 @@ def estimate(
     Raises:
         OPEInputError: on missing, empty, mismatched or invalid input, naming episode and step.
     """
-    spec = _check_estimator(estimator)
-    if not (isinstance(gamma, numbers.Real) and 0.0 <= gamma <= 1.0):
-        raise OPEInputError(f"gamma must be a number in [0, 1], got {gamma!r}")
-    if not isinstance(n_bootstrap, numbers.Integral) or n_bootstrap < 0:
-        raise OPEInputError(f"n_bootstrap must be an integer >= 0, got {n_bootstrap!r}")
+    spec = check_settings(estimator, gamma, n_bootstrap)
     r = _ragged("rewards", rewards)
     pb = _ragged("behavior_probs", behavior_probs)
     pe = _ragged("target_probs", target_probs)
@@ -361,28 +415,17 @@ def estimate(
         np.concatenate(pb) == 0.0,
         "the logged action has behavior probability 0, so the behavior policy cannot have taken it",
     )
-    q = v = None
-    if spec.doubly_robust:
-        if q_values is None or v_values is None:
-            raise OPEInputError(
-                f"estimator {estimator!r} needs q_values (Q(s_t, a_t)) and v_values (V(s_t)) "
-                "per episode, e.g. from drive_il.ope.fqe.fit_fqe"
-            )
-        qs, vs = _ragged("q_values", q_values), _ragged("v_values", v_values)
-        for name, eps in (("q_values", qs), ("v_values", vs)):
-            _check_same_shape("rewards", r, name, eps)
-            _check_finite(name, eps)
-        q, v = pad(qs), pad(vs)
-    log_w = log_weights(pb, pe)
-    num, den = _statistics(pad(r), log_w, q, v, spec, float(gamma))
-    ess, max_weight = _weight_diagnostics(log_w[:, -1])
-    return OPEResult(
-        value=float(_ratio_sum(np.ones((1, len(r))), num, den)[0]),
-        ess=ess,
-        ci=_bootstrap_ci(num, den, int(n_bootstrap), seed),
-        max_weight=max_weight,
-        n=len(r),
+    q, v = q_and_v(spec, estimator, r, q_values, v_values)
+    return result_from_log_weights(
+        r,
+        log_weights(pb, pe),
+        q,
+        v,
+        spec,
         estimator=estimator,
+        gamma=gamma,
+        n_bootstrap=n_bootstrap,
+        seed=seed,
     )
 
 

@@ -169,7 +169,18 @@ def sample_episodes(
     _check_policy(mdp, behavior)
     _check_policy(mdp, target)
     rng = np.random.default_rng(seed)
-    n, horizon, terminal = n_episodes, mdp.horizon, mdp.n_states
+    states, actions, lengths = _simulate(
+        mdp, behavior[None], np.zeros(n_episodes, dtype=np.int64), rng
+    )
+    return EpisodeBatch(**_batch_fields(mdp, behavior[None], target, states, actions, lengths))
+
+
+def _simulate(
+    mdp: TabularMDP, policies: FloatArray, episode_policy: IntArray, rng: np.random.Generator
+) -> tuple[IntArray, IntArray, IntArray]:
+    """(states (n, H+1), actions (n, H), lengths (n,)) of n episodes, episode i acting with
+    ``policies[episode_policy[i]]``; the draws are the same whichever policy each episode has."""
+    n, horizon, terminal = len(episode_policy), mdp.horizon, mdp.n_states
     states = np.full((n, horizon + 1), terminal, dtype=np.int64)
     actions = np.zeros((n, horizon), dtype=np.int64)
     lengths = np.zeros(n, dtype=np.int64)
@@ -180,18 +191,31 @@ def sample_episodes(
         if idx.size == 0:
             break
         s = states[idx, t]
-        a = _sample_rows(rng, behavior[s])
+        a = _sample_rows(rng, policies[episode_policy[idx], s])
         actions[idx, t] = a
         states[idx, t + 1] = _sample_rows(rng, mdp.transitions[s, a])
         lengths[idx] += 1
         alive[idx] = states[idx, t + 1] != terminal
+    return states, actions, lengths
 
+
+def _batch_fields(
+    mdp: TabularMDP,
+    policies: FloatArray,
+    target: FloatArray,
+    states: IntArray,
+    actions: IntArray,
+    lengths: IntArray,
+    episode_policy: IntArray | None = None,
+) -> dict[str, list[np.ndarray]]:
+    """The per-episode lists of :class:`EpisodeBatch` (behavior: the episode's own policy)."""
     batch: dict[str, list[np.ndarray]] = {f.name: [] for f in dataclasses.fields(EpisodeBatch)}
-    for i in range(n):
+    for i in range(len(lengths)):
         length = int(lengths[i])
+        behavior = policies[0 if episode_policy is None else episode_policy[i]]
         s, a = states[i, : length + 1], actions[i, :length]
         done = np.zeros(length, dtype=bool)
-        done[-1] = s[-1] == terminal
+        done[-1] = s[-1] == mdp.n_states
         batch["states"].append(s)
         batch["actions"].append(a)
         batch["rewards"].append(mdp.rewards[s[:-1], a])
@@ -200,7 +224,63 @@ def sample_episodes(
         batch["behavior_dists"].append(behavior[s[:-1]])
         batch["target_dists"].append(target[s[:-1]])
         batch["dones"].append(done)
-    return EpisodeBatch(**batch)
+    return batch
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class LoggerBatch(EpisodeBatch):
+    """Episodes of several loggers: each episode's logger drawn with probability ``shares``;
+    ``behavior_*`` are those of the logger that drove the episode."""
+
+    logger: IntArray = dataclasses.field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    """(n,) index of the logger that drove each episode."""
+    logger_probs: list[FloatArray] = dataclasses.field(default_factory=list)
+    """Per episode (T, L): every logger's probability pi_l(a_t | s_t) of the logged action."""
+    shares: FloatArray = dataclasses.field(default_factory=lambda: np.ones(1))
+    """(L,) the probability of each logger driving an episode."""
+
+    def logger_inputs(self) -> dict[str, object]:
+        """``estimate_loggers(**batch.logger_inputs(), estimator=...)``."""
+        return {
+            "rewards": self.rewards,
+            "logger_probs": self.logger_probs,
+            "target_probs": self.target_probs,
+            "shares": self.shares,
+            "logger": self.logger,
+        }
+
+
+LOGGER_STREAM = 2024
+"""Entropy tag of the generator that draws each episode's logger (apart from the episodes')."""
+
+
+def sample_loggers(
+    mdp: TabularMDP,
+    loggers: list[FloatArray],
+    shares: npt.ArrayLike,
+    target: FloatArray,
+    n_episodes: int,
+    *,
+    seed: int,
+) -> LoggerBatch:
+    """Run n_episodes, each under a logger drawn independently with probability ``shares``.
+
+    The loggers are drawn by their own generator, so with one logger the episodes are exactly
+    those of :func:`sample_episodes` with the same seed."""
+    stack = np.stack([np.asarray(p, dtype=np.float64) for p in loggers])
+    for p in stack:
+        _check_policy(mdp, p)
+    _check_policy(mdp, target)
+    s = np.asarray(shares, dtype=np.float64)
+    if s.shape != (len(stack),) or (s <= 0).any() or not np.isclose(s.sum(), 1.0):
+        raise ValueError(f"shares {s.tolist()} must be positive, one per logger, summing to 1")
+    pick = np.random.default_rng([LOGGER_STREAM, seed]).random(n_episodes)
+    episode_logger = np.minimum(np.searchsorted(np.cumsum(s), pick, side="right"), len(s) - 1)
+    episode_logger = episode_logger.astype(np.int64)
+    states, actions, lengths = _simulate(mdp, stack, episode_logger, np.random.default_rng(seed))
+    fields = _batch_fields(mdp, stack, target, states, actions, lengths, episode_logger)
+    logger_probs = [stack[:, st[:-1], a].T for st, a in zip(fields["states"], fields["actions"])]
+    return LoggerBatch(**fields, logger=episode_logger, logger_probs=logger_probs, shares=s)
 
 
 def oracle_q_values(
