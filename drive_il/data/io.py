@@ -38,6 +38,14 @@ The info rows follow Minari's convention that ``infos`` has T+1 entries (the res
 per-step extras therefore sit at index t+1; drive-il drops the padding row on load. Arrays keep
 their dtype, so a save/load round trip is byte-identical.
 
+Optional extras (``save_dataset(..., extras=...)``, read back by :func:`load_extras`): per-step
+arrays ``infos/NAME`` of shape (T+1, ...) with the same padding row, and per-episode scalar
+attributes. Logs of several behavior policies (:mod:`drive_il.ope.loggers`) store there every
+logger's action distribution at every step (``infos/logger_probs`` (T+1, L, 5)), the
+equivalence classes of the actions (``infos/action_classes`` (T+1, 5)) and the logger that
+drove the episode (attr ``logger``). A dataset without extras reads as before, and readers
+that know nothing of extras (Minari, an older drive-il) read a dataset with them unchanged.
+
 Reading without drive-il::
 
     import minari
@@ -69,7 +77,7 @@ import re
 import shutil
 import subprocess
 import tempfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -87,6 +95,8 @@ DATA_DIR = "data"
 METADATA_FILE = "metadata.json"
 MAIN_FILE = "main_data.hdf5"
 EXTRA_INFOS = ("features", "behavior_probs")
+_EPISODE_ATTRS = ("id", "seed", "total_steps", "terminated", "truncated", "obs_type")
+"""Attributes every episode group has (Minari's and drive-il's own); extras may not reuse them."""
 
 _PROVENANCE_PACKAGES = (
     "drive-il",
@@ -148,6 +158,7 @@ def save_dataset(
     *,
     overwrite: bool = False,
     dataset_id: str | None = None,
+    extras: Sequence[Mapping[str, Any]] | None = None,
 ) -> Path:
     """Write ``trajectories`` and ``metadata`` as a Minari dataset directory at ``path``.
 
@@ -155,7 +166,11 @@ def save_dataset(
     converted); drive-il adds, unless given, ``created`` (UTC ISO time), ``drive_il_version``,
     ``package_versions``, ``n_episodes``, ``n_steps``, ``seeds`` and ``obs_type`` (when all
     episodes share one). ``dataset_id`` (Minari's name, default ``drive-il/<dir name>-v0``)
-    matters only for ``minari.load_dataset``. Returns the dataset directory.
+    matters only for ``minari.load_dataset``. ``extras``, one mapping per trajectory (all with
+    the same names), adds per-step arrays (an array whose first axis has the episode's T rows:
+    ``infos/NAME``) and per-episode scalars (an int, float, bool or str: an attribute of the
+    episode group); see the module docstring and :func:`load_extras`. Returns the dataset
+    directory.
     """
     path = Path(path)
     if path.suffix.lower() in (".hdf5", ".h5"):
@@ -164,6 +179,7 @@ def save_dataset(
         )
     trajs = list(trajectories)
     _check_trajectories(trajs)
+    more = _checked_extras(trajs, extras)
     meta = _complete_metadata(trajs, dict(metadata or {}))
     meta = _to_json_compatible(meta)
     if dataset_id is None:
@@ -177,7 +193,7 @@ def save_dataset(
     tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=path.parent)).resolve()
     tmp.chmod(0o777 & ~_umask())  # mkdtemp makes it 0700; give it a normal directory's mode
     try:
-        _write_minari(tmp, trajs, meta, dataset_id)
+        _write_minari(tmp, trajs, meta, dataset_id, more)
         _publish(tmp, path, overwrite)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -242,6 +258,40 @@ def _check_trajectories(trajs: list[Trajectory]) -> None:
         raise DriveILError(f"unsupported observation dtype {dtype}")
 
 
+def _checked_extras(
+    trajs: list[Trajectory], extras: Sequence[Mapping[str, Any]] | None
+) -> list[tuple[dict[str, np.ndarray], dict[str, Any]]]:
+    """Per trajectory, (per-step arrays, per-episode scalars) of ``extras``, checked: one
+    mapping per trajectory, the same names in each, no reserved name, arrays with T rows."""
+    if extras is None:
+        return [({}, {}) for _ in trajs]
+    extras = list(extras)
+    if len(extras) != len(trajs):
+        raise DriveILError(f"extras for {len(extras)} episodes, but {len(trajs)} trajectories")
+    names = sorted(extras[0]) if extras else []
+    out = []
+    for i, (tr, ex) in enumerate(zip(trajs, extras)):
+        if sorted(ex) != names:
+            raise DriveILError(f"extras of episode {i} are {sorted(ex)}, of episode 0 {names}")
+        steps: dict[str, np.ndarray] = {}
+        scalars: dict[str, Any] = {}
+        for name, value in ex.items():
+            if name in EXTRA_INFOS or name in _EPISODE_ATTRS or not name.isidentifier():
+                raise DriveILError(f"extra {name!r}: reserved or not a plain name")
+            if isinstance(value, str | bool | int | float | np.generic):
+                scalars[name] = value.item() if isinstance(value, np.generic) else value
+                continue
+            arr = np.asarray(value)
+            if arr.ndim == 0 or arr.shape[0] != len(tr) or arr.dtype.kind not in "biuf":
+                raise DriveILError(
+                    f"extra {name!r} of episode {i}: need a numeric array with {len(tr)} rows "
+                    f"(one a step) or a scalar, got {arr.dtype} {arr.shape}"
+                )
+            steps[name] = arr
+        out.append((steps, scalars))
+    return out
+
+
 def _complete_metadata(trajs: list[Trajectory], meta: dict[str, Any]) -> dict[str, Any]:
     versions = package_versions()
     meta.setdefault("created", datetime.datetime.now(datetime.UTC).isoformat())
@@ -302,7 +352,7 @@ def _space_bounds(dtype: np.dtype) -> tuple[float, float]:
     return info.min, info.max
 
 
-def _episode_buffer(i: int, tr: Trajectory) -> Any:
+def _episode_buffer(i: int, tr: Trajectory, steps: dict[str, np.ndarray]) -> Any:
     from minari.data_collector import EpisodeBuffer
 
     t = len(tr)
@@ -311,6 +361,7 @@ def _episode_buffer(i: int, tr: Trajectory) -> Any:
     terminations[-1] = tr.terminated
     truncations[-1] = tr.truncated
     infos = {key: _pad_first(getattr(tr, key)) for key in EXTRA_INFOS}
+    infos.update({key: _pad_first(a) for key, a in steps.items()})
     return EpisodeBuffer(
         id=i,
         seed=int(tr.seed),
@@ -329,7 +380,13 @@ def _pad_first(a: np.ndarray) -> np.ndarray:
     return np.concatenate([pad.astype(a.dtype), a])
 
 
-def _write_minari(root: Path, trajs: list[Trajectory], meta: dict[str, Any], dsid: str) -> None:
+def _write_minari(
+    root: Path,
+    trajs: list[Trajectory],
+    meta: dict[str, Any],
+    dsid: str,
+    extras: list[tuple[dict[str, np.ndarray], dict[str, Any]]],
+) -> None:
     import gymnasium as gym
     import minari
     from minari.dataset.minari_storage import MinariStorage
@@ -370,8 +427,8 @@ def _write_minari(root: Path, trajs: list[Trajectory], meta: dict[str, Any], dsi
     )
 
     def buffers() -> Iterator[Any]:
-        for i, tr in enumerate(trajs):
-            yield _episode_buffer(i, tr)
+        for i, (tr, (steps, _)) in enumerate(zip(trajs, extras)):
+            yield _episode_buffer(i, tr, steps)
 
     storage.update_episodes(buffers())
     storage.update_episode_metadata(
@@ -380,8 +437,9 @@ def _write_minari(root: Path, trajs: list[Trajectory], meta: dict[str, Any], dsi
                 "terminated": bool(tr.terminated),
                 "truncated": bool(tr.truncated),
                 "obs_type": tr.obs_type,
+                **scalars,
             }
-            for tr in trajs
+            for tr, (_, scalars) in zip(trajs, extras)
         ]
     )
     for name in (METADATA_FILE, MAIN_FILE):
@@ -513,6 +571,38 @@ def load_dataset(path: str | os.PathLike[str]) -> tuple[list[Trajectory], dict[s
     return trajs, meta
 
 
+def load_extras(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """The extras of a saved dataset (see :func:`save_dataset`), one dict per episode: per-step
+    arrays (padding row dropped) and per-episode scalars by name; empty dicts for a dataset
+    saved without extras. Raises :class:`~drive_il.errors.DriveILError` like
+    :func:`load_dataset`."""
+    import h5py
+
+    path = Path(path)
+    _, n = dataset_header(path)
+    out: list[dict[str, Any]] = []
+    try:
+        with h5py.File(_data_dir(path) / MAIN_FILE, "r") as f:
+            for i in range(n):
+                group = f[f"episode_{i}"]
+                ex: dict[str, Any] = {
+                    key: group[f"infos/{key}"][()][1:]
+                    for key in group["infos"]
+                    if key not in EXTRA_INFOS
+                }
+                for key, value in group.attrs.items():
+                    if key not in _EPISODE_ATTRS:
+                        ex[key] = value.decode() if isinstance(value, bytes) else _plain(value)
+                out.append(ex)
+    except (OSError, KeyError, ValueError, TypeError, IndexError) as e:
+        raise DriveILError(f"{path}: corrupt dataset ({_one_line(e)})") from None
+    return out
+
+
+def _plain(value: Any) -> Any:
+    return value.item() if isinstance(value, np.generic) else value
+
+
 def _read_episode(group: Any) -> Trajectory:
     attrs = group.attrs
     extras = {key: group[f"infos/{key}"][()][1:] for key in EXTRA_INFOS}
@@ -535,6 +625,7 @@ def _read_episode(group: Any) -> Trajectory:
 __all__ = [
     "FORMAT_VERSION",
     "load_dataset",
+    "load_extras",
     "package_versions",
     "read_metadata",
     "save_dataset",

@@ -15,21 +15,30 @@ The pipeline, one module a step: :mod:`drive_il.ope.logs` (log a behavior),
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from drive_il.errors import DriveILError
+from drive_il.ope.classes import lumped, merge_equivalent
 from drive_il.ope.estimators import (
     ESTIMATORS,
+    CoverageError,
     OPEInputError,
+    OPEResult,
     estimate_from_distributions,
     log_weights,
 )
-from drive_il.ope.fqe import fqe_values
+from drive_il.ope.fqe import fqe_q_rows, fqe_values
 from drive_il.ope.fqe_features import FQEFeatures, fqe_feature_map
+from drive_il.ope.logs import episode_name
+from drive_il.spaces import N_ACTIONS
 from drive_il.types import Trajectory
+
+if TYPE_CHECKING:
+    from drive_il.ope.loggers import LoggerLog
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -116,17 +125,11 @@ def evaluate_offline(
     actions = [tr.acts for tr in trajs]
     q_values = v_values = None
     if any(e in ("dr", "wdr") for e in names):
-        feats = fqe_feature_map(fqe_features)(trajs)
-        dones = []
-        for tr in trajs:
-            d = np.zeros(len(tr), dtype=bool)
-            d[-1] = bool(tr.terminated)
-            dones.append(d)
         q_values, v_values = fqe_values(
-            feats,
+            fqe_feature_map(fqe_features)(trajs),
             actions,
             rewards,
-            dones,
+            _dones(trajs),
             dists,
             gamma=gamma,
             n_iterations=fqe_iterations or max(len(tr) for tr in trajs),
@@ -149,23 +152,186 @@ def evaluate_offline(
             n_bootstrap=n_bootstrap,
             seed=seed,
         )
-        rows.append(
-            {
-                "estimator": name,
-                "value": res.value,
-                "ci_lo": res.ci[0],
-                "ci_hi": res.ci[1],
-                "ess": res.ess,
-                "ess_over_n": res.ess / res.n,
-                "max_weight": res.max_weight,
-                "mean_weight": mean_weight,
-                "uncovered_mass": res.uncovered_mass,
-                "n": res.n,
-            }
-        )
+        rows.append(_row(name, res, mean_weight))
     import pandas as pd
 
     return pd.DataFrame(rows, columns=list(COLUMNS))
+
+
+def _row(name: str, res: OPEResult, mean_weight: float) -> dict[str, Any]:
+    return {
+        "estimator": name,
+        "value": res.value,
+        "ci_lo": res.ci[0],
+        "ci_hi": res.ci[1],
+        "ess": res.ess,
+        "ess_over_n": res.ess / res.n,
+        "max_weight": res.max_weight,
+        "mean_weight": mean_weight,
+        "uncovered_mass": res.uncovered_mass,
+        "n": res.n,
+    }
+
+
+def _dones(trajs: Sequence[Trajectory]) -> list[np.ndarray]:
+    """Per episode (T,): True only at the last step of an episode that terminated."""
+    out = []
+    for tr in trajs:
+        d = np.zeros(len(tr), dtype=bool)
+        d[-1] = bool(tr.terminated)
+        out.append(d)
+    return out
+
+
+def _final_mean(log_w: np.ndarray) -> float:
+    """(1/n) sum_i exp(log w_i) of final log weights, in log space (0 if all are zero)."""
+    top = np.max(log_w)
+    if not np.isfinite(top):
+        return 0.0 if top == -np.inf else float("nan")
+    return float(np.exp(top) * np.mean(np.exp(log_w - top)))
+
+
+def evaluate_logged(
+    log: LoggerLog,
+    target_dists: Sequence[np.ndarray],
+    *,
+    weighting: str = "balance",
+    estimators: Sequence[str] = ESTIMATORS,
+    gamma: float = 1.0,
+    fqe_features: FQEFeatures | str | None = None,
+    fqe_ridge: float = 1.0,
+    fqe_iterations: int | None = None,
+    fqe_folds: int = 2,
+    on_uncovered: str = "raise",
+    n_bootstrap: int = 200,
+    seed: int = 0,
+) -> pd.DataFrame:
+    """:func:`evaluate_offline` on a log of several loggers (:mod:`drive_il.ope.loggers`): one
+    row per estimator, the columns :data:`COLUMNS`, weighted by ``weighting`` (the balance
+    heuristic, or each episode by its own logger: :mod:`drive_il.ope.mixture`).
+
+    ``target_dists`` are the target's (T_i, N_ACTIONS) distributions at the logged states, not
+    merged over equivalent actions (``target_probs_many(..., merge_equivalent_actions=False)``).
+    Where the log recorded the action classes, every ratio is taken between classes (the
+    target's and each logger's probability of the logged action's class,
+    :meth:`~drive_il.ope.loggers.LoggerLog.logged_probs`), the same value with a smaller
+    variance, for every target; "dr" / "wdr" fit FQE for the target spread within each class
+    as the loggers' average is (:func:`~drive_il.ope.classes.merge_equivalent`, a policy of
+    the same value), and correct with the target's average Q over the logged action's class,
+    so that the correction has expectation zero under the class ratios.
+
+    Coverage: a target that puts mass on a class of actions no logger takes (the loggers'
+    average gives it 0) raises :class:`~drive_il.ope.estimators.CoverageError` unless
+    ``on_uncovered="report"``, which reports that mass as ``uncovered_mass``. ``mean_weight`` is
+    the mean final weight under ``weighting``, whose expectation is 1.
+    """
+    from drive_il.ope.mixture import check_weighting, estimate_loggers, logger_log_weights
+
+    names = parse_estimators(estimators)
+    check_weighting(weighting)
+    if on_uncovered not in ("raise", "report"):
+        raise OPEInputError(f"on_uncovered must be 'raise' or 'report', got {on_uncovered!r}")
+    trajs = log.trajectories
+    dists = [np.asarray(d, dtype=np.float64) for d in target_dists]
+    if len(dists) != len(trajs):
+        raise OPEInputError(f"target_dists has {len(dists)} episodes but the log has {len(trajs)}")
+    for i, (tr, d) in enumerate(zip(trajs, dists)):
+        if d.shape != (len(tr), N_ACTIONS):
+            raise OPEInputError(
+                f"target_dists: {episode_name(i, tr)}: shape {d.shape}, expected "
+                f"{(len(tr), N_ACTIONS)}"
+            )
+    classes = log.action_classes
+    mixture = log.mixture()
+    uncovered = _uncovered(log, dists, mixture, on_uncovered)
+    rewards = [tr.rews for tr in trajs]
+    actions = [tr.acts for tr in trajs]
+    target_logged = log.logged_probs(dists)
+    logger_logged = log.logged_probs()
+    q_values = v_values = None
+    if any(e in ("dr", "wdr") for e in names):
+        spread = (
+            dists
+            if classes is None
+            else [merge_equivalent(d, m, c) for d, m, c in zip(dists, mixture, classes)]
+        )
+        q_rows = fqe_q_rows(
+            fqe_feature_map(fqe_features)(trajs),
+            actions,
+            rewards,
+            _dones(trajs),
+            spread,
+            gamma=gamma,
+            n_iterations=fqe_iterations or max(len(tr) for tr in trajs),
+            ridge=fqe_ridge,
+            folds=fqe_folds,
+        )
+        cls: list[np.ndarray | None] = list(classes) if classes is not None else [None] * len(trajs)
+        q_values = [_class_q(q, p, a, c) for q, p, a, c in zip(q_rows, spread, actions, cls)]
+        v_values = [np.sum(p * q, axis=1) for p, q in zip(spread, q_rows)]
+    final = logger_log_weights(
+        logger_logged, target_logged, log.shares, logger=log.logger, weighting=weighting
+    )[:, -1]
+    mean_weight = _final_mean(final)
+    rows = []
+    for name in names:
+        res = estimate_loggers(
+            rewards,
+            logger_logged,
+            target_logged,
+            shares=log.shares,
+            logger=log.logger,
+            weighting=weighting,
+            estimator=name,
+            gamma=gamma,
+            q_values=q_values if name in ("dr", "wdr") else None,
+            v_values=v_values if name in ("dr", "wdr") else None,
+            n_bootstrap=n_bootstrap,
+            seed=seed,
+        )
+        rows.append(_row(name, dataclasses.replace(res, uncovered_mass=uncovered), mean_weight))
+    import pandas as pd
+
+    return pd.DataFrame(rows, columns=list(COLUMNS))
+
+
+def _class_q(
+    q: np.ndarray, spread: np.ndarray, acts: np.ndarray, classes: np.ndarray | None
+) -> np.ndarray:
+    """Q of the logged action; with classes, the target's average Q over the logged action's
+    class (sum_{a ~ a_t} pi(a) Q(a) / pi(class)), plain Q(a_t) where the target gives the
+    class 0 (its weight is 0 there)."""
+    t = np.arange(len(acts))
+    if classes is None:
+        return q[t, acts]
+    same = classes == classes[t, acts][:, None]
+    mass = np.sum(spread * same, axis=1)
+    avg = np.sum(spread * same * q, axis=1) / np.where(mass > 0, mass, 1.0)
+    return np.where(mass > 0, avg, q[t, acts])
+
+
+def _uncovered(
+    log: LoggerLog, dists: list[np.ndarray], mixture: list[np.ndarray], on_uncovered: str
+) -> float:
+    """Mean over logged steps of the target's mass on classes of actions no logger takes;
+    raises :class:`CoverageError` at the first such step when ``on_uncovered="raise"``."""
+    total, steps = 0.0, 0
+    for i, (tr, d, m) in enumerate(zip(log.trajectories, dists, mixture)):
+        if log.action_classes is not None:
+            m = lumped(m, log.action_classes[i])
+        bad = (d > 0.0) & (m <= 0.0)
+        if on_uncovered == "raise" and bad.any():
+            t, a = (int(x) for x in np.argwhere(bad)[0])
+            raise CoverageError(
+                f"coverage: {episode_name(i, tr)}, step {t}: the target gives action {a} "
+                f"probability {d[t, a]:g} but no logger takes it, so importance sampling "
+                "cannot estimate the target there",
+                "pass on_uncovered='report' to estimate anyway and report the uncovered target "
+                "mass",
+            )
+        total += float(np.sum(np.where(bad, d, 0.0)))
+        steps += len(tr)
+    return total / steps
 
 
 def _mean_final_weight(
@@ -177,11 +343,7 @@ def _mean_final_weight(
         pb = [np.asarray(b, np.float64)[i, a] for b, i, a in zip(behavior, idx, actions)]
         pe = [np.asarray(t, np.float64)[i, a] for t, i, a in zip(target, idx, actions)]
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            final = log_weights(pb, pe)[:, -1]
-            top = np.max(final)
-            if not np.isfinite(top):
-                return 0.0 if top == -np.inf else float("nan")
-            return float(np.exp(top) * np.mean(np.exp(final - top)))
+            return _final_mean(log_weights(pb, pe)[:, -1])
     except (IndexError, ValueError):
         return float("nan")
 
@@ -215,6 +377,7 @@ __all__ = [
     "ESS_WARNING",
     "MEAN_WEIGHT_WARNING",
     "ess_warning",
+    "evaluate_logged",
     "evaluate_offline",
     "parse_estimators",
 ]
