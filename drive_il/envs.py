@@ -89,17 +89,26 @@ def get_preset(preset: str | EnvPreset) -> EnvPreset:
 def _feature_observation() -> type:
     """The wrapper class that replaces the native observation by
     :func:`drive_il.features.observation_features` (built on first use: gymnasium is imported
-    only when an environment is made)."""
+    only when an environment is made).
+
+    The native TimeToCollision observation underneath takes its grid from the features' per-step
+    cache (:func:`drive_il.features.share_ttc_grid`: the same values, computed once a step).
+    """
     import gymnasium as gym
     import numpy as np
 
-    from drive_il.features import observation_features
+    from drive_il.features import observation_features, share_ttc_grid
     from drive_il.spaces import OBS_DIM
 
     class FeatureObservation(gym.ObservationWrapper):
         def __init__(self, env: gym.Env) -> None:
             super().__init__(env)
             self.observation_space = gym.spaces.Box(-1.0, 1.0, shape=(OBS_DIM,), dtype=np.float32)
+
+        def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+            obs, info = self.env.reset(**kwargs)
+            share_ttc_grid(self.env.unwrapped)
+            return self.observation(obs), info
 
         def observation(self, observation: Any) -> Any:
             return observation_features(self.env.unwrapped)

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
@@ -137,19 +137,13 @@ def _learner_setup(spec: RunSpec, ctx: RunContext) -> tuple[list[Trajectory], st
     return demos, obs_type
 
 
-def _dagger_shape(budget: int) -> tuple[int, int]:
-    """(rounds, episodes per round) spending ``budget`` expert-labeled episodes in total."""
-    rounds = max(1, min(budget, 5))
-    return rounds, max(1, budget // rounds)
-
-
 def compounding_curves(policy: Policy, spec: RunSpec, label: str, episodes: int) -> list[dict]:
     """Per time step: the learner's disagreement with the expert on its own states (up to
-    equivalent actions, :func:`~drive_il.algos.dagger.disagrees`), and the cumulative crash
+    equivalent actions, :func:`~drive_il.algos.cloning.labels.disagrees`), and the cumulative crash
     probability (episodes labeled by the expert, on evaluation seeds)."""
     import numpy as np
 
-    from drive_il.algos.dagger import disagrees, tie_labeler
+    from drive_il.algos.cloning.labels import disagrees, tie_labeler
     from drive_il.data.rollout import collect
     from drive_il.experts import load_expert
 
@@ -195,15 +189,22 @@ def _evaluated(policy: Any, spec: RunSpec, model: Path, extra: dict) -> dict[str
     """The row of a trained learner: its evaluation, model path, extras, and (when the sweep asks
     for it at this budget) the compounding-error curves."""
     row = eval_row(policy, spec, getattr(policy, "obs_type", "features"))
-    row["model"] = str(model)
+    clash = sorted((set(row) | {"model"}) & set(extra) - {"curves", "tables"})
+    if clash:  # a learner's summary must not shadow the row's own columns
+        raise AssertionError(f"{spec.algo} summary keys {clash} shadow the bench row's")
     row.update(extra)
+    row["model"] = str(model)
     n = int(spec.opts.get("compounding", 0))
     if n and spec.budget == spec.opts.get("curves_budget", spec.budget):
         row.setdefault("curves", []).extend(compounding_curves(policy, spec, "", n))
     return row
 
 
-SWEEP_OPTION_FIELDS = {"mu_episodes": "episodes", "round_eval": "eval_episodes"}
+SWEEP_OPTION_FIELDS = {
+    "mu_episodes": "episodes",
+    "round_eval": "eval_episodes",
+    "timesteps": "total_timesteps",
+}
 """Sweep options named otherwise than the config field they set."""
 RUN_OPTIONS = ("expert", "label", "compounding", "curves_budget", "transfer", "transfer_episodes")
 """Sweep options that steer the run itself, not the learner's config."""
@@ -235,7 +236,8 @@ def learner_config(entry: Any, spec: RunSpec) -> Any:
 def run_learner(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
     """Any registered learner: its demonstrations (the first ``budget`` of the training seed's,
     none for a learner that starts without any), its config, training, the saved model, and the
-    evaluation row with the learner's summary and records."""
+    evaluation row with the learner's summary, its module's ``bench_curves`` and its records
+    (:func:`records_table`)."""
     from drive_il.algos.base import Demos
     from drive_il.algos.registry import get
 
@@ -254,219 +256,27 @@ def run_learner(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
         obs_type=obs_type,
         source={"bench": spec.run_id, "expert": expert, "preset": spec.preset},
     )
-    res = entry.load().train(cfg, demos, seed=spec.seed, workers=ctx.workers)
+    mod = entry.load()
+    res = mod.train(cfg, demos, seed=spec.seed, workers=ctx.workers)
     path = res.save(ctx.model_path(spec.run_id), extra={"seed": spec.seed, "run_id": spec.run_id})
     extra: dict[str, Any] = {k: v for k, v in res.summary().items() if k != "algo"}
-    curves = getattr(entry.load(), "bench_curves", None)
+    curves = getattr(mod, "bench_curves", None)
     if curves is not None:
         extra["curves"] = curves(res)
-    if res.records:
-        extra["tables"] = {f"{spec.algo}_records": res.records}
+    hook = getattr(mod, "bench_tables", None)  # the learner's own report tables, if any
+    tables = hook(res) if hook is not None else records_table(mod, spec.algo, res.records)
+    if any(tables.values()):
+        extra["tables"] = tables
     return _evaluated(res.policy, spec, path, extra)
 
 
-def run_imitation_bc(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
-    from drive_il.algos import peers
-
-    demos, obs_type = _learner_setup(spec, ctx)
-    res = peers.train_bc(peers.ImitationBCConfig(), demos, seed=spec.seed, obs_type=obs_type)
-    path = res.policy.save(ctx.model_path(spec.run_id), kind="imitation-bc")
-    extra = {"train_time_s": res.wall_time_s, "expert_labels": sum(len(t) for t in demos)}
-    return _evaluated(res.policy, spec, path, extra)
-
-
-def _dagger_curves(records: list[dict], label: str) -> list[dict]:
-    rounds = [r for r in records if r.get("eval_return") is not None]
-    if not rounds:
-        return []
-    return [
-        {
-            "plot": "dagger_rounds",
-            "label": label,
-            "x": [r["labels_cumulative"] for r in rounds],
-            "y": [r["eval_return"] for r in rounds],
-            "xlabel": "expert labels used",
-            "ylabel": "evaluation return",
-        }
-    ]
-
-
-def run_dagger(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
-    import dataclasses
-
-    from drive_il.algos import dagger
-    from drive_il.experts import load_expert
-
-    rounds, per_round = _dagger_shape(spec.budget)
-    cfg = dataclasses.replace(
-        dagger.DAggerConfig(),
-        rounds=rounds,
-        episodes_per_round=per_round,
-        beta_rampdown=max(1, rounds - 1),
-        eval_episodes=int(spec.opts.get("round_eval", 0)),
-        preset=spec.preset,
-        obs_type=spec.opts.get("obs_type", "features"),
-    )
-    res = dagger.train(cfg, expert=load_expert(expert_of(spec)), seed=spec.seed * DEMO_SEED_STRIDE)
-    path = ctx.model_path(spec.run_id)
-    res.save(path)
-    return _evaluated(res.policy, spec, path, _dagger_extra(res.records, res.wall_time_s))
-
-
-def _dagger_extra(records: list[dict[str, Any]], wall_time_s: float) -> dict[str, Any]:
-    """A DAgger run's labels, training time, per-round table and curves (ours and the peer's
-    records share these keys)."""
-    keys = (
-        "round",
-        "beta",
-        "labels_cumulative",
-        "disagreement",
-        "regret",
-        "eval_return",
-        "eval_crash_rate",
-    )
-    return {
-        "expert_labels": records[-1]["labels_cumulative"],
-        "train_time_s": wall_time_s,
-        "curves": _dagger_curves(records, ""),
-        "tables": {"dagger_rounds": [{k: r[k] for k in keys if k in r} for r in records]},
-    }
-
-
-def run_imitation_dagger(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
-    import dataclasses
-
-    from drive_il.algos import peers
-    from drive_il.experts import load_expert
-
-    rounds, per_round = _dagger_shape(spec.budget)
-    cfg = dataclasses.replace(
-        peers.ImitationDAggerConfig(),
-        rounds=rounds,
-        episodes_per_round=per_round,
-        beta_rampdown=max(1, rounds - 1),
-        eval_episodes=0,
-        preset=spec.preset,
-        obs_type=spec.opts.get("obs_type", "features"),
-    )
-    res = peers.train_dagger(
-        cfg, expert=load_expert(expert_of(spec)), seed=spec.seed * DEMO_SEED_STRIDE
-    )
-    path = ctx.model_path(spec.run_id)
-    res.policy.save(path, kind="imitation-dagger")
-    return _evaluated(res.policy, spec, path, _dagger_extra(res.records, res.wall_time_s))
-
-
-def run_gail(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
-    """imitation's GAIL on the demonstrations (``full`` sweep: ~10^5 generator steps)."""
-    import dataclasses
-
-    from drive_il.algos import peers
-
-    demos, obs_type = _learner_setup(spec, ctx)
-    base = peers.ImitationGAILConfig()
-    cfg = dataclasses.replace(
-        base,
-        preset=spec.preset,
-        obs_type=obs_type,
-        total_timesteps=int(spec.opts.get("timesteps", base.total_timesteps)),
-    )
-    res = peers.train_gail(cfg, demos, seed=spec.seed * DEMO_SEED_STRIDE)
-    path = ctx.model_path(spec.run_id)
-    res.save(path, kind="imitation-gail")
-    extra = {"train_time_s": res.wall_time_s, "total_timesteps": res.history["total_timesteps"]}
-    return _evaluated(res.policy, spec, path, extra)
-
-
-def run_apprenticeship(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
-    """Projection apprenticeship learning on the demonstrations; the mixture policy is evaluated."""
-    import dataclasses
-
-    from drive_il.algos import apprenticeship as ap
-
-    demos, _ = _learner_setup(spec, ctx)
-    o = spec.opts
-    cfg = dataclasses.replace(
-        ap.ApprenticeshipConfig(),
-        variant=o.get("variant", "projection"),
-        iterations=int(o.get("iterations", 10)),
-        episodes=min(spec.budget, int(o.get("mu_episodes", 10))),
-        preset=spec.preset,
-    )
-    res = ap.train(cfg, demos, seed=spec.seed)
-    path = res.save(ctx.model_path(spec.run_id), policy="mixture")
-    recs = res.records
-    curves = [
-        {
-            "plot": "apprenticeship_convergence",
-            "label": cfg.variant,
-            "x": [r.index for r in recs],
-            "y": [r.rel_distance for r in recs],
-            "xlabel": "iteration",
-            "ylabel": "||mu_i - mu_E|| / ||mu_E||",
-        }
-    ]
-    summ = res.summary()
-    extra = {
-        "curves": curves,
-        "train_time_s": summ.get("wall_time_s"),
-        "stop_reason": summ.get("stop_reason"),
-        "mixture_rel_distance": summ.get("mixture_measured_rel_distance"),
-        "tables": {
-            "apprenticeship_weights": [
-                {
-                    "iteration": recs[res.best_index].index,
-                    **dict(zip(cfg.features, np.round(recs[res.best_index].w, 3))),
-                }
-            ]
-        },
-    }
-    return _evaluated(res.policy("mixture"), spec, Path(path), extra)
-
-
-def _run_maxent(spec: RunSpec, ctx: RunContext, model: Literal["deep", "linear"]) -> dict[str, Any]:
-    import dataclasses
-
-    from drive_il.algos import maxent_irl as me
-
-    demos, _ = _learner_setup(spec, ctx)
-    cfg = dataclasses.replace(
-        me.MaxEntConfig(),
-        model=model,
-        preset=spec.preset,
-        epochs=int(spec.opts.get("epochs", me.MaxEntConfig().epochs)),
-    )
-    res = me.train(cfg, demos, seed=spec.seed)
-    path = res.save(ctx.model_path(spec.run_id))
-    h = res.history
-    curves = [
-        {
-            "plot": "maxent_learning_curve",
-            "label": "",
-            "x": list(range(1, len(h["log_lik"]) + 1)),
-            "y": list(h["log_lik"]),
-            "xlabel": "epoch",
-            "ylabel": "demonstrations' mean log-likelihood",
-        }
-    ]
-    summ = res.summary()
-    extra = {
-        "curves": curves,
-        "train_time_s": summ["train_time_s"] + summ["build_time_s"],
-        "final_log_lik": summ["final_log_lik"],
-        "final_accuracy": summ["final_accuracy"],
-    }
-    return _evaluated(res.policy(), spec, Path(path), extra)
-
-
-def run_maxent(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
-    """Deep MaxEnt IRL (Wulfmeier 2015): the planner with the learned reward network."""
-    return _run_maxent(spec, ctx, "deep")
-
-
-def run_maxent_linear(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
-    """Linear MaxEnt IRL (Ziebart 2008), same code path."""
-    return _run_maxent(spec, ctx, "linear")
+def records_table(mod: Any, algo: str, records: list[dict[str, Any]]) -> dict[str, Any]:
+    """A learner's records as one report table: named by its module's ``RECORDS_TABLE`` (else
+    ``ALGO_records``; DAgger and the peer's DAgger share ``dagger_rounds``), with the keys of its
+    ``RECORDS_COLUMNS`` (else all)."""
+    columns = getattr(mod, "RECORDS_COLUMNS", None)
+    rows = records if columns is None else [{k: r[k] for k in columns if k in r} for r in records]
+    return {str(getattr(mod, "RECORDS_TABLE", f"{algo}_records")): rows}
 
 
 # -- phase 2: off-policy evaluation of the learned policies --------------------------------------
@@ -594,13 +404,6 @@ def _registered_learners() -> dict[str, AlgoFn]:
 RUNS.update(
     {
         "ope": run_ope,
-        "maxent": run_maxent,
-        "maxent-linear": run_maxent_linear,
-        "apprenticeship": run_apprenticeship,
-        "imitation-bc": run_imitation_bc,
-        "dagger": run_dagger,
-        "imitation-dagger": run_imitation_dagger,
-        "gail": run_gail,
     }
 )
 RUNS.update(_registered_learners())
