@@ -167,6 +167,33 @@ def probes() -> list[Probe]:
             ("train", "bc", "--demos", "demos", "--nope", "1", "--out", "m.pt"),
             "unrecognized",
         ),
+        # log with several loggers, ope bounds
+        Probe(
+            "log shares do not sum to 1",
+            ("log", *tiny, "--logger", "random=0.5", "--logger", "expert:fast=0.4", "--out", "d"),
+            "sum to 1",
+        ),
+        Probe(
+            "log negative share",
+            ("log", *tiny, "--logger", "random=-0.5", "--logger", "expert:fast=1", "--out", "d"),
+            "must be in (0, 1]",
+        ),
+        Probe("log share not a number", ("log", *tiny, "--logger", "random=x", "--out", "d"), "x"),
+        Probe(
+            "log loggers and temperature",
+            ("log", *tiny, "--logger", "random=1", "--temperature", "0.1", "--out", "d"),
+            "not both",
+        ),
+        Probe(
+            "ope delta 0",
+            ("ope", "--logged", "demos", "--policy", "random", "--delta", "0"),
+            "(0, 1)",
+        ),  # fmt: skip
+        Probe(
+            "ope delta 1",
+            ("ope", "--logged", "demos", "--policy", "random", "--delta", "1"),
+            "(0, 1)",
+        ),  # fmt: skip
         # bench
         Probe("bench out is a file", ("bench", "--out", "existing.csv"), "is a file"),
         Probe("bench out unwritable", ("bench", "--out", "/proc/x"), "cannot write"),

@@ -4,6 +4,15 @@
 
     drive-il log --expert fast --temperature 0.05 --episodes 200 --preset fast --out data/log-T05
     drive-il ope --logged data/log-T05 --policy expert:fast --policy random --json
+    drive-il log --logger expert:fast@0.05=0.5 --logger expert:fast+eps=0.3=0.3 \
+        --logger random=0.2 --episodes 200 --out data/log-mix
+    drive-il ope --logged data/log-mix --policy expert:fast --weighting balance --delta 0.05
+
+``log --logger POLICY=SHARE`` (repeated) logs a mixture of loggers (:mod:`drive_il.ope.loggers`):
+each episode driven by one logger drawn with its share, every logger's full action distribution
+recorded at every step. ``ope`` reads either kind of log; on a log of several loggers it weights
+each episode by the balance heuristic (``--weighting balance``) or by its own logger
+(``own``), and ``--delta`` adds the high-confidence lower bounds of :mod:`drive_il.ope.bounds`.
 
 ``add_log_parser`` / ``add_ope_parser`` add the sub-commands to the ``drive-il`` parser; each sets
 ``func`` (args -> result dict). Every input is checked before work starts: option values while
@@ -24,6 +33,7 @@ or with ``--json`` go to stderr and into ``warnings``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -48,6 +58,24 @@ def unit_float(text: str) -> float:
     return x
 
 
+def open_unit_float(text: str) -> float:
+    """A finite number strictly between 0 and 1 (a bound's delta)."""
+    x = common.finite_float(text)
+    if not 0.0 < x < 1.0:
+        raise argparse.ArgumentTypeError(f"must lie in (0, 1), got {text!r}")
+    return x
+
+
+def logger_share(text: str) -> tuple[str, float]:
+    """``POLICY=SHARE`` (:func:`drive_il.ope.loggers.parse_logger`)."""
+    from drive_il.ope.loggers import parse_logger
+
+    try:
+        return parse_logger(text)
+    except DriveILError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
 def estimator_names(text: str) -> tuple[str, ...]:
     """Comma-separated estimator names (:data:`drive_il.ope.estimators.ESTIMATORS`)."""
     try:
@@ -58,6 +86,8 @@ def estimator_names(text: str) -> tuple[str, ...]:
 
 # -- log -----------------------------------------------------------------------------------------
 def cmd_log(args: argparse.Namespace) -> dict[str, Any]:
+    if args.logger:
+        return _log_loggers(args)
     from drive_il.experts import load_spec
     from drive_il.policies import behavior_spec
     from drive_il.seeds import log_seeds
@@ -113,6 +143,66 @@ def cmd_log(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+def _log_loggers(args: argparse.Namespace) -> dict[str, Any]:
+    """``drive-il log --logger POLICY=SHARE ...``: a log of several loggers."""
+    from drive_il.envs import get_preset
+    from drive_il.ope.loggers import check_loggers
+    from drive_il.policies import check_policy_spec
+    from drive_il.seeds import log_seeds
+
+    # Every input first: nothing is rolled out before they all pass.
+    if args.temperature is not None or args.epsilon is not None:
+        raise DriveILError(
+            "give either --logger POLICY=SHARE (several loggers) or --temperature / --epsilon "
+            "(one noisy expert), not both"
+        )
+    specs = [spec for spec, _ in args.logger]
+    shares = check_loggers(specs, [share for _, share in args.logger])
+    for spec in specs:
+        check_policy_spec(spec)
+    get_preset(args.preset)
+    seeds = log_seeds(args.episodes, args.seed)
+    out = common.check_dataset_output(args.out, overwrite=args.overwrite)
+
+    from drive_il.ope.loggers import log_loggers, save_logger_log
+
+    t0 = time.perf_counter()
+    log = log_loggers(
+        specs,
+        list(shares),
+        preset=args.preset,
+        episodes=args.episodes,
+        seed=args.seed,
+        workers=args.workers,
+        obs_type=args.obs_type,
+        progress=not args.quiet,
+    )
+    wall = time.perf_counter() - t0
+    meta = {
+        "kind": "ope-loggers",
+        "preset": args.preset,
+        "obs_type": args.obs_type,
+        "seeds": seeds,
+        "seed_range": [LOG_SEED_BASE, LOG_SEED_END],
+        "workers": args.workers,
+        "wall_time_s": wall,
+    }
+    path = save_logger_log(out, log, meta, overwrite=args.overwrite)
+    trajs = log.trajectories
+    return {
+        "out": str(path),
+        "behavior": log.metadata()["behavior"],
+        "loggers": log.metadata()["loggers"],
+        "preset": args.preset,
+        "episodes": len(trajs),
+        "steps": int(sum(len(t) for t in trajs)),
+        "first_seed": seeds[0],
+        "mean_return": sum(t.ret for t in trajs) / len(trajs),
+        "crash_rate": sum(t.crashed for t in trajs) / len(trajs),
+        "wall_time_s": wall,
+    }
+
+
 def add_log_parser(subparsers: Any) -> argparse.ArgumentParser:
     """``drive-il log``: record noisy-expert behavior data with its full action distributions."""
     p = subparsers.add_parser(
@@ -121,9 +211,20 @@ def add_log_parser(subparsers: Any) -> argparse.ArgumentParser:
         description=(
             "Roll out the expert with softmax (--temperature), epsilon-greedy (--epsilon) or "
             "both (softmax mixed with a uniform share) noise and save every step's full "
-            "behavior distribution. Seeds lie in the logging "
+            "behavior distribution; or, with --logger POLICY=SHARE repeated, a mixture of "
+            "loggers, each episode driven by one drawn with its share and every logger's "
+            "distribution recorded at every step. Seeds lie in the logging "
             f"range [{LOG_SEED_BASE}, {LOG_SEED_END}), apart from training and evaluation seeds."
         ),
+    )
+    p.add_argument(
+        "--logger",
+        type=logger_share,
+        action="append",
+        default=[],
+        metavar="POLICY=SHARE",
+        help=f"a logger ({common.POLICY_HELP}) and the share of episodes it drives, in (0, 1]; "
+        "repeat for several (the shares sum to 1); replaces --expert/--temperature/--epsilon",
     )
     p.add_argument("--expert", default=DEFAULT_EXPERT, help="expert name (experts/NAME.toml)")
     p.add_argument(
@@ -185,47 +286,51 @@ def cmd_ope(args: argparse.Namespace) -> dict[str, Any]:
 
     from drive_il.checkpoints import plain
     from drive_il.data import load_dataset
+    from drive_il.data.io import load_extras
+    from drive_il.ope.loggers import LOGGER_FORMAT, logger_log_from, single_logger
     from drive_il.ope.logs import check_behavior
-    from drive_il.ope.offline import ess_warning, evaluate_offline
-    from drive_il.ope.targets import target_probs_many
+    from drive_il.ope.offline import ess_warning, logged_bounds
     from drive_il.policies import load_policy
 
     trajs, meta = load_dataset(args.logged)
-    check_behavior(trajs)
+    several = meta.get("loggers_format") == LOGGER_FORMAT
+    if several:
+        log = logger_log_from(trajs, meta, load_extras(args.logged))
+        log.check()
+    else:
+        if args.weighting != "balance":
+            raise DriveILError(
+                f"{args.logged} was logged by one behavior; --weighting applies to logs of "
+                "several loggers (drive-il log --logger)"
+            )
+        check_behavior(trajs)
+        log = single_logger(trajs, str(meta.get("behavior", "behavior")))
     preset = args.preset or meta.get("preset")
     if not preset:
         raise DriveILError(f"{args.logged} does not record its preset; pass --preset")
     policies = [load_policy(spec) for spec in args.policy]
     t0 = time.perf_counter()
-    dists = target_probs_many(
-        policies, trajs, preset=preset, workers=args.workers, progress=not args.quiet
-    )
+    dists = _target_dists(args, log, policies, preset, several)
     rows: list[dict[str, Any]] = []
+    bounds: list[dict[str, Any]] = []
     warnings: list[str] = []
     for spec, d in zip(args.policy, dists):
-        try:
-            df = evaluate_offline(
-                trajs,
-                d,
-                estimators=args.estimators,
-                gamma=args.gamma,
-                on_uncovered="report" if args.allow_uncovered else "raise",
-                fqe_features=args.fqe_features,
-                n_bootstrap=args.n_bootstrap,
-                seed=args.bootstrap_seed,
-            )
-        except CoverageError as e:  # the command line's remedy is a flag, not a keyword
-            raise DriveILError(
-                f"policy {spec}: {e.problem}; pass --allow-uncovered to estimate anyway and "
-                "report the uncovered target mass"
-            ) from None
+        df = _estimates(args, log, d, spec, several)
         for rec in df.to_dict("records"):
             rows.append({"policy": spec, **plain(rec)})
         w = ess_warning(spec, df)
         if w:
             warnings.append(w)
+        if args.delta is not None:
+            for b in logged_bounds(
+                log, d, args.delta, target_spec=spec, weighting=args.weighting,
+                n_bootstrap=max(args.n_bootstrap, 1000), seed=args.bootstrap_seed,
+            ):  # fmt: skip
+                bounds.append({"policy": spec, **plain(dataclasses.asdict(b))})
     wall = time.perf_counter() - t0
     table = format_table(rows)
+    if bounds:
+        table += "\n\n" + format_bounds(bounds)
     result: dict[str, Any] = {
         "logged": str(args.logged),
         "behavior": meta.get("behavior", meta.get("policy")),
@@ -239,6 +344,12 @@ def cmd_ope(args: argparse.Namespace) -> dict[str, Any]:
         "table": table,
         "wall_time_s": wall,
     }
+    if several:
+        result["loggers"] = meta["loggers"]
+        result["weighting"] = args.weighting
+    if args.delta is not None:
+        result["delta"] = args.delta
+        result["bounds"] = bounds
     if args.json:  # stdout is the one JSON object; the warnings also go to stderr
         for w in warnings:
             print(f"drive-il: {w}", file=sys.stderr)
@@ -246,8 +357,63 @@ def cmd_ope(args: argparse.Namespace) -> dict[str, Any]:
         print(table)
         for w in warnings:
             print(w)
-        result = {k: v for k, v in result.items() if k not in ("results", "table", "warnings")}
+        drop = ("results", "table", "warnings", "bounds")
+        result = {k: v for k, v in result.items() if k not in drop}
     return result
+
+
+def _target_dists(
+    args: argparse.Namespace, log: Any, policies: list[Any], preset: str, several: bool
+) -> list[list[Any]]:
+    """The targets' distributions at the logged states: merged over equivalent actions for a
+    log of one behavior (as before), raw for a log of several loggers (evaluate_logged takes
+    class ratios itself)."""
+    if several:
+        from drive_il.ope.loggers import target_dists_on_log
+
+        return target_dists_on_log(
+            log, args.policy, policies, preset=preset, workers=args.workers,
+            progress=not args.quiet,
+        )  # fmt: skip
+    from drive_il.ope.targets import target_probs_many
+
+    return target_probs_many(
+        policies, log.trajectories, preset=preset, workers=args.workers, progress=not args.quiet
+    )
+
+
+def _estimates(args: argparse.Namespace, log: Any, dists: Any, spec: str, several: bool) -> Any:
+    from drive_il.ope.offline import evaluate_logged, evaluate_offline
+
+    options: dict[str, Any] = {
+        "estimators": args.estimators,
+        "gamma": args.gamma,
+        "on_uncovered": "report" if args.allow_uncovered else "raise",
+        "fqe_features": args.fqe_features,
+        "n_bootstrap": args.n_bootstrap,
+        "seed": args.bootstrap_seed,
+    }
+    try:
+        if several:
+            return evaluate_logged(log, dists, weighting=args.weighting, **options)
+        return evaluate_offline(log.trajectories, dists, **options)
+    except CoverageError as e:  # the command line's remedy is a flag, not a keyword
+        raise DriveILError(
+            f"policy {spec}: {e.problem}; pass --allow-uncovered to estimate anyway and "
+            "report the uncovered target mass"
+        ) from None
+
+
+def format_bounds(rows: list[dict[str, Any]]) -> str:
+    """Plain-text table of the lower bounds: policy, bound, delta, lower, threshold."""
+    head = f"{'policy':<26}{'bound':>11}{'delta':>8}{'lower':>11}{'c or b':>11}"
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        lines.append(
+            f"{str(r['policy'])[:25]:<26}{r['name']:>11}{r['delta']:>8.3g}{r['lower']:>11.3f}"
+            f"{r['threshold']:>11.4g}"
+        )
+    return "\n".join(lines)
 
 
 def add_ope_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -284,6 +450,20 @@ def add_ope_parser(subparsers: Any) -> argparse.ArgumentParser:
         "shared weights on per-action features (action: the lane and speed each action leads "
         "into)",
     )
+    p.add_argument(
+        "--weighting",
+        default="balance",
+        choices=("balance", "own"),
+        help="a log of several loggers: the balance heuristic (the share-weighted mixture of "
+        "every logger's probability of each episode) or each episode by its own logger",
+    )
+    p.add_argument(
+        "--delta",
+        type=open_unit_float,
+        default=None,
+        help="also give the high-confidence lower bounds (thomas, bernstein, t, bootstrap) "
+        "that hold with probability 1 - delta, delta in (0, 1)",
+    )
     common.add_preset_option(p, default=None)
     p.add_argument("--workers", type=common.workers, default=1, help="re-simulation processes")
     p.add_argument(
@@ -311,6 +491,9 @@ __all__ = [
     "cmd_log",
     "cmd_ope",
     "estimator_names",
+    "format_bounds",
     "format_table",
+    "logger_share",
+    "open_unit_float",
     "unit_float",
 ]

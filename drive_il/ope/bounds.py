@@ -252,7 +252,8 @@ def lower_bounds(
     """The bounds ``names`` at ``delta`` from checked rewards and log weights: thomas,
     bernstein (with the a-priori upper bound ``high`` of the per-episode terms) and t on the
     per-episode terms of ``estimator`` ("is" or "pdis"); the bootstrap on ``boot_num_den`` (the
-    statistics of ``boot_estimator``), by default those of ``estimator``."""
+    statistics of ``boot_estimator``), by default those of ``estimator``. ``thomas`` is nan
+    when there are too few episodes to set its threshold apart (fewer than 4)."""
     delta = check_delta(delta)
     for name in names:
         if name not in BOUNDS:
@@ -261,7 +262,8 @@ def lower_bounds(
     out = []
     for name in names:
         if name == "thomas":
-            lower, c = thomas_lower(x, delta, seed=seed)
+            enough = x.size >= max(2, int(round(PRE_FRACTION * x.size))) + 2
+            lower, c = thomas_lower(x, delta, seed=seed) if enough else (float("nan"),) * 2
             out.append(Bound(name, lower, delta, estimator, c))
         elif name == "bernstein":
             lower = bernstein_lower(x, delta, high)

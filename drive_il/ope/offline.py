@@ -38,10 +38,10 @@ from drive_il.spaces import N_ACTIONS
 from drive_il.types import Trajectory
 
 if TYPE_CHECKING:
-    from drive_il.ope.loggers import LoggerLog
-
-if TYPE_CHECKING:
     import pandas as pd
+
+    from drive_il.ope.bounds import Bound
+    from drive_il.ope.loggers import LoggerLog
 
 ESS_WARNING = 0.1
 """ESS / n below which an estimate is flagged as unreliable."""
@@ -295,6 +295,45 @@ def evaluate_logged(
     return pd.DataFrame(rows, columns=list(COLUMNS))
 
 
+def logged_bounds(
+    log: LoggerLog,
+    target_dists: Sequence[np.ndarray],
+    delta: float,
+    *,
+    target_spec: str | None = None,
+    weighting: str = "balance",
+    estimator: str = "pdis",
+    gamma: float = 1.0,
+    n_bootstrap: int = 2000,
+    seed: int = 0,
+) -> list[Bound]:
+    """The lower bounds of :mod:`drive_il.ope.bounds` at ``delta`` of a target on a log (of one
+    behavior: :func:`~drive_il.ope.loggers.single_logger`), with the weights of
+    :func:`evaluate_logged`. ``bernstein`` is defined when ``target_spec`` is one of the
+    loggers under the balance heuristic (then every weight is at most 1 / s_k and rewards lie
+    in [0, 1], so the per-decision terms lie in [0, H / s_k], H the longest logged episode);
+    otherwise it is nan."""
+    from drive_il.ope.bounds import check_delta, lower_bounds
+    from drive_il.ope.mixture import check_weighting, logger_log_weights
+
+    delta = check_delta(delta)
+    check_weighting(weighting)
+    rewards = [np.asarray(tr.rews, np.float64) for tr in log.trajectories]
+    dists = [np.asarray(d, dtype=np.float64) for d in target_dists]
+    log_w = logger_log_weights(
+        log.logged_probs(), log.logged_probs(dists), log.shares, logger=log.logger,
+        weighting=weighting,
+    )  # fmt: skip
+    high = None
+    if weighting == "balance" and target_spec in log.specs:
+        share = float(log.shares[log.specs.index(target_spec)])
+        high = max(len(tr) for tr in log.trajectories) / share
+    return lower_bounds(
+        rewards, log_w, delta, estimator=estimator, gamma=gamma, high=high,
+        n_bootstrap=n_bootstrap, seed=seed,
+    )  # fmt: skip
+
+
 def _class_q(
     q: np.ndarray, spread: np.ndarray, acts: np.ndarray, classes: np.ndarray | None
 ) -> np.ndarray:
@@ -379,5 +418,6 @@ __all__ = [
     "ess_warning",
     "evaluate_logged",
     "evaluate_offline",
+    "logged_bounds",
     "parse_estimators",
 ]

@@ -21,8 +21,21 @@ from drive_il.envs import make_env
 from drive_il.errors import DriveILError
 from drive_il.experts import load_expert
 from drive_il.ope import OPEInputError
+from drive_il.ope.loggers import (
+    LoggerLog,
+    assign_loggers,
+    load_logger_log,
+    log_loggers,
+    save_logger_log,
+)
 from drive_il.ope.logs import check_behavior, log_behavior
-from drive_il.ope.offline import COLUMNS, ess_warning, evaluate_offline
+from drive_il.ope.offline import (
+    COLUMNS,
+    ess_warning,
+    evaluate_logged,
+    evaluate_offline,
+    logged_bounds,
+)
 from drive_il.ope.targets import action_classes, target_probs, target_probs_many
 from drive_il.planners.ttc_vi import q_to_probs
 from drive_il.policies import EpsilonGreedyPolicy, load_policy
@@ -485,3 +498,193 @@ def test_bad_input_through_the_console_script(tmp_path, logged_dir):
     )  # fmt: skip
     _one_line_error(p, "--n-bootstrap: must be >= 1")
     assert list(tmp_path.iterdir()) == []
+
+
+# ---------------------------------------------------------------------------------- several loggers
+# Logs of several loggers: what ``log_loggers`` records, the round trip through a dataset,
+# ``drive-il log --logger`` / ``drive-il ope --weighting --delta``, and their bad inputs (missing
+# probabilities, an action no logger could take, shares, delta): one line, exit code 2.
+SPECS = ("expert:fast@0.3", "expert:fast+eps=0.3", "random")
+SHARES = (0.5, 0.3, 0.2)
+N = 6
+
+
+@pytest.fixture(scope="module")
+def mix() -> LoggerLog:
+    return log_loggers(SPECS, SHARES, preset="tiny", episodes=N)
+
+
+@pytest.fixture(scope="module")
+def mix_dir(tmp_path_factory, mix):
+    path = tmp_path_factory.mktemp("mix") / "log"
+    save_logger_log(path, mix, {"preset": "tiny"}, overwrite=False)
+    return path
+
+
+def test_every_logger_distribution_is_recorded_at_every_step(mix):
+    seeds = [tr.seed for tr in mix.trajectories]
+    assert seeds == list(range(LOG_SEED_BASE, LOG_SEED_BASE + N))
+    np.testing.assert_array_equal(mix.logger, assign_loggers(seeds, SHARES))
+    for i, tr in enumerate(mix.trajectories):
+        p = mix.logger_probs[i]
+        assert p.shape == (len(tr), len(SPECS), N_ACTIONS)
+        np.testing.assert_allclose(p.sum(axis=2), 1.0, atol=1e-9)
+        np.testing.assert_allclose(p[:, mix.logger[i]], tr.behavior_probs)  # the driver's
+        np.testing.assert_allclose(p[:, 2], 1.0 / N_ACTIONS)  # random is uniform
+        # epsilon-greedy and softmax share the planner's Q: the greedy action is the same
+        greedy = p[:, 1].argmax(axis=1)  # ties (equivalent actions) broken either way
+        t = np.arange(len(tr))
+        np.testing.assert_allclose(p[t, 0, greedy], p[:, 0].max(axis=1))
+        assert mix.action_classes[i].shape == (len(tr), N_ACTIONS)
+    mix.check()
+
+
+def test_one_logger_gives_the_single_behavior_log():
+    (tr,) = log_loggers(["expert:fast@0.3"], [1.0], preset="tiny", episodes=1).trajectories
+    (ref,) = log_behavior("fast", temperature=0.3, preset="tiny", episodes=1)
+    np.testing.assert_array_equal(tr.acts, ref.acts)
+    np.testing.assert_allclose(tr.behavior_probs, ref.behavior_probs)
+    np.testing.assert_allclose(tr.rews, ref.rews)
+
+
+def test_round_trip_through_a_dataset(mix, mix_dir):
+    back, meta = load_logger_log(mix_dir)
+    assert back.specs == SPECS and meta["loggers"][0]["policy"] == SPECS[0]
+    np.testing.assert_array_equal(back.shares, SHARES)
+    np.testing.assert_array_equal(back.logger, mix.logger)
+    for a, b in zip(mix.logger_probs, back.logger_probs):
+        np.testing.assert_array_equal(a, b)
+    for a, b in zip(mix.action_classes, back.action_classes):
+        np.testing.assert_array_equal(a, b)
+    trajs, _ = load_dataset(mix_dir)  # an ordinary dataset for readers that know no loggers
+    assert len(trajs) == N
+
+
+def test_a_logger_as_target_is_its_recorded_distribution(mix):
+    k = 0
+    dists = [p[:, k] for p in mix.logger_probs]
+    own = evaluate_logged(mix, dists, weighting="own", estimators=("is", "wis"), n_bootstrap=0)
+    bal = evaluate_logged(mix, dists, weighting="balance", estimators=("is",), n_bootstrap=0)
+    assert np.isfinite(own["value"]).all() and np.isfinite(bal["value"]).all()
+    bounds = logged_bounds(mix, dists, 0.05, target_spec=SPECS[k], n_bootstrap=200)
+    assert [b.name for b in bounds] == ["thomas", "bernstein", "t", "bootstrap"]
+    by = {b.name: b for b in bounds}
+    # balance weights of logger k are at most 1 / s_k: bernstein's a-priori range H / s_k
+    assert by["bernstein"].threshold == pytest.approx(max(map(len, mix.trajectories)) / 0.5)
+    pdis = evaluate_logged(mix, dists, estimators=("pdis",), n_bootstrap=0)["value"][0]
+    assert by["t"].lower < pdis and by["bernstein"].lower < pdis
+
+
+# ---------------------------------------------------------------------------------- CLI
+def test_cli_log_loggers_then_ope_with_bounds(tmp_path):
+    out = tmp_path / "mix"
+    p = run_main(
+        "log", "--preset", "tiny", "--episodes", "4", "--quiet", "--json", "--out", str(out),
+        "--logger", "expert:fast@0.3=0.6", "--logger", "random=0.4",
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    res = json.loads(p.stdout)
+    assert res["episodes"] == 4 and [r["policy"] for r in res["loggers"]] == [
+        "expert:fast@0.3",
+        "random",
+    ]
+    p = run_main(
+        "ope", "--logged", str(out), "--policy", "random", "--policy", "expert:fast",
+        "--estimators", "wpdis,wdr", "--delta", "0.1", "--weighting", "own", "--json", "--quiet",
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    res = json.loads(p.stdout)
+    assert res["weighting"] == "own" and res["delta"] == 0.1
+    assert [(r["policy"], r["estimator"]) for r in res["results"]] == [
+        ("random", "wpdis"),
+        ("random", "wdr"),
+        ("expert:fast", "wpdis"),
+        ("expert:fast", "wdr"),
+    ]
+    assert [b["name"] for b in res["bounds"]] == ["thomas", "bernstein", "t", "bootstrap"] * 2
+
+
+def _tampered(tmp_path, mix, name, change):
+    probs = [p.copy() for p in mix.logger_probs]
+    change(probs)
+    path = tmp_path / name
+    save_logger_log(path, dataclasses.replace(mix, logger_probs=probs), {"preset": "tiny"},
+                    overwrite=False)  # fmt: skip
+    return path
+
+
+def _missing(probs):
+    probs[1][2, 1] = np.nan
+
+
+def _nobody(probs):
+    # no logger gives the logged action of episode 0, step 1 any probability (nor its class)
+    probs[0][1] = 0.0
+    probs[0][1, :, 4] = 1.0
+
+
+@pytest.mark.parametrize(
+    "name,change,needle",
+    [
+        ("missing", _missing, "logged episode 1 (seed 5000001), step 2: logger 1"),
+        ("nobody", _nobody, "logged episode 0 (seed 5000000), step 1"),
+    ],
+)
+def test_cli_ope_refuses_bad_logger_probabilities(tmp_path, mix, name, change, needle, monkeypatch):
+    if name == "nobody":
+        acts = mix.trajectories[0].acts
+        classes = mix.action_classes[0][1]
+        if classes[4] == classes[acts[1]]:
+            pytest.skip("the logged action is equivalent to SLOWER at that step")
+    path = _tampered(tmp_path, mix, name, change)
+    monkeypatch.chdir(tmp_path)
+    p = run_main("ope", "--logged", str(path), "--policy", "random", "--quiet")
+    _one_line_error(p, needle)
+    if name == "missing":
+        assert "missing" in p.stderr
+    else:
+        assert "could take" in p.stderr or "probability 0 under logger" in p.stderr
+
+
+LOG_MIX = ("log", "--preset", "tiny", "--episodes", "1", "--quiet", "--out", "log")
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (("--logger", "random=0.5", "--logger", "expert:fast=0.4"), "must sum to 1"),
+        (("--logger", "random=-0.5", "--logger", "expert:fast=1.5"), "must be in (0, 1]"),
+        (("--logger", "random=0", "--logger", "expert:fast=1"), "must be in (0, 1]"),
+        (("--logger", "random=nan"), "must be in (0, 1]"),
+        (("--logger", "random"), "give POLICY=SHARE"),
+        (("--logger", "random=0.5", "--logger", "random=0.5"), "given twice"),
+        (("--logger", "expert:nobody=1"), "unknown expert"),
+        (("--logger", "random=1", "--epsilon", "0.1"), "not both"),
+        (("--logger", "random=1", "--seed", "0"), "logged behavior seeds"),
+    ],
+)
+def test_log_loggers_bad_input_one_line_exit_2(tmp_path, monkeypatch, argv, needle):
+    monkeypatch.chdir(tmp_path)
+    _one_line_error(run_main(*LOG_MIX, *argv), needle)
+    assert not (tmp_path / "log").exists()
+
+
+@pytest.mark.parametrize("delta", ["0", "1", "-0.1", "1.5", "nan", "x"])
+def test_ope_delta_outside_the_open_unit_interval(mix_dir, delta):
+    p = run_main("ope", "--logged", str(mix_dir), "--policy", "random", "--delta", delta)
+    assert p.returncode == 2 and "--delta" in p.stderr
+
+
+def test_ope_weighting_own_needs_several_loggers(tmp_path, monkeypatch):
+    (tr,) = log_behavior("fast", temperature=0.3, preset="tiny", episodes=1)
+    save_dataset(tmp_path / "one", [tr], {"preset": "tiny", "behavior": "expert:fast@0.3"})
+    monkeypatch.chdir(tmp_path)
+    p = run_main("ope", "--logged", "one", "--policy", "random", "--weighting", "own")
+    _one_line_error(p, "several loggers")
+
+
+def test_log_loggers_rejects_programmatic_bad_shares():
+    with pytest.raises(DriveILError, match="sum to 1"):
+        log_loggers(SPECS, (0.5, 0.3, 0.3), preset="tiny", episodes=1)
+    with pytest.raises(DriveILError, match="share is -0.1"):
+        log_loggers(SPECS[:2], (1.1, -0.1), preset="tiny", episodes=1)
