@@ -88,6 +88,8 @@ def estimator_names(text: str) -> tuple[str, ...]:
 def cmd_log(args: argparse.Namespace) -> dict[str, Any]:
     if args.logger:
         return _log_loggers(args)
+    if args.record:
+        raise DriveILError("--record needs --logger (it records beside several loggers)")
     from drive_il.experts import load_spec
     from drive_il.policies import behavior_spec
     from drive_il.seeds import log_seeds
@@ -158,7 +160,7 @@ def _log_loggers(args: argparse.Namespace) -> dict[str, Any]:
         )
     specs = [spec for spec, _ in args.logger]
     shares = check_loggers(specs, [share for _, share in args.logger])
-    for spec in specs:
+    for spec in [*specs, *args.record]:
         check_policy_spec(spec)
     get_preset(args.preset)
     seeds = log_seeds(args.episodes, args.seed)
@@ -176,6 +178,7 @@ def _log_loggers(args: argparse.Namespace) -> dict[str, Any]:
         workers=args.workers,
         obs_type=args.obs_type,
         progress=not args.quiet,
+        record=args.record,
     )
     wall = time.perf_counter() - t0
     meta = {
@@ -225,6 +228,14 @@ def add_log_parser(subparsers: Any) -> argparse.ArgumentParser:
         metavar="POLICY=SHARE",
         help=f"a logger ({common.POLICY_HELP}) and the share of episodes it drives, in (0, 1]; "
         "repeat for several (the shares sum to 1); replaces --expert/--temperature/--epsilon",
+    )
+    p.add_argument(
+        "--record",
+        action="append",
+        default=[],
+        metavar="POLICY",
+        help="with --logger: also record this policy's distribution at every step without it "
+        "driving (a target that needs the simulator, e.g. a planner); repeat for several",
     )
     p.add_argument("--expert", default=DEFAULT_EXPERT, help="expert name (experts/NAME.toml)")
     p.add_argument(

@@ -14,7 +14,9 @@ At every step of every episode the log records every logger's full action distri
 they are computed while logging, planners that differ only in temperature sharing one Q. It
 also records the equivalence classes of the actions (:func:`drive_il.ope.targets.action_classes`,
 (T, N_ACTIONS)): equivalent actions have the same effect, so importance ratios can be taken
-between the classes (:meth:`LoggerLog.logged_probs`). A log is stored as a drive-il dataset
+between the classes (:meth:`LoggerLog.logged_probs`). Policies that never drive can be recorded
+too (``record``: targets whose distributions need the live simulator, computed once at logging
+time instead of by a second re-simulation pass). A log is stored as a drive-il dataset
 whose extras hold these arrays and each episode's ``logger`` (:mod:`drive_il.data.io`), with the
 specs and shares in the metadata; a dataset of one behavior, written before several loggers
 existed, reads as a log of one logger (:func:`load_logger_log`).
@@ -107,6 +109,11 @@ class LoggerLog:
     action_classes: list[IntArray] | None = None
     """Per episode (T, N_ACTIONS): the smallest action with the same effect as each action
     (:func:`drive_il.ope.targets.action_classes`); None when not recorded."""
+    recorded: tuple[str, ...] = ()
+    """POLICY specs of policies that never drove but whose distributions were recorded at
+    every step while logging (targets whose distributions need the live simulator)."""
+    recorded_probs: list[FloatArray] | None = None
+    """Per episode (T, len(recorded), N_ACTIONS), when ``recorded`` is not empty."""
 
     def __post_init__(self) -> None:
         n, n_loggers = len(self.trajectories), len(self.specs)
@@ -122,6 +129,10 @@ class LoggerLog:
         ]
         if self.action_classes is not None:
             lists.append(("action_classes", self.action_classes, (N_ACTIONS,)))
+        if self.recorded:
+            if self.recorded_probs is None:
+                raise DriveILError(f"recorded policies {self.recorded} without their probs")
+            lists.append(("recorded_probs", self.recorded_probs, (len(self.recorded), N_ACTIONS)))
         for name, arrays, tail in lists:
             if len(arrays) != n:
                 raise DriveILError(f"{name} for {len(arrays)} episodes, but {n} episodes")
@@ -169,6 +180,9 @@ class LoggerLog:
             action_classes=None
             if self.action_classes is None
             else [self.action_classes[i] for i in idx],
+            recorded_probs=None
+            if self.recorded_probs is None
+            else [self.recorded_probs[i] for i in idx],
         )
 
     def check(self) -> None:
@@ -184,21 +198,9 @@ class LoggerLog:
                 f"[0, {self.n_loggers})"
             )
         names = self.names()
-        for i, p in enumerate(self.logger_probs):
-            ok = np.isfinite(p).all(axis=2)
-            if not ok.all():
-                t, k = (int(x) for x in np.argwhere(~ok)[0])
-                raise DriveILError(
-                    f"{names[i]}, step {t}: logger {k} ({self.specs[k]})'s probabilities are "
-                    "missing"
-                )
-            off = ((p < 0) | (p > 1)).any(axis=2) | (np.abs(p.sum(axis=2) - 1.0) > SUM_TOL)
-            if off.any():
-                t, k = (int(x) for x in np.argwhere(off)[0])
-                raise DriveILError(
-                    f"{names[i]}, step {t}: logger {k} ({self.specs[k]})'s probabilities are "
-                    f"not a distribution ({np.round(p[t, k], 8).tolist()})"
-                )
+        _check_dists(self.logger_probs, self.specs, "logger", names)
+        if self.recorded_probs is not None:
+            _check_dists(self.recorded_probs, self.recorded, "recorded policy", names)
         check_logger_probs(self.logged_probs(), self.n_loggers, self.logger, names)
         for i, (tr, p) in enumerate(zip(self.trajectories, self.logger_probs)):
             own = p[:, int(self.logger[i])]
@@ -218,6 +220,8 @@ class LoggerLog:
             ex["logger"] = int(self.logger[i])
             if self.action_classes is not None:
                 ex["action_classes"] = self.action_classes[i]
+            if self.recorded_probs is not None and self.recorded:
+                ex["recorded_probs"] = self.recorded_probs[i]
             out.append(ex)
         return out
 
@@ -231,7 +235,28 @@ class LoggerLog:
                 for spec, s, c in zip(self.specs, self.shares, counts)
             ],
             "behavior": " + ".join(f"{s:g} {spec}" for spec, s in zip(self.specs, self.shares)),
+            "recorded": list(self.recorded),
         }
+
+
+def _check_dists(
+    probs: Sequence[np.ndarray], specs: Sequence[str], what: str, names: Sequence[str]
+) -> None:
+    """Every (T, K, N_ACTIONS) row a distribution; errors name episode, step and policy."""
+    for i, p in enumerate(probs):
+        ok = np.isfinite(p).all(axis=2)
+        if not ok.all():
+            t, k = (int(x) for x in np.argwhere(~ok)[0])
+            raise DriveILError(
+                f"{names[i]}, step {t}: {what} {k} ({specs[k]})'s probabilities are missing"
+            )
+        off = ((p < 0) | (p > 1)).any(axis=2) | (np.abs(p.sum(axis=2) - 1.0) > SUM_TOL)
+        if off.any():
+            t, k = (int(x) for x in np.argwhere(off)[0])
+            raise DriveILError(
+                f"{names[i]}, step {t}: {what} {k} ({specs[k]})'s probabilities are not a "
+                f"distribution ({np.round(p[t, k], 8).tolist()})"
+            )
 
 
 def _logged(p: np.ndarray, acts: np.ndarray, classes: np.ndarray | None) -> FloatArray:
@@ -258,7 +283,7 @@ class _Recorder(ProbsPolicy):
     """Drives with one logger and records, at every state, every logger's distribution and the
     action classes (planners sharing a Q compute it once)."""
 
-    def __init__(self, policies: Sequence[Any]) -> None:
+    def __init__(self, policies: Sequence[Any]) -> None:  # loggers first, then recorded ones
         from drive_il.ope.targets import plan_policies
 
         self.policies = list(policies)
@@ -310,23 +335,26 @@ def log_loggers(
     workers: int = 1,
     obs_type: str = "features",
     progress: bool = False,
+    record: Sequence[str] = (),
 ) -> LoggerLog:
     """Log ``episodes`` episodes on seeds ``seed ..`` (logging range), each driven by a logger
-    drawn by :func:`assign_loggers`, recording every logger's distribution and the action
-    classes at every step; checked (:meth:`LoggerLog.check`) before it is returned. Every input
-    is checked before anything is rolled out."""
+    drawn by :func:`assign_loggers`, recording every logger's distribution, the distributions
+    of the policies ``record`` (which never drive) and the action classes at every step;
+    checked (:meth:`LoggerLog.check`) before it is returned. Every input is checked before
+    anything is rolled out."""
     from drive_il.envs import get_preset
     from drive_il.ope.pool import map_episodes
     from drive_il.policies import check_policy_spec, load_policy
     from drive_il.seeds import log_seeds
 
     s = check_loggers(specs, shares)
-    for spec in specs:
+    record = [spec for spec in record if spec not in specs]
+    for spec in [*specs, *record]:
         check_policy_spec(spec)
     get_preset(preset)
     seeds = log_seeds(episodes, seed)
-    policies = [load_policy(spec) for spec in specs]
-    for spec, pol in zip(specs, policies):
+    policies = [load_policy(spec) for spec in [*specs, *record]]
+    for spec, pol in zip([*specs, *record], policies):
         want = getattr(pol, "obs_type", None)
         if want is not None and want != obs_type:
             raise DriveILError(
@@ -343,13 +371,16 @@ def log_loggers(
         recorder=_Recorder(policies),
         obs_type=obs_type,
     )
+    n_loggers = len(specs)
     log = LoggerLog(
         trajectories=[r[0] for r in rows],
         specs=tuple(specs),
         shares=s,
         logger=logger,
-        logger_probs=[r[1] for r in rows],
+        logger_probs=[r[1][:, :n_loggers] for r in rows],
         action_classes=[r[2] for r in rows],
+        recorded=tuple(record),
+        recorded_probs=[r[1][:, n_loggers:] for r in rows] if record else None,
     )
     log.check()
     return log
@@ -366,13 +397,15 @@ def target_dists_on_log(
 ) -> list[list[np.ndarray]]:
     """Every target's (T_i, N_ACTIONS) distributions at the logged states, not merged over
     equivalent actions (:func:`drive_il.ope.offline.evaluate_logged` takes class ratios
-    itself): a target that is one of the loggers (the same spec) reads its distributions off
-    the log, exactly as they were sampled from; the others come from
+    itself): a target that is one of the loggers or of the recorded policies (the same spec)
+    reads its distributions off the log, exactly as they were computed while logging; the
+    others come from
     :func:`drive_il.ope.targets.target_probs_many` (one re-simulation pass for all)."""
     from drive_il.ope.targets import target_probs_many
 
     own = {spec: k for k, spec in enumerate(log.specs)}
-    todo = [k for k, spec in enumerate(specs) if spec not in own]
+    kept = {spec: k for k, spec in enumerate(log.recorded)}
+    todo = [k for k, spec in enumerate(specs) if spec not in own and spec not in kept]
     fresh = (
         target_probs_many(
             [policies[k] for k in todo],
@@ -389,6 +422,8 @@ def target_dists_on_log(
     for k, spec in enumerate(specs):
         if spec in own:
             out.append([p[:, own[spec]] for p in log.logger_probs])
+        elif spec in kept and log.recorded_probs is not None:
+            out.append([p[:, kept[spec]] for p in log.recorded_probs])
         else:
             out.append(fresh[todo.index(k)])
     return out
@@ -425,9 +460,13 @@ def logger_log_from(
             if all("action_classes" in ex for ex in extras)
             else None
         )
+        recorded = tuple(str(spec) for spec in metadata.get("recorded", ()))
+        recorded_probs = (
+            [np.asarray(ex["recorded_probs"], np.float64) for ex in extras] if recorded else None
+        )
     except (KeyError, TypeError, ValueError) as e:
         raise DriveILError(f"corrupt loggers in the dataset ({type(e).__name__}: {e})") from None
-    return LoggerLog(trajs, specs, shares, logger, probs, classes)
+    return LoggerLog(trajs, specs, shares, logger, probs, classes, recorded, recorded_probs)
 
 
 def load_logger_log(path: str | Path) -> tuple[LoggerLog, dict[str, Any]]:

@@ -511,7 +511,7 @@ N = 6
 
 @pytest.fixture(scope="module")
 def mix() -> LoggerLog:
-    return log_loggers(SPECS, SHARES, preset="tiny", episodes=N)
+    return log_loggers(SPECS, SHARES, preset="tiny", episodes=N, record=("expert:fast",))
 
 
 @pytest.fixture(scope="module")
@@ -539,6 +539,18 @@ def test_every_logger_distribution_is_recorded_at_every_step(mix):
     mix.check()
 
 
+def test_recorded_policies_match_re_simulation(mix):
+    from drive_il.ope.loggers import target_dists_on_log
+
+    greedy = load_policy("expert:fast")
+    (kept,) = target_dists_on_log(mix, ["expert:fast"], [greedy], preset="tiny")
+    fresh = target_probs_many([greedy], mix.trajectories, preset="tiny",
+                              merge_equivalent_actions=False)[0]  # fmt: skip
+    assert mix.recorded == ("expert:fast",)
+    for a, b in zip(kept, fresh):
+        np.testing.assert_allclose(a, b, atol=1e-12)
+
+
 def test_one_logger_gives_the_single_behavior_log():
     (tr,) = log_loggers(["expert:fast@0.3"], [1.0], preset="tiny", episodes=1).trajectories
     (ref,) = log_behavior("fast", temperature=0.3, preset="tiny", episodes=1)
@@ -555,6 +567,9 @@ def test_round_trip_through_a_dataset(mix, mix_dir):
     for a, b in zip(mix.logger_probs, back.logger_probs):
         np.testing.assert_array_equal(a, b)
     for a, b in zip(mix.action_classes, back.action_classes):
+        np.testing.assert_array_equal(a, b)
+    assert back.recorded == ("expert:fast",)
+    for a, b in zip(mix.recorded_probs, back.recorded_probs):
         np.testing.assert_array_equal(a, b)
     trajs, _ = load_dataset(mix_dir)  # an ordinary dataset for readers that know no loggers
     assert len(trajs) == N
@@ -661,6 +676,8 @@ LOG_MIX = ("log", "--preset", "tiny", "--episodes", "1", "--quiet", "--out", "lo
         (("--logger", "expert:nobody=1"), "unknown expert"),
         (("--logger", "random=1", "--epsilon", "0.1"), "not both"),
         (("--logger", "random=1", "--seed", "0"), "logged behavior seeds"),
+        (("--record", "expert:fast", "--temperature", "0.1"), "--record needs --logger"),
+        (("--logger", "random=1", "--record", "expert:nobody"), "unknown expert"),
     ],
 )
 def test_log_loggers_bad_input_one_line_exit_2(tmp_path, monkeypatch, argv, needle):
