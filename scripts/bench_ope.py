@@ -498,25 +498,18 @@ def per_target_over_logs(est_all: pd.DataFrame, estimators: Sequence[str]) -> pd
 
 
 def ranking_metrics(est: pd.DataFrame) -> pd.DataFrame:
-    rows = []
-    for name, g in est.groupby("estimator", sort=False):
-        truth, value = g["truth"].to_numpy(), g["value"].to_numpy()
+    """The DOPE selection scores per estimator (``drive_il.ope.ranking.selection_table``),
+    with CI coverage and relative errors beside them."""
+    rows = ranking.selection_table(est.to_dict("records"))
+    for row in rows:
+        g = est[est["estimator"] == row["estimator"]]
         reliable = g["ess_over_n"] >= ESS_WARNING
-        rows.append(
-            {
-                "estimator": name,
-                "policies": len(g),
-                "spearman": ranking.spearman(value, truth),
-                "regret_at_1": ranking.regret_at_k(value, truth, 1),
-                "regret_at_1_normalized": ranking.regret_at_k(value, truth, 1, normalize="range"),
-                "coverage": float(g["ci_covers_truth"].mean()),
-                "reliable_policies": int(reliable.sum()),
-                "max_rel_error_reliable": float(g.loc[reliable, "rel_error"].max())
-                if reliable.any()
-                else float("nan"),
-                "mean_rel_error": float(g["rel_error"].mean()),
-            }
+        row["coverage"] = float(g["ci_covers_truth"].mean())
+        row["reliable_policies"] = int(reliable.sum())
+        row["max_rel_error_reliable"] = (
+            float(g.loc[reliable, "rel_error"].max()) if reliable.any() else float("nan")
         )
+        row["mean_rel_error"] = float(g["rel_error"].mean())
     return pd.DataFrame(rows)
 
 
@@ -593,7 +586,7 @@ def write_summary(out: Path, args: argparse.Namespace, drv: dict | None, tab: di
             f"{args.truth_episodes} episodes per target on evaluation seeds "
             f"{drv['truth_seeds'][0]}..{drv['truth_seeds'][1]} (SE = std / sqrt(n)). Planner "
             "targets are scored by re-simulating the logged episodes, with equivalent actions "
-            "merged (same value, see `drive_il.ope.targets.merge_equivalent`). Undiscounted "
+            "merged (same value, see `drive_il.ope.classes.merge_equivalent`). Undiscounted "
             "returns (gamma = 1). dr / wdr: linear FQE on "
             + FQE_TEXT[args.fqe_features]
             + f", ridge {args.fqe_ridge:g}, cross-fitted on {args.fqe_folds} folds of episodes.",

@@ -355,20 +355,13 @@ def run_ope(spec: RunSpec, ctx: RunContext) -> dict[str, Any]:
                     "ess_over_n": e["ess_over_n"],
                 }
             )
-    summary = []
-    for est in sorted({r["estimator"] for r in recs}):
-        rs = [r for r in recs if r["estimator"] == est]
-        est_v = [r["estimate"] for r in rs]
-        tru_v = [r["truth"] for r in rs]
-        summary.append(
-            {
-                "estimator": est,
-                "spearman": ranking.spearman(est_v, tru_v),
-                "regret_at_1": ranking.regret_at_k(est_v, tru_v, 1),
-                "median_rel_error": float(np.median([r["rel_error"] for r in rs])),
-                "ci_coverage": float(np.mean([r["ci_covers"] for r in rs])),
-            }
-        )
+    summary = ranking.selection_table(
+        sorted(recs, key=lambda r: r["estimator"]), value="estimate", truth="truth"
+    )
+    for row in summary:
+        rs = [r for r in recs if r["estimator"] == row["estimator"]]
+        row["median_rel_error"] = float(np.median([r["rel_error"] for r in rs]))
+        row["ci_coverage"] = float(np.mean([r["ci_covers"] for r in rs]))
     return {
         "policy": f"expert:{expert}@T={temp:g} (behavior)",
         "logged_episodes": len(logged),

@@ -20,7 +20,8 @@ numpy; scipy's ``spearmanr`` is imported when called.
 
 from __future__ import annotations
 
-from typing import Literal
+from collections.abc import Mapping, Sequence
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -105,4 +106,54 @@ def normalized_abs_error(
     return float(np.mean(np.abs(est - tru)) / abs(hi - lo))
 
 
-__all__ = ["Normalize", "normalized_abs_error", "regret_at_k", "spearman", "top_k"]
+def selection_metrics(
+    estimates: npt.ArrayLike,
+    truths: npt.ArrayLike,
+    *,
+    ks: tuple[int, ...] = (1, 5),
+    low: float | None = None,
+    high: float | None = None,
+) -> dict[str, float]:
+    """The DOPE policy-selection scores of one set of candidates, by name: ``policies``,
+    ``spearman``, ``regret_at_K`` (raw) and ``regret_at_K_normalized`` (divided by the range of
+    the true values, so 1 is the worst candidate) for every K in ``ks``, and
+    ``normalized_abs_error`` (values normalized by ``low`` and ``high``, defaulting to the
+    smallest and largest true value). The one place the bench and the scripts compute them."""
+    est, tru = _pair(estimates, truths)
+    out: dict[str, float] = {"policies": est.size, "spearman": spearman(est, tru)}
+    for k in ks:
+        out[f"regret_at_{k}"] = regret_at_k(est, tru, k)
+        out[f"regret_at_{k}_normalized"] = regret_at_k(est, tru, k, normalize="range")
+    out["normalized_abs_error"] = normalized_abs_error(est, tru, low=low, high=high)
+    return out
+
+
+def selection_table(
+    rows: Sequence[Mapping[str, Any]],
+    *,
+    by: str = "estimator",
+    value: str = "value",
+    truth: str = "truth",
+    ks: tuple[int, ...] = (1, 5),
+) -> list[dict[str, Any]]:
+    """:func:`selection_metrics` of every group of ``rows`` (dicts with the keys ``by``,
+    ``value`` and ``truth``, one per candidate and group), in the order the groups first
+    appear: one dict per group, ``{by: group, **metrics}``."""
+    groups: dict[Any, list[Mapping[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault(r[by], []).append(r)
+    return [
+        {by: g, **selection_metrics([r[value] for r in rs], [r[truth] for r in rs], ks=ks)}
+        for g, rs in groups.items()
+    ]
+
+
+__all__ = [
+    "Normalize",
+    "normalized_abs_error",
+    "regret_at_k",
+    "selection_metrics",
+    "selection_table",
+    "spearman",
+    "top_k",
+]

@@ -105,3 +105,33 @@ def test_normalized_abs_error_hand_computed() -> None:
 def test_bad_input_is_a_one_line_error(call, needle: str) -> None:
     with pytest.raises(DriveILError, match=needle):
         call()
+
+
+def test_selection_metrics_by_hand() -> None:
+    truth = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+    est = [1.0, 2.0, 3.0, 4.0, 6.5, 5.5]  # the two best swapped
+    m = ranking.selection_metrics(est, truth)
+    assert m["policies"] == 6
+    assert m["spearman"] == pytest.approx(1 - 6 * 2 / (6 * 35))
+    assert m["regret_at_1"] == pytest.approx(1.0)
+    assert m["regret_at_1_normalized"] == pytest.approx(1.0 / 5.0)
+    assert m["regret_at_5"] == 0.0 and m["regret_at_5_normalized"] == 0.0
+    assert m["normalized_abs_error"] == pytest.approx((1.5 + 0.5) / 6 / 5)
+
+
+def test_selection_table_groups_in_order_of_appearance() -> None:
+    rows = [
+        {"estimator": e, "value": v, "truth": t}
+        for e, v, t in [
+            ("wdr", 1, 1),
+            ("wdr", 2, 2),
+            ("wdr", 3, 3),
+            ("is", 3, 1),
+            ("is", 2, 2),
+            ("is", 1, 3),
+        ]  # fmt: skip
+    ]
+    table = ranking.selection_table(rows, ks=(1,))
+    assert [r["estimator"] for r in table] == ["wdr", "is"]
+    assert table[0]["spearman"] == pytest.approx(1.0) and table[1]["spearman"] == pytest.approx(-1)
+    assert table[1]["regret_at_1"] == pytest.approx(2.0) and "regret_at_5" not in table[1]
