@@ -1,0 +1,426 @@
+"""Off-policy evaluation from a log of several loggers: ranking, balance vs own weighting, and
+the high-confidence lower bounds, on driving and on a tabular MDP.
+
+    python scripts/bench_ope_loggers.py --pool DIR --truth CSV [--truth-model PATH=CSV ...]
+        --out reports/ope-loggers [--logs 5] [--bound-logs 100] [--delta 0.05]
+
+``--pool`` is a log written by ``drive-il log --logger ... --record ...`` in which every
+candidate is a logger or a recorded policy (no re-simulation needed). ``--truth`` is a CSV of
+on-policy truths with columns ``policy, truth, truth_se`` (e.g. the one ``bench_ope.py`` wrote on
+evaluation seeds); ``--truth-model PATH=CSV`` adds a model's truth from the per-episode CSV of
+``drive-il eval PATH --csv CSV`` (mean and standard error of ``return``).
+
+Driving logs: log 0 is the pool itself; logs 1.. are drawn with replacement from the pool
+(episodes resampled, as a bootstrap would), because full independent logs of every planner
+target cost too much on a small machine. The bounds' coverage over ``--bound-logs`` logs of
+``--bound-episodes`` episodes is drawn the same way; it is therefore coverage conditional on
+the pool, and the tabular part measures it over fully independent logs, against the exact
+value. Writes under ``--out``: summary.md, CSV tables, plots/*.png, manifest.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from drive_il.cli import exit_code  # noqa: E402
+from drive_il.errors import DriveILError  # noqa: E402
+from drive_il.ope import ranking  # noqa: E402
+from drive_il.ope import tabular as tb  # noqa: E402
+from drive_il.ope.bounds import BOUNDS, check_delta, lower_bounds, weight_bound  # noqa: E402
+from drive_il.ope.loggers import LoggerLog, load_logger_log, target_dists_on_log  # noqa: E402
+from drive_il.ope.mixture import WEIGHTINGS, estimate_loggers, logger_log_weights  # noqa: E402
+from drive_il.ope.model_based import knn_model_value  # noqa: E402
+from drive_il.ope.offline import evaluate_logged, logged_bounds  # noqa: E402
+
+
+# =============================================================================== driving
+def read_truth(path: Path, models: list[str]) -> pd.DataFrame:
+    """policy, truth, truth_se, truth_episodes: the CSV of truths plus each model's eval CSV."""
+    truth = pd.read_csv(path)[["policy", "truth", "truth_se", "truth_episodes"]]
+    rows = []
+    for item in models:
+        spec, _, csv = item.rpartition("=")
+        rets = pd.read_csv(csv)["return"].to_numpy(dtype=float)
+        rows.append(
+            {
+                "policy": spec,
+                "truth": float(rets.mean()),
+                "truth_se": float(rets.std(ddof=1) / np.sqrt(len(rets))),
+                "truth_episodes": len(rets),
+            }
+        )
+    return pd.concat([truth, pd.DataFrame(rows)], ignore_index=True)
+
+
+def driving_estimates(
+    pool: LoggerLog,
+    dists: dict[str, list[np.ndarray]],
+    truth: pd.DataFrame,
+    logs: int,
+    n: int,
+    fqe_features: str,
+    model_k: int,
+) -> pd.DataFrame:
+    """One row per (log, weighting, policy, estimator): value, CI, ESS/n, truth, error; the
+    model-based estimate as weighting and estimator ``model``."""
+    rows = []
+    by_policy = truth.set_index("policy")
+    for k in range(logs):
+        rng = np.random.default_rng([7, k])
+        idx = (
+            list(range(len(pool.trajectories)))
+            if k == 0
+            else rng.integers(0, len(pool.trajectories), n).tolist()
+        )
+        log = pool.subset(idx)
+        obs = [tr.obs[:-1] for tr in log.trajectories]
+        acts = [tr.acts for tr in log.trajectories]
+        rews = [tr.rews for tr in log.trajectories]
+        for spec, d in dists.items():
+            sub = [d[i] for i in idx]
+            t = float(by_policy.loc[spec, "truth"])
+            v = knn_model_value(obs, acts, rews, sub, classes=log.action_classes, k=model_k)
+            rows.append(
+                {"log": k, "weighting": "model", "policy": spec, "estimator": "model",
+                 "value": v, "ci_lo": np.nan, "ci_hi": np.nan, "ess_over_n": np.nan,
+                 "truth": t, "truth_se": float(by_policy.loc[spec, "truth_se"]),
+                 "abs_error": abs(v - t), "rel_error": abs(v - t) / abs(t),
+                 "ci_covers_truth": False}
+            )  # fmt: skip
+            for weighting in WEIGHTINGS:
+                df = evaluate_logged(
+                    log, sub, weighting=weighting, fqe_features=fqe_features,
+                    on_uncovered="report", n_bootstrap=200, seed=k,
+                )  # fmt: skip
+                for rec in df.to_dict("records"):
+                    rows.append(
+                        {
+                            "log": k,
+                            "weighting": weighting,
+                            "policy": spec,
+                            **rec,
+                            "truth": t,
+                            "truth_se": float(by_policy.loc[spec, "truth_se"]),
+                            "abs_error": abs(rec["value"] - t),
+                            "rel_error": abs(rec["value"] - t) / abs(t),
+                            "ci_covers_truth": bool(rec["ci_lo"] <= t <= rec["ci_hi"]),
+                        }
+                    )
+    return pd.DataFrame(rows)
+
+
+def selection(est: pd.DataFrame, low: float, high: float) -> pd.DataFrame:
+    """DOPE scores per (log, weighting, estimator) on values normalized by (low, high)."""
+    rows = []
+    for (k, weighting), g in est.groupby(["log", "weighting"], sort=False):
+        norm = g.assign(
+            value=(g["value"] - low) / (high - low), truth=(g["truth"] - low) / (high - low)
+        )
+        for r in ranking.selection_table(norm.to_dict("records")):
+            rows.append({"log": k, "weighting": weighting, **r})
+    return pd.DataFrame(rows)
+
+
+def driving_bounds(
+    pool: LoggerLog,
+    dists: dict[str, list[np.ndarray]],
+    truth: pd.DataFrame,
+    reps: int,
+    n: int,
+    delta: float,
+) -> pd.DataFrame:
+    """One row per (rep, policy, bound): the lower bound on a log resampled from the pool."""
+    by_policy = truth.set_index("policy")
+    rows = []
+    for rep in range(reps):
+        idx = np.random.default_rng([11, rep]).integers(0, len(pool.trajectories), n).tolist()
+        log = pool.subset(idx)
+        for spec, d in dists.items():
+            sub = [d[i] for i in idx]
+            for b in logged_bounds(log, sub, delta, target_spec=spec, n_bootstrap=500, seed=rep):
+                rows.append(
+                    {"rep": rep, "policy": spec, "bound": b.name, "lower": b.lower,
+                     "truth": float(by_policy.loc[spec, "truth"])}
+                )  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def bound_summary(raw: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+    """Coverage (share of logs with lower <= truth, nan bounds left out) and width (truth -
+    lower), mean over logs."""
+    ok = raw.dropna(subset=["lower"])
+    g = ok.assign(below=ok["lower"] <= ok["truth"], width=ok["truth"] - ok["lower"])
+    return (
+        g.groupby(keys, sort=False)
+        .agg(logs=("below", "size"), coverage=("below", "mean"), width=("width", "mean"))
+        .reset_index()
+    )
+
+
+# =============================================================================== tabular
+def tabular_part(reps: int, n: int, delta: float) -> dict[str, pd.DataFrame]:
+    """Independent logs of a 3-logger mixture on a random MDP (H = 10): each weighting's error
+    per target and estimator against the exact value, and the bounds' coverage and width."""
+    mdp = tb.random_mdp(seed=3, n_states=4, n_actions=3, horizon=10, max_terminate=0.1)
+    loggers = [tb.random_policy(seed=k, n_states=4, n_actions=3, min_prob=0.1) for k in (1, 2, 3)]
+    shares = [0.5, 0.25, 0.25]
+    targets = {
+        "logger 0": loggers[0],
+        "logger 2": loggers[2],
+        "0.7 logger 0 + 0.3 logger 2": 0.7 * loggers[0] + 0.3 * loggers[2],
+        "uniform": np.full_like(loggers[0], 1.0 / 3),
+    }
+    err_rows, bound_rows = [], []
+    for name, target in targets.items():
+        truth = tb.exact_value(mdp, target)
+        rho = [float(np.max(target / p)) for p in loggers]
+        high = mdp.horizon * float(mdp.rewards.max()) * weight_bound(shares, rho, mdp.horizon)
+        for rep in range(reps):
+            b = tb.sample_loggers(mdp, loggers, shares, target, n, seed=1000 + rep)
+            for weighting in WEIGHTINGS:
+                for est in ("is", "pdis", "wis", "wpdis"):
+                    res = estimate_loggers(
+                        b.rewards, b.logger_probs, b.target_probs, shares=shares,
+                        logger=b.logger, weighting=weighting, estimator=est, n_bootstrap=0,
+                    )  # fmt: skip
+                    err_rows.append(
+                        {"target": name, "weighting": weighting, "estimator": est,
+                         "error": res.value - truth}
+                    )  # fmt: skip
+            log_w = logger_log_weights(b.logger_probs, b.target_probs, shares)
+            for bd in lower_bounds(b.rewards, log_w, delta, high=high, n_bootstrap=500, seed=rep):
+                bound_rows.append(
+                    {"target": name, "bound": bd.name, "lower": bd.lower, "truth": truth}
+                )
+    err = pd.DataFrame(err_rows)
+    rmse = (
+        err.groupby(["target", "estimator", "weighting"], sort=False)["error"]
+        .agg(rmse=lambda e: float(np.sqrt(np.mean(e**2))), bias="mean")
+        .reset_index()
+    )
+    return {"rmse": rmse, "bounds": bound_summary(pd.DataFrame(bound_rows), ["target", "bound"])}
+
+
+# =============================================================================== plots
+def _short(policy: str) -> str:
+    return Path(policy).stem if policy.endswith(".pt") else policy.replace("expert:", "")
+
+
+def plot_scatter(est: pd.DataFrame, single: pd.DataFrame | None, path: Path) -> Path:
+    """Estimate against truth with the diagonal and 95 % intervals: the single-logger log's
+    WPDIS and WDR beside the several-logger log's (balance heuristic), log 0."""
+    panels: list[tuple[str, pd.DataFrame]] = []
+    if single is not None:
+        for e in ("wpdis", "wdr"):
+            panels.append((f"one logger (expert@0.3): {e}", single[single["estimator"] == e]))
+    g0 = est[(est["log"] == 0) & (est["weighting"] == "balance")]
+    for e in ("wpdis", "wdr"):
+        panels.append((f"six loggers, balance: {e}", g0[g0["estimator"] == e]))
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 4.2), squeeze=False)
+    lo = min(float(p["truth"].min()) for _, p in panels) - 2
+    hi = max(float(p["truth"].max()) for _, p in panels) + 3
+    for ax, (title, g) in zip(axes[0], panels):
+        yerr = np.vstack([g["value"] - g["ci_lo"], g["ci_hi"] - g["value"]]).clip(min=0)
+        ax.errorbar(g["truth"], g["value"], yerr=yerr, xerr=1.96 * g["truth_se"], fmt="o", ms=4)
+        for _, r in g.iterrows():
+            ax.annotate(_short(str(r["policy"])), (r["truth"], r["value"]), fontsize=6)
+        ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)
+        ax.set(title=title, xlabel="on-policy truth", ylabel="estimate", xlim=(lo, hi))
+        ax.set_ylim(lo, hi + 5)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_bounds(summary: pd.DataFrame, path: Path, key: str) -> Path:
+    """Coverage and mean width of each bound, per candidate."""
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.5))
+    names = list(dict.fromkeys(summary[key]))
+    x = np.arange(len(names))
+    for j, b in enumerate(BOUNDS):
+        g = summary[summary["bound"] == b].set_index(key).reindex(names)
+        a1.bar(x + 0.2 * j - 0.3, g["coverage"], width=0.2, label=b)
+        a2.bar(x + 0.2 * j - 0.3, g["width"], width=0.2, label=b)
+    a1.axhline(0.95, color="k", ls="--", lw=0.8)
+    a1.set(ylabel="coverage (lower <= truth)", ylim=(0, 1.05))
+    a2.set(ylabel="mean width (truth - lower)", yscale="symlog")
+    for a in (a1, a2):
+        a.set_xticks(x, [_short(n) for n in names], rotation=60, ha="right", fontsize=7)
+        a.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# =============================================================================== main
+def md(df: pd.DataFrame, fmt: str = ".3f") -> str:
+    return df.to_markdown(index=False, floatfmt=fmt)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--pool", type=Path, required=True)
+    p.add_argument("--truth", type=Path, required=True)
+    p.add_argument("--truth-model", action="append", default=[], metavar="PATH=CSV")
+    p.add_argument("--single", type=Path, default=None, help="single-logger driving_estimates.csv")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--logs", type=int, default=5)
+    p.add_argument("--log-episodes", type=int, default=200)
+    p.add_argument("--bound-logs", type=int, default=100)
+    p.add_argument("--bound-episodes", type=int, default=200)
+    p.add_argument("--tabular-logs", type=int, default=500)
+    p.add_argument("--delta", type=float, default=0.05)
+    p.add_argument("--fqe-features", default="action")
+    p.add_argument("--model-k", type=int, default=5, help="neighbours of the model-based estimate")
+    args = p.parse_args(argv)
+    return exit_code(lambda: run(args, argv if argv is not None else sys.argv[1:]))
+
+
+def run(args: argparse.Namespace, argv: list[str]) -> int:
+    delta = check_delta(args.delta)
+    if args.logs < 1 or args.bound_logs < 1 or args.tabular_logs < 1:
+        raise DriveILError("--logs, --bound-logs and --tabular-logs must be >= 1")
+    out = args.out
+    (out / "plots").mkdir(parents=True, exist_ok=True)
+    times: dict[str, float] = {}
+    t0 = time.perf_counter()
+    pool, meta = load_logger_log(args.pool)
+    truth = read_truth(args.truth, args.truth_model)
+    specs = [*pool.specs, *pool.recorded]
+    missing = [s for s in specs if s not in set(truth["policy"])]
+    if missing:
+        raise DriveILError(f"no truth for {missing}")
+    truth = truth[truth["policy"].isin(specs)].reset_index(drop=True)
+    dists = dict(zip(specs, target_dists_on_log(pool, specs, [None] * len(specs), preset="fast")))
+    est = driving_estimates(
+        pool, dists, truth, args.logs, args.log_episodes, args.fqe_features, args.model_k
+    )
+    times["estimates"] = time.perf_counter() - t0
+    low = float(truth.set_index("policy").loc["random", "truth"])
+    high = float(truth["truth"].max())
+    sel = selection(est, low, high)
+    t0 = time.perf_counter()
+    braw = driving_bounds(pool, dists, truth, args.bound_logs, args.bound_episodes, delta)
+    times["bounds"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    tab = tabular_part(args.tabular_logs, 200, delta)
+    times["tabular"] = time.perf_counter() - t0
+
+    est.to_csv(out / "driving_estimates.csv", index=False)
+    sel.to_csv(out / "driving_selection.csv", index=False)
+    bsum = bound_summary(braw, ["policy", "bound"])
+    bsum.to_csv(out / "driving_bounds.csv", index=False)
+    truth.to_csv(out / "driving_truth.csv", index=False)
+    tab["rmse"].to_csv(out / "tabular_rmse.csv", index=False)
+    tab["bounds"].to_csv(out / "tabular_bounds.csv", index=False)
+    single = pd.read_csv(args.single) if args.single else None
+    plot_scatter(est, single, out / "plots" / "estimate_vs_truth.png")
+    plot_bounds(bsum, out / "plots" / "driving_bounds.png", "policy")
+    plot_bounds(tab["bounds"], out / "plots" / "tabular_bounds.png", "target")
+    write_summary(out, argv, meta, pool, truth, est, sel, bsum, tab, times)
+    (out / "manifest.json").write_text(
+        json.dumps({"argv": argv, "pool": meta, "times_s": times}, indent=1, default=str)
+    )
+    return 0
+
+
+def write_summary(
+    out: Path,
+    argv: list[str],
+    meta: dict[str, Any],
+    pool: LoggerLog,
+    truth: pd.DataFrame,
+    est: pd.DataFrame,
+    sel: pd.DataFrame,
+    bsum: pd.DataFrame,
+    tab: dict[str, pd.DataFrame],
+    times: dict[str, float],
+) -> None:
+    mean_sel = (
+        sel.groupby(["weighting", "estimator"], sort=False)
+        .agg(
+            spearman=("spearman", "mean"),
+            spearman_min=("spearman", "min"),
+            regret_at_1=("regret_at_1", "mean"),
+            regret_at_1_max=("regret_at_1", "max"),
+            regret_at_5=("regret_at_5", "mean"),
+            normalized_abs_error=("normalized_abs_error", "mean"),
+        )
+        .reset_index()
+    )
+    per_target = (
+        est.groupby(["policy", "weighting", "estimator"], sort=False)
+        .agg(
+            truth=("truth", "first"),
+            mean=("value", "mean"),
+            std=("value", "std"),
+            abs_error=("abs_error", "mean"),
+            ess_over_n=("ess_over_n", "mean"),
+        )
+        .reset_index()
+    )
+    wide = per_target.pivot_table(
+        index=["policy", "estimator"], columns="weighting", values="abs_error", sort=False
+    ).reset_index()
+    lines = [
+        "# Off-policy evaluation from several loggers",
+        "",
+        f"Command: `python scripts/bench_ope_loggers.py {' '.join(argv)}`",
+        "",
+        f"Pool: {len(pool.trajectories)} episodes, loggers "
+        + ", ".join(
+            f"`{r['policy']}` {r['share']:g} ({r['episodes']} ep.)" for r in meta["loggers"]
+        )
+        + "; recorded (never drive): "
+        + ", ".join(f"`{s}`" for s in pool.recorded),
+        "",
+        "## Truth",
+        "",
+        md(truth),
+        "",
+        "## Selection (values normalized by random and the best truth), mean over logs",
+        "",
+        md(mean_sel),
+        "",
+        "## Per target, mean absolute error over logs: balance vs own",
+        "",
+        md(wide),
+        "",
+        "## Per target, estimates over logs",
+        "",
+        md(per_target),
+        "",
+        "## Lower bounds on driving (logs resampled from the pool)",
+        "",
+        md(bsum),
+        "",
+        "## Tabular: RMSE of each weighting over independent logs",
+        "",
+        md(tab["rmse"]),
+        "",
+        "## Tabular: lower bounds over independent logs",
+        "",
+        md(tab["bounds"]),
+        "",
+        "Wall times (s): " + ", ".join(f"{k} {v:.0f}" for k, v in times.items()),
+        "",
+    ]
+    (out / "summary.md").write_text("\n".join(lines))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
