@@ -10,11 +10,18 @@ Pure numpy, on arrays:
 - :mod:`~drive_il.ope.ranking`: policy selection across candidates (Spearman, regret@k,
   normalized absolute error: the DOPE metrics).
 - :mod:`~drive_il.ope.tabular`: a small MDP with exact values for tests and benchmarks.
+- :mod:`~drive_il.ope.mixture`: the estimators for episodes of several loggers (each episode by
+  its own logger, or the balance heuristic); :mod:`~drive_il.ope.bounds`: high-confidence lower
+  bounds (Thomas et al. 2015, empirical Bernstein, Student-t, BCa bootstrap);
+  :mod:`~drive_il.ope.model_based`: a nearest-neighbour model of the logged dynamics, solved
+  under the target; :mod:`~drive_il.ope.classes`: equivalent actions.
 
 On logged driving episodes, one module a step: :mod:`~drive_il.ope.logs` (log a noisy expert
 with its full action distributions), :mod:`~drive_il.ope.targets` (the targets' distributions at
 the logged states, re-simulating for planners), :mod:`~drive_il.ope.fqe_features` (FQE feature
-maps), :mod:`~drive_il.ope.offline` (every estimator's value, interval and diagnostics).
+maps), :mod:`~drive_il.ope.offline` (every estimator's value, interval and diagnostics);
+:mod:`~drive_il.ope.loggers` logs several loggers with every logger's distribution at every
+step, and :mod:`~drive_il.ope.pool` is the episode process pool of logging and re-simulation.
 """
 
 from drive_il.ope.estimators import (

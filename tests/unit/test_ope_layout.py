@@ -25,7 +25,7 @@ def _imports(path: Path) -> set[str]:
     return out
 
 
-@pytest.mark.parametrize("name", ["estimators", "fqe", "tabular"])
+@pytest.mark.parametrize("name", ["estimators", "fqe", "tabular", "mixture", "classes"])
 def test_estimators_fqe_and_tabular_are_pure_numpy(name: str) -> None:
     allowed = {"drive_il.errors", "drive_il.ope.estimators", "numpy", "numpy.typing"}
     others = {
@@ -55,6 +55,10 @@ def test_light_ope_modules_and_the_log_and_ope_parsers_import_nothing_heavy(stru
         "ope.add_ope_parser(sub)\n"
         "p.parse_args(['ope', '--logged', 'x', '--policy', 'random', '--estimators', 'is,wdr'])\n"
         "p.parse_args(['log', '--temperature', '0.1', '--out', 'x'])\n"
+        "p.parse_args(['log', '--logger', 'random=0.5', '--logger', 'expert:fast=0.5', '--out', "
+        "'x', '--record', 'expert:fast@1'])\n"
+        "p.parse_args(['ope', '--logged', 'x', '--policy', 'random', '--delta', '0.05'])\n"
+        "import drive_il.ope.loggers, drive_il.ope.bounds, drive_il.ope.model_based\n"
     )
     assert structure._heavy_after(code) == []
 
