@@ -123,6 +123,15 @@ def cmd_log(args: argparse.Namespace) -> dict[str, Any]:
         "behavior_kind": behavior_kind(args.temperature, args.epsilon),
         "temperature": args.temperature,
         "epsilon": args.epsilon,
+        **_log_meta(args, seeds, wall),
+    }
+    path = save_dataset(out, trajs, meta, overwrite=args.overwrite)
+    return _log_result(path, spec, trajs, args, seeds, wall)
+
+
+def _log_meta(args: argparse.Namespace, seeds: list[int], wall: float) -> dict[str, Any]:
+    """The metadata every log records about how it was made."""
+    return {
         "preset": args.preset,
         "obs_type": args.obs_type,
         "seeds": seeds,
@@ -130,16 +139,21 @@ def cmd_log(args: argparse.Namespace) -> dict[str, Any]:
         "workers": args.workers,
         "wall_time_s": wall,
     }
-    path = save_dataset(out, trajs, meta, overwrite=args.overwrite)
-    rets = [t.ret for t in trajs]
+
+
+def _log_result(
+    path: Path, behavior: str, trajs: list[Any], args: argparse.Namespace, seeds: list[int],
+    wall: float,
+) -> dict[str, Any]:  # fmt: skip
+    """What ``drive-il log`` prints: where, what, how much, and the logged returns."""
     return {
         "out": str(path),
-        "behavior": spec,
+        "behavior": behavior,
         "preset": args.preset,
         "episodes": len(trajs),
         "steps": int(sum(len(t) for t in trajs)),
         "first_seed": seeds[0],
-        "mean_return": sum(rets) / len(rets),
+        "mean_return": sum(t.ret for t in trajs) / len(trajs),
         "crash_rate": sum(t.crashed for t in trajs) / len(trajs),
         "wall_time_s": wall,
     }
@@ -181,29 +195,11 @@ def _log_loggers(args: argparse.Namespace) -> dict[str, Any]:
         record=args.record,
     )
     wall = time.perf_counter() - t0
-    meta = {
-        "kind": "ope-loggers",
-        "preset": args.preset,
-        "obs_type": args.obs_type,
-        "seeds": seeds,
-        "seed_range": [LOG_SEED_BASE, LOG_SEED_END],
-        "workers": args.workers,
-        "wall_time_s": wall,
-    }
+    meta = {"kind": "ope-loggers", **_log_meta(args, seeds, wall)}
     path = save_logger_log(out, log, meta, overwrite=args.overwrite)
-    trajs = log.trajectories
-    return {
-        "out": str(path),
-        "behavior": log.metadata()["behavior"],
-        "loggers": log.metadata()["loggers"],
-        "preset": args.preset,
-        "episodes": len(trajs),
-        "steps": int(sum(len(t) for t in trajs)),
-        "first_seed": seeds[0],
-        "mean_return": sum(t.ret for t in trajs) / len(trajs),
-        "crash_rate": sum(t.crashed for t in trajs) / len(trajs),
-        "wall_time_s": wall,
-    }
+    about = log.metadata()
+    result = _log_result(path, about["behavior"], log.trajectories, args, seeds, wall)
+    return {**result, "loggers": about["loggers"], "recorded": about["recorded"]}
 
 
 def add_log_parser(subparsers: Any) -> argparse.ArgumentParser:

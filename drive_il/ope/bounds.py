@@ -53,6 +53,7 @@ from drive_il.ope.estimators import (
     OPEInputError,
     _ratio_sum,
     _statistics,
+    bootstrap_values,
     pad,
 )
 
@@ -200,15 +201,7 @@ def bootstrap_lower(
     delta = check_delta(delta)
     n = num.shape[0]
     full = float(_ratio_sum(np.ones((1, n)), num, den)[0])
-    rng = np.random.default_rng(seed)
-    chunk = max(1, 2**20 // n)
-    stats = []
-    for start in range(0, n_bootstrap, chunk):
-        b = min(chunk, n_bootstrap - start)
-        idx = rng.integers(0, n, size=(b, n)) + n * np.arange(b)[:, None]
-        counts = np.bincount(idx.ravel(), minlength=b * n).reshape(b, n).astype(np.float64)
-        stats.append(_ratio_sum(counts, num, den))
-    boot = np.concatenate(stats)
+    boot = bootstrap_values(num, den, n_bootstrap, seed)
     below = (np.sum(boot < full) + 0.5 * np.sum(boot == full)) / boot.size
     if below <= 0.0 or below >= 1.0:  # degenerate: every resample on one side
         return float(np.quantile(boot, delta))

@@ -211,6 +211,13 @@ def _bootstrap_ci(
     """95% two-sided percentile interval of the estimate, episodes resampled with replacement."""
     if n_bootstrap == 0:
         return float("nan"), float("nan")
+    low, high = np.percentile(bootstrap_values(num, den, n_bootstrap, seed), [2.5, 97.5])
+    return float(low), float(high)
+
+
+def bootstrap_values(num: FloatArray, den: FloatArray, n_bootstrap: int, seed: int) -> FloatArray:
+    """The estimator sum_k (sum_i num_ik) / (sum_i den_ik) on ``n_bootstrap`` resamples of the
+    episodes with replacement (generator ``default_rng(seed)``), (n_bootstrap,)."""
     rng = np.random.default_rng(seed)
     n = num.shape[0]
     chunk = max(1, 2**20 // n)  # resamples per block, about 8 MB of counts
@@ -220,8 +227,7 @@ def _bootstrap_ci(
         idx = rng.integers(0, n, size=(b, n)) + n * np.arange(b)[:, None]
         counts = np.bincount(idx.ravel(), minlength=b * n).reshape(b, n).astype(np.float64)
         stats.append(_ratio_sum(counts, num, den))
-    low, high = np.percentile(np.concatenate(stats), [2.5, 97.5])
-    return float(low), float(high)
+    return np.concatenate(stats)
 
 
 # --------------------------------------------------------------------------- validation
