@@ -21,6 +21,7 @@ value. Writes under ``--out``: summary.md, CSV tables, plots/*.png, manifest.jso
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -64,6 +65,35 @@ def read_truth(path: Path, models: list[str]) -> pd.DataFrame:
     return pd.concat([truth, pd.DataFrame(rows)], ignore_index=True)
 
 
+def log_indices(size: int, n: int, k: int) -> list[int]:
+    """Episodes of log k: the k-th disjoint block of n episodes of the pool while there is one
+    (independent logs), then n episodes drawn from the whole pool with replacement."""
+    if (k + 1) * n <= size:
+        return list(range(k * n, (k + 1) * n))
+    return np.random.default_rng([7, k]).integers(0, size, n).tolist()
+
+
+def concat(pools: list[LoggerLog]) -> LoggerLog:
+    """One log of the episodes of logs with the same loggers, shares and recorded policies."""
+    first = pools[0]
+    for other in pools[1:]:
+        same = other.specs == first.specs and other.recorded == first.recorded
+        if not same or not np.array_equal(other.shares, first.shares):
+            raise DriveILError("the pools differ in their loggers, shares or recorded policies")
+
+    def cat(name: str) -> list[Any]:
+        return [x for p in pools for x in getattr(p, name)]
+
+    return dataclasses.replace(
+        first,
+        trajectories=cat("trajectories"),
+        logger=np.concatenate([p.logger for p in pools]),
+        logger_probs=cat("logger_probs"),
+        action_classes=cat("action_classes"),
+        recorded_probs=cat("recorded_probs") if first.recorded else None,
+    )
+
+
 def driving_estimates(
     pool: LoggerLog,
     dists: dict[str, list[np.ndarray]],
@@ -78,12 +108,7 @@ def driving_estimates(
     rows = []
     by_policy = truth.set_index("policy")
     for k in range(logs):
-        rng = np.random.default_rng([7, k])
-        idx = (
-            list(range(len(pool.trajectories)))
-            if k == 0
-            else rng.integers(0, len(pool.trajectories), n).tolist()
-        )
+        idx = log_indices(len(pool.trajectories), n, k)
         log = pool.subset(idx)
         obs = [tr.obs[:-1] for tr in log.trajectories]
         acts = [tr.acts for tr in log.trajectories]
@@ -131,6 +156,31 @@ def selection(est: pd.DataFrame, low: float, high: float) -> pd.DataFrame:
         for r in ranking.selection_table(norm.to_dict("records")):
             rows.append({"log": k, "weighting": weighting, **r})
     return pd.DataFrame(rows)
+
+
+def side_by_side(est: pd.DataFrame, single: pd.DataFrame, low: float, high: float) -> pd.DataFrame:
+    """Selection scores, mean over logs, of the single-logger logs (``single``: the per-log
+    estimates of ``bench_ope.py``) and of the several-logger logs (balance heuristic), on the
+    candidates both evaluated."""
+    common = sorted(set(est["policy"]) & set(single["policy"]))
+    both = [
+        single[single["policy"].isin(common)].assign(weighting="one logger"),
+        est[est["policy"].isin(common) & (est["weighting"] == "balance")].assign(
+            weighting="several loggers, balance"
+        ),
+    ]
+    sel = selection(pd.concat(both, ignore_index=True), low, high)
+    return (
+        sel.groupby(["weighting", "estimator"], sort=False)
+        .agg(
+            logs=("log", "nunique"),
+            policies=("policies", "first"),
+            spearman=("spearman", "mean"),
+            regret_at_1=("regret_at_1", "mean"),
+            normalized_abs_error=("normalized_abs_error", "mean"),
+        )
+        .reset_index()
+    )
 
 
 def driving_bounds(
@@ -273,10 +323,13 @@ def md(df: pd.DataFrame, fmt: str = ".3f") -> str:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--pool", type=Path, required=True)
+    p.add_argument("--pool", type=Path, action="append", required=True, help="repeatable")
     p.add_argument("--truth", type=Path, required=True)
     p.add_argument("--truth-model", action="append", default=[], metavar="PATH=CSV")
     p.add_argument("--single", type=Path, default=None, help="single-logger driving_estimates.csv")
+    p.add_argument(
+        "--single-all", type=Path, default=None, help="single-logger driving_estimates_all_logs.csv"
+    )
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--logs", type=int, default=5)
     p.add_argument("--log-episodes", type=int, default=200)
@@ -298,7 +351,11 @@ def run(args: argparse.Namespace, argv: list[str]) -> int:
     (out / "plots").mkdir(parents=True, exist_ok=True)
     times: dict[str, float] = {}
     t0 = time.perf_counter()
-    pool, meta = load_logger_log(args.pool)
+    loaded = [load_logger_log(path) for path in args.pool]
+    pool, meta = concat([log for log, _ in loaded]), loaded[0][1]
+    seeds = [tr.seed for tr in pool.trajectories]
+    if len(set(seeds)) != len(seeds):
+        raise DriveILError("the pools share episode seeds: they are not independent")
     truth = read_truth(args.truth, args.truth_model)
     specs = [*pool.specs, *pool.recorded]
     missing = [s for s in specs if s not in set(truth["policy"])]
@@ -328,10 +385,14 @@ def run(args: argparse.Namespace, argv: list[str]) -> int:
     tab["rmse"].to_csv(out / "tabular_rmse.csv", index=False)
     tab["bounds"].to_csv(out / "tabular_bounds.csv", index=False)
     single = pd.read_csv(args.single) if args.single else None
+    side = None
+    if args.single_all:
+        side = side_by_side(est, pd.read_csv(args.single_all), low, high)
+        side.to_csv(out / "driving_side_by_side.csv", index=False)
     plot_scatter(est, single, out / "plots" / "estimate_vs_truth.png")
     plot_bounds(bsum, out / "plots" / "driving_bounds.png", "policy")
     plot_bounds(tab["bounds"], out / "plots" / "tabular_bounds.png", "target")
-    write_summary(out, argv, meta, pool, truth, est, sel, bsum, tab, times)
+    write_summary(out, argv, pool, truth, est, sel, side, bsum, tab, times)
     (out / "manifest.json").write_text(
         json.dumps({"argv": argv, "pool": meta, "times_s": times}, indent=1, default=str)
     )
@@ -341,11 +402,11 @@ def run(args: argparse.Namespace, argv: list[str]) -> int:
 def write_summary(
     out: Path,
     argv: list[str],
-    meta: dict[str, Any],
     pool: LoggerLog,
     truth: pd.DataFrame,
     est: pd.DataFrame,
     sel: pd.DataFrame,
+    side: pd.DataFrame | None,
     bsum: pd.DataFrame,
     tab: dict[str, pd.DataFrame],
     times: dict[str, float],
@@ -376,15 +437,15 @@ def write_summary(
     wide = per_target.pivot_table(
         index=["policy", "estimator"], columns="weighting", values="abs_error", sort=False
     ).reset_index()
+    loggers = pool.metadata()["loggers"]
     lines = [
         "# Off-policy evaluation from several loggers",
         "",
         f"Command: `python scripts/bench_ope_loggers.py {' '.join(argv)}`",
         "",
-        f"Pool: {len(pool.trajectories)} episodes, loggers "
-        + ", ".join(
-            f"`{r['policy']}` {r['share']:g} ({r['episodes']} ep.)" for r in meta["loggers"]
-        )
+        f"Pool: {len(pool.trajectories)} episodes (seeds {min(t.seed for t in pool.trajectories)}"
+        f"..{max(t.seed for t in pool.trajectories)}), loggers "
+        + ", ".join(f"`{r['policy']}` {r['share']:g} ({r['episodes']} ep.)" for r in loggers)
         + "; recorded (never drive): "
         + ", ".join(f"`{s}`" for s in pool.recorded),
         "",
@@ -396,6 +457,16 @@ def write_summary(
         "",
         md(mean_sel),
         "",
+        *(
+            [
+                "## One logger beside several, on the candidates both evaluated (mean over logs)",
+                "",
+                md(side),
+                "",
+            ]
+            if side is not None
+            else []
+        ),
         "## Per target, mean absolute error over logs: balance vs own",
         "",
         md(wide),
