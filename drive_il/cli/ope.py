@@ -328,6 +328,8 @@ def cmd_ope(args: argparse.Namespace) -> dict[str, Any]:
         w = ess_warning(spec, df)
         if w:
             warnings.append(w)
+        if args.model_k is not None:
+            rows.append(_model_row(log, d, spec, args.model_k, args.gamma))
         if args.delta is not None:
             for b in logged_bounds(
                 log, d, args.delta, target_spec=spec, weighting=args.weighting,
@@ -411,6 +413,22 @@ def _estimates(args: argparse.Namespace, log: Any, dists: Any, spec: str, severa
         ) from None
 
 
+def _model_row(log: Any, dists: Any, spec: str, k: int, gamma: float) -> dict[str, Any]:
+    """The model-based estimate (:func:`drive_il.ope.model_based.knn_model_value`) as a row
+    of the table; the weight columns do not apply (nan)."""
+    from drive_il.ope.model_based import knn_model_value
+    from drive_il.ope.offline import COLUMNS
+
+    trajs = log.trajectories
+    value = knn_model_value(
+        [tr.obs[:-1] for tr in trajs], [tr.acts for tr in trajs], [tr.rews for tr in trajs],
+        dists, classes=log.action_classes, k=k, gamma=gamma,
+    )  # fmt: skip
+    row: dict[str, Any] = {c: float("nan") for c in COLUMNS}
+    row.update(estimator="model", value=value, n=len(trajs))
+    return {"policy": spec, **row}
+
+
 def format_bounds(rows: list[dict[str, Any]]) -> str:
     """Plain-text table of the lower bounds: policy, bound, delta, lower, threshold."""
     head = f"{'policy':<26}{'bound':>11}{'delta':>8}{'lower':>11}{'c or b':>11}"
@@ -463,6 +481,13 @@ def add_ope_parser(subparsers: Any) -> argparse.ArgumentParser:
         choices=("balance", "own"),
         help="a log of several loggers: the balance heuristic (the share-weighted mixture of "
         "every logger's probability of each episode) or each episode by its own logger",
+    )
+    p.add_argument(
+        "--model-k",
+        type=common.positive_int,
+        default=None,
+        help="also give the model-based estimate: a K-nearest-neighbour model of the logged "
+        "dynamics solved under the target (drive_il.ope.model_based)",
     )
     p.add_argument(
         "--delta",

@@ -606,6 +606,7 @@ def test_cli_log_loggers_then_ope_with_bounds(tmp_path):
     p = run_main(
         "ope", "--logged", str(out), "--policy", "random", "--policy", "expert:fast",
         "--estimators", "wpdis,wdr", "--delta", "0.1", "--weighting", "own", "--json", "--quiet",
+        "--model-k", "2",
     )  # fmt: skip
     assert p.returncode == 0, p.stderr
     res = json.loads(p.stdout)
@@ -613,9 +614,12 @@ def test_cli_log_loggers_then_ope_with_bounds(tmp_path):
     assert [(r["policy"], r["estimator"]) for r in res["results"]] == [
         ("random", "wpdis"),
         ("random", "wdr"),
+        ("random", "model"),
         ("expert:fast", "wpdis"),
         ("expert:fast", "wdr"),
+        ("expert:fast", "model"),
     ]
+    assert np.isfinite(res["results"][2]["value"]) and res["results"][2]["ess"] is None
     assert [b["name"] for b in res["bounds"]] == ["thomas", "bernstein", "t", "bootstrap"] * 2
 
 
@@ -684,6 +688,12 @@ def test_log_loggers_bad_input_one_line_exit_2(tmp_path, monkeypatch, argv, need
     monkeypatch.chdir(tmp_path)
     _one_line_error(run_main(*LOG_MIX, *argv), needle)
     assert not (tmp_path / "log").exists()
+
+
+@pytest.mark.parametrize("k", ["0", "-1", "1.5"])
+def test_ope_model_k_must_be_a_positive_integer(mix_dir, k):
+    p = run_main("ope", "--logged", str(mix_dir), "--policy", "random", "--model-k", k)
+    assert p.returncode == 2 and "--model-k" in p.stderr
 
 
 @pytest.mark.parametrize("delta", ["0", "1", "-0.1", "1.5", "nan", "x"])
