@@ -182,3 +182,22 @@ def reward_from_state(state: dict[str, Any]) -> RewardModel:
             None if skip is None else (np.asarray(skip[0]), np.asarray(skip[1])),
         )
     raise DriveILError(f"unknown reward model kind {kind!r}")
+
+
+def subset_scales(
+    features: Sequence[str], feature_scales: Sequence[tuple[str, float]]
+) -> tuple[np.ndarray, np.ndarray]:
+    """(columns, scales) of a feature subset with ``(name, scale)`` multipliers (others 1), after
+    one-line checks: known features including ``collision``, each scale positive and finite, for
+    a feature of the subset, named once."""
+    columns = feature_columns(features)
+    given = dict(feature_scales)
+    if len(given) != len(feature_scales):
+        raise DriveILError(f"feature_scales name a feature twice: {list(feature_scales)}")
+    stray = sorted(set(given) - set(features))
+    if stray:
+        raise DriveILError(f"feature_scales for features not in use: {stray}")
+    bad = {n: s for n, s in given.items() if not (np.isfinite(s) and s > 0)}
+    if bad:
+        raise DriveILError(f"feature scales must be positive and finite, got {bad}")
+    return columns, np.array([float(given.get(n, 1.0)) for n in features])
