@@ -64,6 +64,38 @@ LEARNERS: dict[str, Learner] = {
             "bc", "drive_il.algos.cloning.bc", "BCConfig", "cloning", "behavioral cloning (MLP)"
         ),
         Learner(
+            "dagger",
+            "drive_il.algos.cloning.dagger",
+            "DAggerConfig",
+            "cloning",
+            "DAgger (Ross et al. 2011): the expert labels the learner's own states",
+            min_demos=0,
+            queries_expert=True,
+        ),
+        Learner(
+            "imitation-bc",
+            "drive_il.algos.peers.bc",
+            "ImitationBCConfig",
+            "peers",
+            "imitation library's BC on the same data",
+        ),
+        Learner(
+            "imitation-dagger",
+            "drive_il.algos.peers.dagger",
+            "ImitationDAggerConfig",
+            "peers",
+            "imitation library's DAgger with the planner expert",
+            min_demos=0,
+            queries_expert=True,
+        ),
+        Learner(
+            "imitation-gail",
+            "drive_il.algos.peers.gail",
+            "ImitationGAILConfig",
+            "peers",
+            "imitation library's GAIL (Ho & Ermon 2016) with a PPO generator",
+        ),
+        Learner(
             "apprenticeship",
             "drive_il.algos.reward.apprenticeship",
             "ApprenticeshipConfig",
@@ -92,15 +124,6 @@ LEARNERS: dict[str, Learner] = {
 }
 
 
-_LEGACY_LOADERS: dict[str, str] = {
-    "dagger": "drive_il.algos.bc:policy_from_checkpoint",
-    "imitation-bc": "drive_il.algos.bc:policy_from_checkpoint",
-    "imitation-dagger": "drive_il.algos.bc:policy_from_checkpoint",
-    "imitation-gail": "drive_il.algos.bc:policy_from_checkpoint",
-}
-"""Loaders of the learners not yet on the contract (removed as each moves)."""
-
-
 def get(name: str) -> Learner:
     """The registered learner ``name``; a one-line error listing the known ones otherwise."""
     try:
@@ -122,9 +145,6 @@ def register(entry: Learner) -> Learner:
 def policy_from_checkpoint(ckpt: Mapping[str, Any], name: str) -> Policy:
     """The policy of a loaded checkpoint (see :func:`drive_il.checkpoints.load_checkpoint`)."""
     kind = ckpt["kind"]
-    if kind in _LEGACY_LOADERS and kind not in LEARNERS:
-        module, _, fn = _LEGACY_LOADERS[kind].partition(":")
-        return getattr(importlib.import_module(module), fn)(ckpt, name=name)
     if kind not in LEARNERS:
         raise DriveILError(f"model {name}: unknown kind {kind!r} (not a learner of this version)")
     model = ckpt.get("model")

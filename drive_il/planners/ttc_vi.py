@@ -18,6 +18,11 @@ One planner, parameterized by a reward over :data:`drive_il.features.REWARD_FEAT
    a crash ends the sum (the episode terminates). There is no crash veto: whatever the reward
    says about the ``collision`` feature is all the planner knows about collisions.
 
+   The simulation runs on :mod:`drive_il.planners.fast_sim` (numpy arrays over candidates x
+   vehicles, all candidates at once, highway-env's floating-point operations in its order) where
+   that model covers the scene, on highway-env's own objects (:func:`reference_rollouts`, one
+   light copy per candidate) elsewhere; both give the same :class:`Rollouts` bit for bit.
+
 Action probabilities are one-hot on ``argmax Q_look`` (``temperature == 0``) or
 ``softmax(Q_look / temperature)``.
 """
@@ -45,6 +50,7 @@ from drive_il.features import (
     reward_features,
     ttc_grid,
 )
+from drive_il.planners import fast_sim
 from drive_il.planners.config import (  # noqa: F401  (re-exported)
     LinearReward,
     PlannerConfig,
@@ -65,6 +71,14 @@ def grid_transitions(shape: tuple[int, int, int]) -> np.ndarray:
     )
     nxt.setflags(write=False)
     return nxt
+
+
+@functools.lru_cache(maxsize=16)
+def last_time_cells(shape: tuple[int, int, int]) -> np.ndarray:
+    """Raveled grid cells ``(h, l, T - 1)``: the last time cell, absorbing."""
+    last = np.broadcast_to(np.arange(shape[2]), shape).reshape(-1) == shape[2] - 1
+    last.setflags(write=False)
+    return last
 
 
 def value_iteration(
@@ -221,15 +235,31 @@ class Rollouts:
     rep: np.ndarray
 
 
-def lookahead_rollouts(
+RolloutFn = Callable[[Any, PlannerConfig, tuple[int, int, int], dict[int, list[int]]], Rollouts]
+"""``(env, cfg, grid shape, candidate groups) -> Rollouts``: a lookahead simulator."""
+
+
+def _policy_timing(env: Any) -> tuple[int, float]:
+    frames = int(env.config["simulation_frequency"] // env.config["policy_frequency"])
+    return frames, 1.0 / env.config["simulation_frequency"]
+
+
+def _end_cell(h: int, lane: int, n_k: int, shape: tuple[int, int, int]) -> int:
+    """Raveled grid cell ``(clip(h), clip(lane), min(K, T - 1))`` where a rollout ends."""
+    n_v, n_l, n_t = shape
+    h = int(np.clip(h, 0, n_v - 1))
+    lane = int(np.clip(lane, 0, n_l - 1))
+    return int(np.ravel_multi_index((h, lane, min(n_k, n_t - 1)), shape))
+
+
+def reference_rollouts(
     env: Any, cfg: PlannerConfig, shape: tuple[int, int, int], groups: dict[int, list[int]]
 ) -> Rollouts:
     """Simulate each distinct candidate of ``groups`` ({representative: [equivalent actions]})
     for ``cfg.lookahead_steps`` policy steps on a :func:`light_copy` of ``env`` (the env and its
-    random generator are untouched)."""
-    frames = int(env.config["simulation_frequency"] // env.config["policy_frequency"])
-    dt = 1.0 / env.config["simulation_frequency"]
-    n_v, n_l, n_t = shape
+    random generator are untouched): highway-env's own vehicle objects, one copy per candidate.
+    The definition that :func:`lookahead_rollouts` reproduces."""
+    frames, dt = _policy_timing(env)
     n_k = cfg.lookahead_steps
     phi = np.zeros((N_ACTIONS, n_k, len(REWARD_FEATURES)))
     steps = np.zeros(N_ACTIONS, dtype=np.int64)
@@ -247,12 +277,45 @@ def lookahead_rollouts(
             if sim.vehicle.crashed:
                 crashed[a] = True
                 break
-        h = int(np.clip(sim.vehicle.speed_index, 0, n_v - 1))
-        lane = int(np.clip(sim.vehicle.target_lane_index[2], 0, n_l - 1))
-        end[a] = np.ravel_multi_index((h, lane, min(n_k, n_t - 1)), shape)
+        end[a] = _end_cell(sim.vehicle.speed_index, sim.vehicle.target_lane_index[2], n_k, shape)
         for b in same:
             phi[b], steps[b], crashed[b], end[b], rep[b] = phi[a], steps[a], crashed[a], end[a], a
     return Rollouts(phi, steps, crashed, end, rep)
+
+
+def fast_rollouts(
+    env: Any, cfg: PlannerConfig, shape: tuple[int, int, int], groups: dict[int, list[int]]
+) -> Rollouts | None:
+    """:func:`reference_rollouts` computed by :func:`drive_il.planners.fast_sim.simulate`, all
+    candidates at once on arrays over candidates x vehicles (bit for bit the same values), or
+    None where that model does not cover the scene."""
+    frames, dt = _policy_timing(env)
+    n_k = cfg.lookahead_steps
+    reps = list(groups)
+    near = nearby_vehicles(env.road, env.vehicle, cfg.lookahead_radius)
+    res = fast_sim.simulate(env, near, reps, n_k, frames, dt)
+    if res is None:
+        return None
+    phi = np.zeros((N_ACTIONS, n_k, len(REWARD_FEATURES)))
+    steps = np.zeros(N_ACTIONS, dtype=np.int64)
+    crashed = np.zeros(N_ACTIONS, dtype=bool)
+    end = np.zeros(N_ACTIONS, dtype=np.int64)
+    rep = np.arange(N_ACTIONS)
+    for c, a in enumerate(reps):
+        cell = _end_cell(res.speed_index[c], res.target_lane[c], n_k, shape)
+        for b in groups[a]:
+            phi[b], steps[b], crashed[b] = res.phi[c], res.steps[c], res.crashed[c]
+            end[b], rep[b] = cell, a
+    return Rollouts(phi, steps, crashed, end, rep)
+
+
+def lookahead_rollouts(
+    env: Any, cfg: PlannerConfig, shape: tuple[int, int, int], groups: dict[int, list[int]]
+) -> Rollouts:
+    """The lookahead of :func:`reference_rollouts`, by :func:`fast_rollouts` where it covers the
+    scene (the same values), by the reference otherwise."""
+    ro = fast_rollouts(env, cfg, shape, groups)
+    return ro if ro is not None else reference_rollouts(env, cfg, shape, groups)
 
 
 @dataclasses.dataclass
@@ -265,10 +328,19 @@ class PlanTimings:
 class TTCPlanner:
     """Value iteration on the TTC grid plus lookahead, for any reward; see the module doc."""
 
-    def __init__(self, reward: RewardFn, cfg: PlannerConfig | None = None, name: str = "planner"):
+    def __init__(
+        self,
+        reward: RewardFn,
+        cfg: PlannerConfig | None = None,
+        name: str = "planner",
+        *,
+        rollouts: RolloutFn | None = None,
+    ):
         self.reward = reward
         self.cfg = cfg if cfg is not None else PlannerConfig()
         self.name = name
+        self.rollouts: RolloutFn = rollouts or lookahead_rollouts
+        """The lookahead simulator (:func:`reference_rollouts` gives the same values, slower)."""
         self.timings = PlanTimings()
 
     # -- value iteration -----------------------------------------------------------------
@@ -279,11 +351,9 @@ class TTCPlanner:
         nxt = grid_transitions(shape)
         phi = grid_features(env, grid, nxt)
         r = np.asarray(self.reward(phi), dtype=float).reshape(-1, N_ACTIONS)
-        n_v, n_l, n_t = shape
-        t_idx = np.broadcast_to(np.arange(n_t), shape).reshape(-1)
-        done = (grid.reshape(-1) >= 1.0) | (t_idx == n_t - 1)
+        done = (grid.reshape(-1) >= 1.0) | last_time_cells(shape)
         q, v = value_iteration(
-            r, nxt.reshape(-1, N_ACTIONS), done, self.cfg.gamma, n_t, soft=self.cfg.soft_vi
+            r, nxt.reshape(-1, N_ACTIONS), done, self.cfg.gamma, shape[2], soft=self.cfg.soft_vi
         )
         return q, v, shape
 
@@ -294,17 +364,17 @@ class TTCPlanner:
 
     def lookahead_q(self, env: Any, v_grid: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
         """``Q_look(a)`` of every action (see the module doc) from :func:`lookahead_rollouts`."""
-        ro = lookahead_rollouts(env, self.cfg, shape, self.candidates(env))
-        q = np.zeros(N_ACTIONS)
-        for a in range(N_ACTIONS):
+        ro = self.rollouts(env, self.cfg, shape, self.candidates(env))
+        q_rep: dict[int, float] = {}  # equivalent actions share their representative's rollout
+        for a in dict.fromkeys(int(r) for r in ro.rep):
             total, disc = 0.0, 1.0
             for k in range(int(ro.steps[a])):
                 total += disc * float(self.reward(ro.phi[a, k]))
                 disc *= self.cfg.gamma
             if not ro.crashed[a]:
                 total += disc * v_grid[ro.end[a]]
-            q[a] = total
-        return q
+            q_rep[a] = total
+        return np.array([q_rep[int(r)] for r in ro.rep])
 
     # -- policy interface -----------------------------------------------------------------
     def q_values(self, env: Any) -> np.ndarray:
