@@ -120,6 +120,23 @@ LEARNERS: dict[str, Learner] = {
             planner_based=True,
             defaults=(("model", "linear"),),
         ),
+        Learner(
+            "birl",
+            "drive_il.algos.reward.birl",
+            "BIRLConfig",
+            "reward",
+            "Bayesian IRL (Ramachandran & Amir 2007): MCMC over a linear reward",
+            planner_based=True,
+        ),
+        Learner(
+            "brex",
+            "drive_il.algos.reward.brex",
+            "BREXConfig",
+            "reward",
+            "Bayesian REX (Brown et al. 2020): MCMC from preferences over noisy expert rollouts",
+            queries_expert=True,
+            planner_based=True,
+        ),
     )
 }
 

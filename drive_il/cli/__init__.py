@@ -8,6 +8,7 @@ eval, video   :mod:`drive_il.cli.evaluate`  a policy on held-out seeds, numbers 
 train         :mod:`drive_il.cli.train`     one sub-command per registered learner
 log, ope      :mod:`drive_il.cli.ope`       behaviour logs and off-policy estimates
 bench         :mod:`drive_il.cli.bench`     a benchmark sweep and its report
+posterior     :mod:`drive_il.cli.posterior` policies valued under a reward posterior
 ============  =====================================================================
 
 Argument parsing and input checks live here; algorithms never parse arguments. Building the
@@ -28,7 +29,7 @@ __all__ = ["build_parser", "comma_ints", "comma_names", "exit_code", "main"]
 
 
 def build_parser() -> common.Parser:
-    from drive_il.cli import bench, collect, evaluate, ope, train
+    from drive_il.cli import bench, collect, evaluate, ope, posterior, train
 
     parser = common.Parser(
         prog=common.PROG, description="Autonomous-driving imitation benchmark on highway-env."
@@ -40,6 +41,7 @@ def build_parser() -> common.Parser:
     ope.add_log_parser(sub)
     ope.add_ope_parser(sub)
     bench.add_parser(sub)
+    posterior.add_parser(sub)
     return parser
 
 

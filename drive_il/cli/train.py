@@ -160,6 +160,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     )
     res.save(out, extra={"source": dict(demos.source), "seed": args.seed})
     summary = {"out": str(out), **res.summary(), "wall_time_s": time.perf_counter() - t0}
+    describe = getattr(entry.load(), "describe", None)  # a learner's own report lines, if any
+    for line in describe(res) if describe is not None else ():
+        common.announce(args, line)
     common.announce(
         args,
         f"{entry.name}: {res.demos} demonstrations, {res.expert_labels} expert labels, "
