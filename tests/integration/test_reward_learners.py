@@ -19,7 +19,7 @@ REWARD_LEARNERS = [n for n, e in registry.LEARNERS.items() if e.family == "rewar
 def test_the_reward_family_is_registered_as_planner_based():
     from drive_il.bench.sweeps import build_sweep, is_planner_based
 
-    assert REWARD_LEARNERS == ["apprenticeship", "maxent", "maxent-linear"]
+    assert REWARD_LEARNERS == ["apprenticeship", "maxent", "maxent-linear", "birl", "brex"]
     assert all(registry.get(n).planner_based for n in REWARD_LEARNERS)
     assert registry.get("maxent-linear").default_config().model == "linear"
     assert is_planner_based("maxent") and not is_planner_based("bc")
@@ -87,6 +87,19 @@ def _console(*args: str) -> subprocess.CompletedProcess:
         ("apprenticeship", ("--feature-scales", "collision=-2"), "positive"),
         ("apprenticeship", ("--mu-episodes", "0"), "episodes must be >= 1"),
         ("apprenticeship", ("--features", "speed,lane_change"), "must include 'collision'"),
+        ("birl", ("--beta", "0"), "beta must be finite and > 0"),
+        ("birl", ("--beta", "inf"), "--beta"),
+        ("birl", ("--mcmc-step", "1.5"), "proposal step must lie in (0, 1]"),
+        ("birl", ("--mcmc-step", "0"), "proposal step must lie in (0, 1]"),
+        ("birl", ("--mcmc-chains", "0"), "chains must be an integer >= 1"),
+        ("birl", ("--mcmc-samples", "0"), "samples must be an integer >= 1"),
+        ("birl", ("--mcmc-burn-in", "4000"), "must be less than the number of samples"),
+        ("birl", ("--mcmc-init-candidates", "2"), "init_candidates must be 0 or >= chains"),
+        ("birl", ("--planner-lookahead-steps", "0"), "q_source lookahead needs"),
+        ("brex", ("--beta", "-1"), "beta must be finite and > 0"),
+        ("brex", ("--noise", "0.5,1.5"), "noise levels must lie in (0, 1]"),
+        ("brex", ("--feature-source", "trex"), "pending the T-REX learner"),
+        ("brex", ("--mcmc-burn-in", "25000"), "must be less than the number of samples"),
     ],
 )
 def test_bad_config_is_one_line_before_any_demonstration(tmp_path, learner, flags, needle):
