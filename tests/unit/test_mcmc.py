@@ -149,3 +149,26 @@ def test_bad_initial_state():
             lambda w: np.full(len(w), -np.inf), np.ones((2, 3)), iterations=5, burn_in=1,
             rng=np.random.default_rng(0),
         )  # fmt: skip
+
+
+def test_adapted_covariance_on_an_ill_conditioned_gaussian():
+    """Sd 0.01 and 3 along two correlated directions: the covariance-adapted walk recovers the
+    moments and mixes far better than the isotropic one at the same cost."""
+    rot = np.array([[1.0, 1.0], [-1.0, 1.0]]) / math.sqrt(2)
+    cov = rot @ np.diag([0.01**2, 3.0**2]) @ rot.T
+    prec = np.linalg.inv(cov)
+
+    def lp(w):
+        return -0.5 * np.einsum("ci,ij,cj->c", w, prec, w)
+
+    kw = dict(iterations=6_000, burn_in=2_000, step=0.1, sphere=False, target_accept=0.25)
+    ad = mcmc.metropolis_hastings(
+        lp, np.zeros((4, 2)), rng=np.random.default_rng(5), adapt_cov=True, **kw
+    )
+    iso = mcmc.metropolis_hastings(lp, np.zeros((4, 2)), rng=np.random.default_rng(5), **kw)
+    np.testing.assert_allclose(np.cov(ad.flat(), rowvar=False), cov, rtol=0.2, atol=1e-3)
+    assert ad.diagnostics()["ess_min"] > 10 * iso.diagnostics()["ess_min"]
+    assert ad.diagnostics()["rhat_max"] < 1.05
+    with pytest.raises(DriveILError, match="Euclidean"):
+        mcmc.metropolis_hastings(lp, np.ones((2, 2)), rng=np.random.default_rng(0),
+                                 iterations=10, burn_in=4, adapt_cov=True)  # fmt: skip

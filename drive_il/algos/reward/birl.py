@@ -75,14 +75,14 @@ STYLE_FEATURES: tuple[str, ...] = (
     "speed",
     "speed_low",
     "speed_mid",
-    "right_lane",
     "lane_middle",
     "lane_rightmost",
     "lane_change",
     "ttc_risk",
 )
 """The union of the reward terms of experts/*.toml (fast, cautious, right_lane, middle_lane,
-nasty)."""
+nasty) less ``right_lane``: with three lanes (the ``fast`` preset) ``right_lane = 0.5
+lane_middle + lane_rightmost`` exactly, a direction the demonstrations cannot identify."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,8 +97,8 @@ class BIRLConfig:
     features: tuple[str, ...] = STYLE_FEATURES
     """Reward features (names from REWARD_FEATURES); must include ``collision``. The default is
     the union of the five experts' reward terms (so posteriors and expert weights compare in
-    one space): fewer redundant directions (the speed and lane one-hots each sum to 1) than the
-    apprenticeship set, which a random walk on the sphere mixes slowly along."""
+    one space), with fewer redundant directions (the speed and lane one-hots each sum to 1)
+    than the apprenticeship set."""
     feature_scales: tuple[tuple[str, float], ...] = (("collision", 10.0),)
     """(name, scale) pairs: phi_name is multiplied by scale (others 1). With collision x 10 the
     experts' weights on the sphere give collision about the weight of their other terms (each
@@ -108,7 +108,12 @@ class BIRLConfig:
     """What the model drives with: the posterior ``mean`` direction or the ``map`` sample."""
     sampler: SamplerConfig = dataclasses.field(
         default_factory=lambda: SamplerConfig(
-            samples=4000, burn_in=1000, step=0.02, target_accept=0.3, init_candidates=64
+            samples=6000,
+            burn_in=1500,
+            step=0.05,
+            target_accept=0.25,
+            init_candidates=64,
+            proposal="adaptive",
         ),
         metadata={"flag_prefix": "mcmc-"},
     )

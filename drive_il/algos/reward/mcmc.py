@@ -15,6 +15,15 @@ target) / sqrt(batch number)`` per chain, ``a_batch`` the acceptance rate of the
 :data:`ADAPT_BATCH` steps) towards ``target_accept``; after burn-in it is fixed, so the kept
 samples come from a time-homogeneous chain. Every ``thin``-th state after burn-in is kept.
 
+With ``adapt_cov`` (Euclidean walk only: a full-covariance step projected on the sphere would not
+be symmetric) the proposal also learns the target's shape (Haario, Saksman & Tamminen 2001):
+at half and again at three quarters of the burn-in, ``w' = w + sigma L eps`` with ``L L^T``
+the pooled covariance of all chains' states over the preceding quarter of the burn-in and
+``sigma`` reset to ``2.38 / sqrt(d)``, then adapted as above until burn-in ends (fixed
+afterwards). A posterior that is
+sharp along some directions and flat along others (nearly collinear features) then mixes at
+the rate of a well-conditioned one.
+
 Diagnostics (Gelman et al., *Bayesian Data Analysis*, 3rd ed., ch. 11; Vehtari et al. 2021):
 
 * split R-hat: each chain cut in halves, ``R = sqrt(((n - 1) / n W + B / n) / W)`` with ``W``
@@ -124,13 +133,32 @@ def unit_rows(w: np.ndarray) -> np.ndarray:
     return w / n
 
 
-def propose(w: np.ndarray, step: np.ndarray, rng: np.random.Generator, sphere: bool) -> np.ndarray:
-    """One proposal per row of ``w`` (C, d) with per-chain steps ``step`` (C,)."""
-    out = w + step[:, None] * rng.standard_normal(w.shape)
+def propose(
+    w: np.ndarray,
+    step: np.ndarray,
+    rng: np.random.Generator,
+    sphere: bool,
+    chol: np.ndarray | None = None,
+) -> np.ndarray:
+    """One proposal per row of ``w`` (C, d) with per-chain steps ``step`` (C,) and, when given,
+    the covariance factor ``chol`` (d, d) of the step."""
+    eps = rng.standard_normal(w.shape)
+    if chol is not None:
+        eps = eps @ chol.T
+    out = w + step[:, None] * eps
     if sphere:
         n = np.linalg.norm(out, axis=-1, keepdims=True)
         out = out / np.where(n > 0, n, 1.0)
     return out
+
+
+def covariance_factor(x: np.ndarray) -> np.ndarray:
+    """Cholesky factor of the covariance of states ``x`` (N, d), with a small ridge so that a
+    direction the states never moved along keeps a positive step."""
+    d = x.shape[1]
+    cov = np.cov(x, rowvar=False).reshape(d, d)
+    ridge = 1e-6 * max(float(np.trace(cov)) / d, 1e-12)
+    return np.linalg.cholesky(cov + ridge * np.eye(d))
 
 
 def metropolis_hastings(
@@ -144,6 +172,7 @@ def metropolis_hastings(
     rng: np.random.Generator,
     sphere: bool = True,
     adapt: bool = True,
+    adapt_cov: bool = False,
     target_accept: float = 0.45,
     progress: bool = False,
     desc: str = "mcmc",
@@ -154,6 +183,8 @@ def metropolis_hastings(
     check_sampler_args(len(init), iterations, burn_in, thin, step)
     if not 0.0 < target_accept < 1.0:
         raise DriveILError(f"target acceptance must lie in (0, 1), got {target_accept}")
+    if adapt_cov and sphere:
+        raise DriveILError("a covariance-adapted proposal needs the Euclidean walk (sphere=False)")
     w = unit_rows(init) if sphere else np.asarray(init, dtype=float).copy()
     n_c, d = w.shape
     lp = np.asarray(log_density(w), dtype=float)
@@ -172,13 +203,21 @@ def metropolis_hastings(
         it = tqdm(it, desc=desc, unit="step", leave=False, mininterval=1.0)
     t0 = time.perf_counter()
     j = 0
+    chol = None
+    quarter = burn_in // 4
+    history = np.zeros((n_c, quarter, d)) if adapt_cov and quarter >= 2 else None
     for i in it:
-        prop = propose(w, steps, rng, sphere)
+        if history is not None and i in (2 * quarter, 3 * quarter):
+            chol = covariance_factor(history.reshape(-1, d))
+            steps = np.full(n_c, 2.38 / math.sqrt(d))
+        prop = propose(w, steps, rng, sphere, chol)
         lp_prop = np.asarray(log_density(prop), dtype=float)
         ratio = np.where(np.isnan(lp_prop), -np.inf, lp_prop - lp)
         accept = np.log(rng.random(n_c)) < ratio
         w = np.where(accept[:, None], prop, w)
         lp = np.where(accept, lp_prop, lp)
+        if history is not None and quarter <= i < 3 * quarter:
+            history[:, i % quarter] = w  # the last quarter of burn-in steps before i
         if i < burn_in:
             batch_acc += accept
             if adapt and (i + 1) % ADAPT_BATCH == 0:

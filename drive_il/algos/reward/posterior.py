@@ -19,7 +19,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
@@ -34,6 +34,7 @@ if TYPE_CHECKING:
     from drive_il.planners.ttc_vi import TTCPlanner
 
 POLICIES = ("mean", "map")
+PROPOSALS = ("sphere", "adaptive")
 
 
 def default_planner() -> PlannerConfig:
@@ -61,11 +62,20 @@ class SamplerConfig:
     """Initial proposal step sigma on the unit sphere: w' = normalize(w + sigma N(0, I))."""
     adapt: bool = True
     """Adapt the step towards target_accept during burn-in (fixed afterwards)."""
+    proposal: Literal["sphere", "adaptive"] = "sphere"
+    """``sphere``: the random walk w' = normalize(w + sigma eps) on the unit sphere (Brown's
+    samplers). ``adaptive``: unnormalized weights u in R^d with a standard normal prior (so
+    u / ||u|| is uniform on the sphere, the same prior) and the likelihood at u / ||u||, a
+    Gaussian random walk whose covariance is learned during burn-in (Haario et al. 2001); the
+    kept samples are the directions u / ||u||."""
     target_accept: float = 0.45
     """Acceptance rate the step adapts to (Brown's samplers run at about 40-50 %)."""
 
     def validate(self) -> None:
         check_sampler_args(self.chains, self.samples, self.burn_in, self.thin, self.step)
+        require(
+            self.proposal in PROPOSALS, f"unknown proposal {self.proposal!r}; choose {PROPOSALS}"
+        )
         require(
             self.init_candidates == 0 or self.init_candidates >= self.chains,
             f"init_candidates must be 0 or >= chains ({self.chains}), got {self.init_candidates}",
@@ -320,22 +330,43 @@ def run_sampler(
     progress: bool,
     desc: str,
 ) -> Chains:
-    """The configured sampler from random unit starts (:func:`initial_states`)."""
-    from drive_il.algos.reward.mcmc import metropolis_hastings
+    """The configured sampler from random unit starts (:func:`initial_states`); with the
+    ``adaptive`` proposal the chains' states are returned as directions."""
+    from drive_il.algos.reward.mcmc import metropolis_hastings, unit_rows
 
-    return metropolis_hastings(
-        log_density,
+    adaptive = cfg.proposal == "adaptive"
+    density = log_density
+    if adaptive:
+
+        def density(u: np.ndarray) -> np.ndarray:
+            r = np.linalg.norm(u, axis=-1)
+            ok = r > 0
+            out = np.full(len(u), -np.inf)
+            if ok.any():
+                out[ok] = -0.5 * r[ok] ** 2 + log_density(u[ok] / r[ok, None])
+            return out
+
+    chains = metropolis_hastings(
+        density,
         initial_states(cfg, k, rng, log_density),
         iterations=cfg.samples,
         burn_in=cfg.burn_in,
         thin=cfg.thin,
         step=cfg.step,
         rng=rng,
+        sphere=not adaptive,
         adapt=cfg.adapt,
+        adapt_cov=adaptive and cfg.adapt,
         target_accept=cfg.target_accept,
         progress=progress,
         desc=desc,
     )
+    if adaptive:  # directions, and their log-posterior without the radial prior term
+        r2 = (chains.samples**2).sum(-1)
+        chains = dataclasses.replace(
+            chains, samples=unit_rows(chains.samples), log_post=chains.log_post + 0.5 * r2
+        )
+    return chains
 
 
 def posterior_result(
