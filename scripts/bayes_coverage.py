@@ -1,0 +1,136 @@
+"""Do the posterior's 95 % lower bounds hold? Every policy is rolled out once on evaluation
+seeds; under every model's reward posterior (Bayesian IRL or REX, one per training seed) its
+high-confidence normalized lower bound ``1 - VaR_0.95(nEVD)`` (``drive-il posterior``) is
+compared with its true normalized value ``(R_pi - R_random) / (R_expert - R_random)`` on the same
+seeds (environment return; also under the demonstrator's own reward from experts/NAME.toml).
+
+    nice python scripts/bayes_coverage.py --model birl-s0=/tmp/m/birl-s0.pt ... \\
+        --policy expert:fast --policy expert:fast+eps=0.25 ... --expert fast \\
+        --episodes 20 --seed 3300000 --out reports/bayes/coverage
+
+Writes ``pairs.csv`` (one row per model x policy), ``policies.csv`` (per policy: true return,
+crash rate, feature expectations) and ``coverage.md`` under ``--out``; prints the summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from drive_il.algos.reward.planner_policy import feature_expectations
+from drive_il.algos.reward.posterior import policy_under_posterior, posterior_of_model
+from drive_il.data.rollout import collect
+from drive_il.experts import load_spec
+from drive_il.policies import check_policy_spec, load_policy
+from drive_il.seeds import eval_seeds
+from drive_il.spaces import REWARD_FEATURES
+
+
+def spearman(x: np.ndarray, y: np.ndarray) -> float:
+    rx, ry = pd.Series(x).rank().to_numpy(), pd.Series(y).rank().to_numpy()
+    return float(np.corrcoef(rx, ry)[0, 1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--model", action="append", required=True, metavar="NAME=PATH")
+    ap.add_argument("--policy", action="append", required=True, metavar="POLICY")
+    ap.add_argument("--expert", default="fast", help="the demonstrator (normalization, reward)")
+    ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=3_300_000)
+    ap.add_argument("--preset", default="fast")
+    ap.add_argument("--alpha", type=float, default=0.05)
+    ap.add_argument("--delta", type=float, default=0.05)
+    ap.add_argument("--out", type=Path, required=True)
+    args = ap.parse_args()
+    models = dict(m.split("=", 1) for m in args.model)
+    ref = [f"expert:{args.expert}", "random"]
+    specs = ref + [p for p in args.policy if p not in ref]
+    for s in specs:
+        check_policy_spec(s)
+    posts = {name: posterior_of_model(path) for name, path in models.items()}
+    seeds = eval_seeds(args.episodes, args.seed)
+    w_expert = np.asarray(load_spec(args.expert).reward.weights, dtype=float)
+    episodes, prow = {}, []
+    for s in specs:
+        eps = collect(load_policy(s), args.preset, seeds, progress=True, desc=s)
+        episodes[s] = eps
+        mu = feature_expectations([e.trajectory.features for e in eps], 1.0)
+        prow.append(
+            {
+                "policy": s,
+                "return": float(np.mean([e.stats["return"] for e in eps])),
+                "crash_rate": float(np.mean([e.stats["crashed"] for e in eps])),
+                "expert_reward": float(w_expert @ mu),
+                **{f"mu_{n}": float(v) for n, v in zip(REWARD_FEATURES, mu)},
+            }
+        )
+    pol = pd.DataFrame(prow).set_index("policy")
+    for col in ("return", "expert_reward"):
+        lo, hi = pol.loc["random", col], pol.loc[ref[0], col]
+        pol[f"true_{col}"] = (pol[col] - lo) / (hi - lo)
+    rows = []
+    for name, (post, kind) in posts.items():
+        for s in specs:
+            if s == "random":
+                continue  # normalized to 0 by definition; kept out of the pairs
+            r = policy_under_posterior(post, episodes[s], args.alpha, args.delta)
+            rows.append(
+                {
+                    "model": name,
+                    "kind": kind,
+                    "policy": s,
+                    "bound": r["normalized_lower"],
+                    "nevd_var": r["nevd_var"],
+                    "value_mean": r["value_mean"],
+                    "value_lower": r["value_lower"],
+                    "true_return": pol.loc[s, "true_return"],
+                    "true_expert_reward": pol.loc[s, "true_expert_reward"],
+                    "hacking_flag": r["hacking_flag"],
+                }
+            )
+    pairs = pd.DataFrame(rows)
+    pairs["holds"] = pairs["bound"] <= pairs["true_return"]
+    pairs["holds_expert_reward"] = pairs["bound"] <= pairs["true_expert_reward"]
+    args.out.mkdir(parents=True, exist_ok=True)
+    pairs.to_csv(args.out / "pairs.csv", index=False)
+    pol.to_csv(args.out / "policies.csv")
+    rho = {
+        m: spearman(g["bound"].to_numpy(), g["true_return"].to_numpy())
+        for m, g in pairs.groupby("model")
+    }
+    lines = [
+        f"{len(pairs)} (policy, model) pairs, {pairs['policy'].nunique()} policies, "
+        f"{len(models)} posteriors; {args.episodes} episodes per policy from seed {args.seed}.",
+        "",
+        f"- bound <= true normalized return: {pairs['holds'].mean():.1%} "
+        f"({int(pairs['holds'].sum())}/{len(pairs)})",
+        f"- bound <= true normalized value under the {args.expert} reward: "
+        f"{pairs['holds_expert_reward'].mean():.1%}",
+        "- Spearman(bound, true return) per posterior: "
+        + ", ".join(f"{m} {v:.3f}" for m, v in rho.items())
+        + f" (mean {np.mean(list(rho.values())):.3f})",
+        "",
+        "| policy | true return | crash | true normalized | "
+        + " | ".join(f"bound {m}" for m in models)
+        + " |",
+        "|---" * (4 + len(models)) + "|",
+    ]
+    for s in specs:
+        if s == "random":
+            continue
+        b = pairs[pairs["policy"] == s].set_index("model")["bound"]
+        lines.append(
+            f"| {s} | {pol.loc[s, 'return']:.2f} | {pol.loc[s, 'crash_rate']:.0%} | "
+            f"{pol.loc[s, 'true_return']:.3f} | " + " | ".join(f"{b[m]:.3f}" for m in models) + " |"
+        )
+    text = "\n".join(lines) + "\n"
+    (args.out / "coverage.md").write_text(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
