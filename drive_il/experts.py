@@ -66,8 +66,12 @@ def experts_dir() -> Path:
 
 
 def available_experts() -> list[str]:
+    """Expert names (ladders of suboptimal demonstrators, ``ladder-*.toml``, are not experts:
+    :mod:`drive_il.ladder`)."""
     d = experts_dir()
-    return sorted(p.stem for p in d.glob("*.toml")) if d.is_dir() else []
+    if not d.is_dir():
+        return []
+    return sorted(p.stem for p in d.glob("*.toml") if not p.stem.startswith("ladder-"))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,6 +99,8 @@ def _resolve(name: str) -> Path:
             raise DriveILError(f"expert file not found: {p}")
         return p
     candidate = experts_dir() / f"{name}.toml"
+    if name.startswith("ladder-"):
+        raise DriveILError(f"{name!r} is a ladder of demonstrators, not an expert")
     if "/" in name or not candidate.is_file():
         known = ", ".join(available_experts()) or "(none found)"
         raise DriveILError(f"unknown expert {name!r}; available: {known}")

@@ -45,6 +45,9 @@ class Learner:
     simulator; evaluation costs a planner decision per step)."""
     defaults: tuple[tuple[str, Any], ...] = ()
     """Config fields this entry fixes (e.g. ``maxent-linear``: ``model='linear'``)."""
+    demonstrator: str | None = None
+    """The demonstrator the bench gives it instead of the sweep's expert (the ranking learners
+    learn from a ladder of suboptimal demonstrators, :mod:`drive_il.ladder`)."""
 
     def load(self) -> LearnerModule:
         mod: Any = importlib.import_module(self.module)
@@ -119,6 +122,17 @@ LEARNERS: dict[str, Learner] = {
             "MaxEnt IRL with a linear reward (Ziebart 2008)",
             planner_based=True,
             defaults=(("model", "linear"),),
+        ),
+        Learner(
+            "trex",
+            "drive_il.algos.reward.trex",
+            "TREXConfig",
+            "reward",
+            "T-REX (Brown et al. 2019): a reward from ranked demonstrations (Bradley-Terry on "
+            "snippets)",
+            min_demos=2,
+            planner_based=True,
+            demonstrator="ladder-fast",
         ),
     )
 }

@@ -62,10 +62,15 @@ def _collect_demos(
     from drive_il.data import save_dataset
     from drive_il.data.rollout import collect
     from drive_il.experts import load_expert
+    from drive_il.ladder import collect_ladder, is_ladder
 
     seeds = demo_seeds(seed, budget)
-    eps = collect(load_expert(expert), preset, seeds, obs_type=obs_type)
-    trajs = [e.trajectory for e in eps]
+    if is_ladder(expert):  # a ladder of suboptimal demonstrators (ranking learners)
+        ladder = collect_ladder(expert, preset, seeds, obs_type=obs_type)
+        trajs = [e.episode.trajectory for e in ladder]
+    else:
+        eps = collect(load_expert(expert), preset, seeds, obs_type=obs_type)
+        trajs = [e.trajectory for e in eps]
     meta = {"expert": expert, "preset": preset, "obs_type": obs_type, "seeds": seeds}
     save_dataset(demos_path(ctx, expert, preset, obs_type, seed), trajs, meta, overwrite=True)
     return trajs

@@ -232,8 +232,12 @@ def sweep_runs(sw: SweepPreset) -> list[RunSpec]:
     transfer = {}
     if len(sw.eval_presets) > 1 and sw.transfer_eval_episodes > 0:
         transfer = {"transfer": sw.eval_presets[1], "transfer_episodes": sw.transfer_eval_episodes}
+    from drive_il.algos.registry import LEARNERS
+
     for algo in learners:
-        opts: dict[str, Any] = {"expert": sw.expert, **transfer}
+        entry = LEARNERS.get(algo)
+        demonstrator = entry.demonstrator if entry is not None else None
+        opts: dict[str, Any] = {"expert": demonstrator or sw.expert, **transfer}
         if algo in ("bc", "dagger") and sw.compounding_episodes:
             opts.update(compounding=sw.compounding_episodes, curves_budget=max(sw.budgets))
         if algo == "dagger" and sw.round_eval:

@@ -7,6 +7,7 @@ import time
 from typing import Any
 
 from drive_il.cli import common
+from drive_il.errors import DriveILError
 
 
 def add_parser(sub: Any) -> None:
@@ -20,7 +21,12 @@ def add_parser(sub: Any) -> None:
         description=f"Roll the expert out on episode seeds SEED .. SEED+N-1 ({TRAINING}) and "
         "save the trajectories (Minari format).",
     )
-    p.add_argument("--expert", default=DEFAULT_EXPERT, help="expert name (experts/NAME.toml)")
+    p.add_argument(
+        "--expert",
+        default=DEFAULT_EXPERT,
+        help="expert name (experts/NAME.toml), or a ladder of suboptimal demonstrators "
+        "(experts/ladder-NAME.toml: demonstration i from rung i mod K)",
+    )
     common.add_preset_option(p)
     p.add_argument("--episodes", type=common.positive_int, default=10, help="number of episodes")
     p.add_argument(
@@ -42,9 +48,18 @@ def add_parser(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from drive_il.experts import load_expert, load_spec
-    from drive_il.seeds import ROLLOUTS, TRAINING, seed_range
+    from drive_il.ladder import is_ladder, load_ladder
+    from drive_il.seeds import ROLLOUTS, TRAINING, VALIDATION, seed_range
 
     # Every input first: nothing is rolled out before they all pass.
+    if is_ladder(args.expert):
+        ladder = load_ladder(args.expert)
+        if args.temperature:
+            raise DriveILError("--temperature applies to an expert, not to a ladder")
+        bands = (TRAINING, VALIDATION, ROLLOUTS)
+        seeds = seed_range(args.seed, args.episodes, bands, "demonstration")
+        out = common.check_dataset_output(args.out, overwrite=args.overwrite)
+        return _collect_ladder(args, ladder, seeds, out)
     load_spec(args.expert)
     seeds = seed_range(args.seed, args.episodes, (TRAINING, ROLLOUTS), "demonstration")
     out = common.check_dataset_output(args.out, overwrite=args.overwrite)
@@ -84,4 +99,44 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "mean_return": sum(rets) / len(rets),
         "crash_rate": crashes / len(eps),
         "wall_time_s": wall,
+    }
+
+
+def _collect_ladder(args: argparse.Namespace, ladder: Any, seeds: list[int], out: Any) -> dict:
+    """A ladder's ranked demonstrations: the dataset, and each one's rung and true return."""
+    from drive_il.data import save_dataset
+    from drive_il.ladder import collect_ladder, ladder_rows
+
+    t0 = time.perf_counter()
+    eps = collect_ladder(
+        ladder,
+        args.preset,
+        seeds,
+        obs_type=args.obs_type,
+        workers=args.workers,
+        progress=not args.quiet,
+    )
+    wall = time.perf_counter() - t0
+    rows = ladder_rows(ladder, eps)
+    meta = {
+        "expert": ladder.name,
+        "policy": f"ladder:{ladder.name}",
+        "preset": args.preset,
+        "obs_type": args.obs_type,
+        "seeds": seeds,
+        "rungs": [r["rung"] for r in rows],
+        "workers": args.workers,
+        "wall_time_s": wall,
+    }
+    path = save_dataset(out, [e.episode.trajectory for e in eps], meta, overwrite=args.overwrite)
+    rets = [r["return"] for r in rows]
+    return {
+        "out": str(path),
+        "episodes": len(rows),
+        "steps": int(sum(r["length"] for r in rows)),
+        "mean_return": sum(rets) / len(rets),
+        "best_return": max(rets),
+        "crash_rate": sum(r["crashed"] for r in rows) / len(rows),
+        "wall_time_s": wall,
+        "demonstrations": rows,
     }

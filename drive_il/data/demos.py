@@ -93,13 +93,21 @@ class ExpertSource:
     def check(self) -> None:
         from drive_il.envs import OBS_TYPES, get_preset
         from drive_il.experts import check_temperature, load_spec
+        from drive_il.ladder import is_ladder, load_ladder
 
         get_preset(self.preset)
         if self.obs_type not in OBS_TYPES:
             raise DriveILError(
                 f"unknown observation type {self.obs_type!r}; choose from {OBS_TYPES}"
             )
-        load_spec(self.expert)
+        if is_ladder(self.expert):
+            load_ladder(self.expert)
+            if self.temperature:
+                raise DriveILError(
+                    "--temperature applies to an expert; a ladder's rungs carry their own"
+                )
+        else:
+            load_spec(self.expert)
         check_temperature(self.temperature)
         if self.episodes:
             demo_seeds(self.seed, self.episodes)
@@ -115,7 +123,10 @@ class ExpertSource:
             )
         from drive_il.data.rollout import collect
         from drive_il.experts import load_expert
+        from drive_il.ladder import is_ladder
 
+        if is_ladder(self.expert):
+            return self._collect_ladder(workers=workers, progress=progress)
         policy = load_expert(self.expert, temperature=self.temperature)
         seeds = demo_seeds(self.seed, self.episodes)
         t0 = time.perf_counter()
@@ -139,6 +150,38 @@ class ExpertSource:
         }
         return Demos(
             trajectories=tuple(e.trajectory for e in eps),
+            expert=self.expert,
+            preset=self.preset,
+            obs_type=self.obs_type,
+            source=source,
+        )
+
+    def _collect_ladder(self, *, workers: int, progress: bool) -> Demos:
+        """A ladder's demonstrations (:func:`drive_il.ladder.collect_ladder`); the source
+        records each one's rung."""
+        from drive_il.ladder import collect_ladder
+
+        seeds = demo_seeds(self.seed, self.episodes)
+        t0 = time.perf_counter()
+        eps = collect_ladder(
+            self.expert,
+            self.preset,
+            seeds,
+            obs_type=self.obs_type,
+            workers=workers,
+            progress=progress,
+        )
+        source = {
+            "expert": self.expert,
+            "policy": f"ladder:{self.expert}",
+            "preset": self.preset,
+            "obs_type": self.obs_type,
+            "seeds": seeds,
+            "rungs": [e.rung_name for e in eps],
+            "collect_time_s": time.perf_counter() - t0,
+        }
+        return Demos(
+            trajectories=tuple(e.episode.trajectory for e in eps),
             expert=self.expert,
             preset=self.preset,
             obs_type=self.obs_type,

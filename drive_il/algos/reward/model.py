@@ -182,3 +182,51 @@ def reward_from_state(state: dict[str, Any]) -> RewardModel:
             None if skip is None else (np.asarray(skip[0]), np.asarray(skip[1])),
         )
     raise DriveILError(f"unknown reward model kind {kind!r}")
+
+
+# -- ensembles -----------------------------------------------------------------------------------
+def mean_reward(members: Sequence[LearnedReward], offset: float = 0.0) -> LearnedReward:
+    """``offset + mean_m r_m(phi)`` of unbounded rewards with the same standardization and
+    depth, as one :class:`LearnedReward`: the members' hidden layers side by side (block-diagonal
+    weights), their output layers averaged, so the ensemble's last hidden layer is the members'
+    embeddings concatenated."""
+    members = list(members)
+    if not members:
+        raise DriveILError("mean_reward: no members")
+    first = members[0]
+    for r in members:
+        if r.bound > 0 or len(r.layers) != len(first.layers):
+            raise DriveILError("mean_reward: members must be unbounded and of one depth")
+        if not (np.array_equal(r.mean, first.mean) and np.array_equal(r.std, first.std)):
+            raise DriveILError("mean_reward: members must share their feature standardization")
+    n = len(members)
+    layers: list[tuple[np.ndarray, np.ndarray]] = []
+    for j in range(len(first.layers)):
+        ws = [r.layers[j][0] for r in members]
+        bs = [r.layers[j][1] for r in members]
+        last = j == len(first.layers) - 1
+        if j == 0:
+            w = np.concatenate(ws, axis=1)
+        else:
+            rows = sum(x.shape[0] for x in ws)
+            w = np.zeros((rows, 1 if last else sum(x.shape[1] for x in ws)))
+            r0 = c0 = 0
+            for x in ws:
+                if last:
+                    w[r0 : r0 + x.shape[0]] = x
+                else:
+                    w[r0 : r0 + x.shape[0], c0 : c0 + x.shape[1]] = x
+                r0, c0 = r0 + x.shape[0], c0 + x.shape[1]
+        if last:
+            if j == 0:  # linear members: one column
+                w = np.concatenate(ws, axis=1).sum(1, keepdims=True)
+            layers.append((w / n, np.array([np.mean([x[0] for x in bs]) + offset])))
+        else:
+            layers.append((w, np.concatenate(bs)))
+    skips = [r.skip for r in members if r.skip is not None]
+    skip = None
+    if skips:
+        if len(skips) != n:
+            raise DriveILError("mean_reward: either every member has a linear skip or none")
+        skip = (np.mean([s[0] for s in skips], axis=0), np.mean([s[1] for s in skips], axis=0))
+    return LearnedReward(first.mean, first.std, 0.0, layers, skip)

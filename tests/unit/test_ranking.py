@@ -1,0 +1,130 @@
+"""Rankings, snippet pairs with the progress prior, the ladder schema and the ensemble reward."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from drive_il.algos.reward.model import LearnedReward, mean_reward, reward_from_state, reward_state
+from drive_il.algos.reward.ranking import (
+    check_snippet_length,
+    flip_pairs,
+    pairs_from_levels,
+    pairs_from_returns,
+    parse_ranking,
+    sample_snippets,
+)
+from drive_il.errors import DriveILError
+from drive_il.experts import available_experts
+from drive_il.ladder import available_ladders, is_ladder, load_ladder
+
+
+def test_pairs_from_returns_skip_ties():
+    pairs = pairs_from_returns([3.0, 1.0, 3.0, 2.0])
+    assert {tuple(p) for p in pairs} == {(1, 0), (1, 2), (1, 3), (3, 0), (3, 2)}
+    assert {tuple(p) for p in pairs_from_levels([1.0, 0.5])} == {(0, 1)}
+
+
+def test_parse_ranking_closure_and_errors():
+    got = {tuple(p) for p in parse_ranking("0<2<1, 3<2", 4)}
+    assert got == {(0, 2), (0, 1), (2, 1), (3, 2), (3, 1)}
+    for text, msg in [
+        ("0<7", "unknown trajectories"),
+        ("0<1<0", "cycle"),
+        ("1<1", "ties"),
+        ("0=1", "no ties"),
+        ("a<b", "integers"),
+        ("", "empty"),
+    ]:
+        with pytest.raises(DriveILError, match=msg):
+            parse_ranking(text, 3)
+
+
+def test_flip_pairs_share_and_bounds():
+    pairs = pairs_from_returns(np.arange(10.0))
+    flipped = flip_pairs(pairs, 0.2, np.random.default_rng(0))
+    swapped = (flipped[:, 0] > flipped[:, 1]).sum()
+    assert swapped == round(0.2 * len(pairs))
+    with pytest.raises(DriveILError, match=r"\[0, 0.5\]"):
+        flip_pairs(pairs, 0.6, np.random.default_rng(0))
+
+
+def test_snippets_respect_the_progress_prior_and_lengths():
+    rng = np.random.default_rng(1)
+    feats = [np.full((t, 2), float(i)) for i, t in enumerate((5, 12, 30))]
+    pairs = pairs_from_returns([0.0, 1.0, 2.0])
+    sp = sample_snippets(feats, pairs, 400, 8, rng)
+    lens = np.array([5, 12, 30])
+    for (i, j), (si, sj), m in zip(sp.traj, sp.starts, sp.mask):
+        n = int(m.sum())
+        assert n == min(8, lens[i], lens[j])
+        assert sj >= si and si + n <= lens[i] and sj + n <= lens[j]
+    # the snippets hold their trajectories' rows
+    p = 0
+    assert (sp.worse[p, : sp.mask[p].sum(), 0] == sp.traj[p, 0]).all()
+    with pytest.raises(DriveILError, match="longer than every trajectory"):
+        check_snippet_length(31, [5, 12, 30])
+
+
+def test_mean_reward_is_the_members_mean_and_round_trips():
+    rng = np.random.default_rng(0)
+    mean, std = rng.normal(size=14), rng.uniform(0.5, 2, size=14)
+    members = [
+        LearnedReward(
+            mean,
+            std,
+            0.0,
+            [
+                (rng.normal(size=(14, 4)), rng.normal(size=4)),
+                (rng.normal(size=(4, 1)), rng.normal(size=1)),
+            ],
+        )
+        for _ in range(3)
+    ]
+    ens = mean_reward(members, 0.5)
+    x = rng.normal(size=(7, 14))
+    np.testing.assert_allclose(ens(x), np.mean([m(x) for m in members], 0) + 0.5, atol=1e-12)
+    back = reward_from_state(reward_state(ens))
+    np.testing.assert_allclose(back(x), ens(x))
+    with pytest.raises(DriveILError, match="unbounded"):
+        mean_reward([LearnedReward(mean, std, 1.0, members[0].layers)])
+
+
+def test_ladder_files_parse_and_are_not_experts():
+    assert "ladder-fast" in available_ladders()
+    assert not any(is_ladder(n) for n in available_experts())
+    spec = load_ladder("ladder-fast")
+    assert len(spec.rungs) >= 2 and spec.rung_of(len(spec.rungs)) == 0
+
+
+A = '[[rung]]\nname="a"\nexpert="fast"\n'
+B = '[[rung]]\nname="b"\nexpert="fast"\n'
+
+
+@pytest.mark.parametrize(
+    "body, msg",
+    [
+        (A, "at least two"),
+        (A + A, "duplicate"),
+        (A.replace("fast", "nope") + B, "unknown expert"),
+        (A + "epsilon=2\n" + B, "epsilon"),
+        (A + "speed=2\n" + B, "unknown key"),
+        (A + "[rung.reward]\nfly=1\n" + B, "unknown reward feature"),
+        (A + "temperature=-1\n" + B, "temperature"),
+        ("rung = [", "cannot read"),
+    ],
+)
+def test_bad_ladders(tmp_path, body, msg):
+    f = tmp_path / "ladder-bad.toml"
+    f.write_text(body)
+    with pytest.raises(DriveILError, match=msg):
+        load_ladder(str(f))
+
+
+def test_unknown_ladder_and_ladder_as_expert():
+    from drive_il.experts import load_spec
+
+    with pytest.raises(DriveILError, match="unknown ladder"):
+        load_ladder("ladder-nope")
+    with pytest.raises(DriveILError, match="not an expert"):
+        load_spec("ladder-fast")
