@@ -6,6 +6,8 @@ intended to the best::
 
     name = "ladder-fast"
     description = "..."
+    max_steps = 18                      # optional: demonstrations are each episode's first
+                                        # max_steps decisions (partial demonstrations)
     [[rung]]
     name = "eps-0.9"                    # unique within the ladder
     expert = "fast"                     # an expert of experts/ (its planner and weights)
@@ -13,6 +15,11 @@ intended to the best::
     temperature = 0.0                   # >= 0: softmax(Q / T) instead of the greedy planner
     [rung.reward]                       # optional: weights replacing the expert's (by name)
     collision = 0.0
+    [rung.planner_params]               # optional: the experts' planner parameters
+    lookahead_steps = 0
+
+With ``max_steps`` every demonstration is the first ``max_steps`` decisions of its episode
+(partial demonstrations, as T-REX's Atari demonstrations are): the same cut for every rung.
 
 Demonstration ``i`` of a budget of ``N`` comes from rung ``i mod K`` (``K`` rungs) on episode
 seed ``seeds[i]``: a smaller budget is a prefix, and every rung appears in it as evenly as the
@@ -45,8 +52,8 @@ if TYPE_CHECKING:
 
 PREFIX = "ladder-"
 """File names (stems) of ladders start with this."""
-TOP_KEYS = ("name", "description", "rung")
-RUNG_KEYS = ("name", "expert", "epsilon", "temperature", "reward")
+TOP_KEYS = ("name", "description", "max_steps", "rung")
+RUNG_KEYS = ("name", "expert", "epsilon", "temperature", "reward", "planner_params")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,6 +66,8 @@ class Rung:
     epsilon: float = 0.0
     temperature: float = 0.0
     reward: tuple[tuple[str, float], ...] = ()
+    planner_params: tuple[tuple[str, Any], ...] = ()
+    """Planner parameters replacing the expert's (the experts' ``[planner_params]`` keys)."""
 
     def policy(self, ladder: str = "ladder") -> Policy:
         """The rung as a policy (named ``LADDER/RUNG``)."""
@@ -69,7 +78,9 @@ class Rung:
 
         spec = load_spec(self.expert)
         weights = {**spec.weights(), **dict(self.reward)}
-        cfg = dataclasses.replace(spec.planner_config, temperature=self.temperature)
+        cfg = dataclasses.replace(
+            spec.planner_config, temperature=self.temperature, **dict(self.planner_params)
+        )
         name = f"{ladder}/{self.name}"
         base = TTCPlanner(LinearReward.from_dict(weights), cfg, name=name)
         if self.epsilon <= 0:
@@ -83,6 +94,8 @@ class LadderSpec:
     description: str
     rungs: tuple[Rung, ...]
     source: str
+    max_steps: int | None = None
+    """Demonstrations stop after this many decisions (None: at the episode's end)."""
 
     def rung_of(self, i: int) -> int:
         """The rung of demonstration ``i``."""
@@ -125,7 +138,8 @@ def _number(v: Any, where: str, path: Path) -> float:
 
 
 def _rung(raw: Any, i: int, path: Path) -> Rung:
-    from drive_il.experts import load_spec
+    from drive_il.experts import _planner_params, load_spec
+    from drive_il.planners.config import PlannerConfig
     from drive_il.spaces import FEATURE_INDEX
 
     where = f"rung {i + 1}"
@@ -154,7 +168,15 @@ def _rung(raw: Any, i: int, path: Path) -> Rung:
     if bad:
         raise DriveILError(f"{path}: {where}: unknown reward feature(s) {bad}")
     weights = tuple((k, _number(v, f"{where}: reward.{k}", path)) for k, v in reward.items())
-    return Rung(raw["name"], raw["expert"], eps, temp, weights)
+    params = raw.get("planner_params", {})
+    if not isinstance(params, dict):
+        raise DriveILError(f"{path}: {where}: planner_params must be a table")
+    try:
+        checked = _planner_params(params, path)
+        dataclasses.replace(PlannerConfig(), **checked).validate()
+    except DriveILError as e:
+        raise DriveILError(f"{where}: {e}") from None
+    return Rung(raw["name"], raw["expert"], eps, temp, weights, tuple(checked.items()))
 
 
 def load_ladder(name: str) -> LadderSpec:
@@ -180,8 +202,17 @@ def load_ladder(name: str) -> LadderSpec:
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         raise DriveILError(f"{path}: duplicate rung name(s) {dup}")
+    max_steps = data.get("max_steps")
+    if max_steps is not None and (
+        isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1
+    ):
+        raise DriveILError(f"{path}: max_steps must be an integer >= 1, got {max_steps!r}")
     return LadderSpec(
-        str(data.get("name", path.stem)), str(data.get("description", "")), rungs, str(path)
+        str(data.get("name", path.stem)),
+        str(data.get("description", "")),
+        rungs,
+        str(path),
+        max_steps,
     )
 
 
@@ -220,6 +251,7 @@ def collect_ladder(
             [seeds[i] for i in idx],
             obs_type=obs_type,
             workers=workers,
+            max_steps=spec.max_steps,
             progress=progress,
             desc=f"{spec.name}/{rung.name}",
         )

@@ -134,6 +134,24 @@ LEARNERS: dict[str, Learner] = {
             planner_based=True,
             demonstrator="ladder-fast",
         ),
+        Learner(
+            "drex",
+            "drive_il.algos.reward.drex",
+            "DREXConfig",
+            "reward",
+            "D-REX (Brown et al. 2019): T-REX on BC rollouts ranked by injected noise",
+            planner_based=True,
+            demonstrator="ladder-fast",
+        ),
+        Learner(
+            "mwal",
+            "drive_il.algos.reward.mwal",
+            "MWALConfig",
+            "reward",
+            "MWAL (Syed & Schapire 2007): multiplicative weights over sign-known features",
+            planner_based=True,
+            demonstrator="ladder-fast",
+        ),
     )
 }
 

@@ -57,8 +57,10 @@ def _default_planner() -> PlannerConfig:
 class TREXConfig:
     """T-REX hyperparameters."""
 
-    hidden_sizes: tuple[int, ...] = (32,)
-    """Widths of each reward model's hidden layers (ReLU); none: a linear reward."""
+    hidden_sizes: tuple[int, ...] = ()
+    """Widths of each reward model's hidden layers (ReLU); none (the default, chosen on
+    validation seeds: ``reports/ranking``): a linear reward ``w . z + b`` over the standardized
+    features."""
     ensemble: int = 3
     """Reward models, each with its own initialization and snippet pairs; the reward is their
     mean."""
@@ -66,7 +68,7 @@ class TREXConfig:
     """Training snippet pairs per ensemble member."""
     heldout_pairs: int = 500
     """Snippet pairs from the true ranking (never flipped) on which the accuracy is measured."""
-    snippet_length: int = 10
+    snippet_length: int = 15
     """Steps per snippet (shorter where a trajectory is shorter); must not exceed every
     trajectory."""
     progress_prior: bool = True
