@@ -167,6 +167,8 @@ def probes() -> list[Probe]:
             ("train", "bc", "--demos", "demos", "--nope", "1", "--out", "m.pt"),
             "unrecognized",
         ),
+        # the ranking learners and their ladders
+        *_ranking_probes(),
         # bench
         Probe("bench out is a file", ("bench", "--out", "existing.csv"), "is a file"),
         Probe("bench out unwritable", ("bench", "--out", "/proc/x"), "cannot write"),
@@ -190,6 +192,50 @@ def probes() -> list[Probe]:
     for name in sorted(BAD_TOML) + ["not_utf8.toml"]:
         rows.append(Probe(f"expert file {name}", ("eval", f"expert:{name}", *tiny), name))
     return rows
+
+
+def _ranking_probes() -> list[Probe]:
+    """T-REX, D-REX and MWAL options and rankings; ladders of demonstrators."""
+    trex = ("train", "trex", "--demos", "demos", "--out", "m.pt")
+    rows = [
+        ("ranking names an unknown trajectory", ("--ranking", "0<5"), "unknown trajectories"),
+        ("ranking with a cycle", ("--ranking", "0<1<0"), "cycle"),
+        ("ranking with a tie", ("--ranking", "0<0"), "ties"),
+        (
+            "snippet longer than every trajectory",
+            ("--ranking", "0<1", "--snippet-length", "50"),
+            "longer than every trajectory",
+        ),
+        ("one demonstration", ("--episodes", "1"), "at least 2"),
+        ("flip share 0.7", ("--flip-share", "0.7"), "flip_share"),
+        ("flip share NaN", ("--flip-share", "nan"), "flip"),
+        ("ensemble 0", ("--ensemble", "0"), "ensemble"),
+        ("demonstrations of equal return", (), "same return"),
+    ]
+    out = [Probe(f"train trex {name}", (*trex, *extra), needle) for name, extra, needle in rows]
+    out += [
+        Probe(
+            "train drex noise level 1.5",
+            ("train", "drex", "--demos", "demos", "--noise-levels", "1.5", "--out", "m.pt"),
+            "noise levels",
+        ),
+        Probe(
+            "train mwal signs without collision",
+            ("train", "mwal", "--demos", "demos", "--signs", "speed=1", "--out", "m.pt"),
+            "collision",
+        ),
+        Probe(
+            "collect unknown ladder",
+            ("collect", "--expert", "ladder-nope", "--episodes", "2", "--out", "d"),
+            "unknown ladder",
+        ),
+        Probe(
+            "collect ladder with one rung",
+            ("collect", "--expert", "ladder-broken.toml", "--episodes", "2", "--out", "d"),
+            "at least two",
+        ),
+    ]
+    return out
 
 
 def make_fixtures(folder: Path) -> None:
@@ -222,6 +268,7 @@ def make_fixtures(folder: Path) -> None:
     for name, text in BAD_TOML.items():
         (folder / name).write_text(text)
     (folder / "not_utf8.toml").write_bytes(b"[reward]\nspeed = 1.0 # \xff\xfe\n")
+    (folder / "ladder-broken.toml").write_text('[[rung]]\nname = "a"\nexpert = "fast"\n')
     _bad_models(folder, trajs)
 
 

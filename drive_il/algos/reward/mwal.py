@@ -107,13 +107,13 @@ class MWALConfig:
         unknown = sorted(set(names) - set(FEATURE_INDEX))
         require(not unknown, f"unknown sign features {unknown}")
         require(len(set(names)) == len(names), f"signs name a feature twice: {names}")
-        require(len(names) >= 2, "signs must name at least two features")
-        require(all(s in (1.0, -1.0) for _, s in self.signs), "every sign must be +1 or -1")
         require(
             dict(self.signs).get("collision") == -1.0,
             "signs must include collision with sign -1: the planner avoids crashes only "
             "through its reward",
         )
+        require(len(names) >= 2, "signs must name at least two features")
+        require(all(s in (1.0, -1.0) for _, s in self.signs), "every sign must be +1 or -1")
         require(self.iterations >= 1, f"iterations must be >= 1, got {self.iterations}")
         require(self.episodes >= 1, f"episodes must be >= 1, got {self.episodes}")
         require(0.0 < self.gamma <= 1.0, f"gamma must lie in (0, 1], got {self.gamma}")

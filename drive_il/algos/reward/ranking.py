@@ -37,11 +37,18 @@ def pairs_from_levels(levels: Sequence[float]) -> np.ndarray:
     return pairs_from_returns([-float(x) for x in levels])
 
 
-def parse_ranking(text: str, n: int) -> np.ndarray:
+def parse_ranking(text: str, n: int | None = None) -> np.ndarray:
     """Chains ``"a<b<c,d<e"`` of trajectory indices (0 .. n-1) as strict pairs, closed under
     transitivity; one-line errors for an index out of range, a tie (``a<a``, or ``=``) and a
-    cycle."""
+    cycle. ``n=None`` checks the syntax, ties and cycles only (before the trajectories are
+    known)."""
     pairs: set[tuple[int, int]] = set()
+    known = (
+        n
+        if n is not None
+        else 1
+        + max((int(x) for x in text.replace(",", "<").split("<") if x.strip().isdigit()), default=0)
+    )
     for chain in (c.strip() for c in text.split(",")):
         if not chain:
             continue
@@ -51,9 +58,9 @@ def parse_ranking(text: str, n: int) -> np.ndarray:
             idx = [int(x) for x in chain.split("<")]
         except ValueError:
             raise DriveILError(f"ranking {chain!r}: trajectory indices must be integers") from None
-        bad = [x for x in idx if not 0 <= x < n]
+        bad = [x for x in idx if not 0 <= x < known]
         if bad:
-            raise DriveILError(f"ranking names unknown trajectories {bad} (there are {n})")
+            raise DriveILError(f"ranking names unknown trajectories {bad} (there are {known})")
         if len(idx) < 2:
             raise DriveILError(f"ranking {chain!r}: a chain needs two trajectories")
         for a, b in zip(idx, idx[1:]):
@@ -62,7 +69,7 @@ def parse_ranking(text: str, n: int) -> np.ndarray:
             pairs.add((a, b))
     if not pairs:
         raise DriveILError("the ranking is empty")
-    closed = transitive_closure(pairs, n)
+    closed = transitive_closure(pairs, known)
     cyc = sorted(a for a, b in closed if a == b)
     if cyc:
         raise DriveILError(f"the ranking has a cycle through trajectory {cyc[0]}")

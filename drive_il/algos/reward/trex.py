@@ -133,7 +133,7 @@ class TREXConfig:
         if self.ranking:
             from drive_il.algos.reward.ranking import parse_ranking
 
-            parse_ranking(self.ranking, 10**6)  # syntax, ties and cycles; indices at train time
+            parse_ranking(self.ranking)  # syntax, ties and cycles; the indices at train time
         self.planner.validate()
 
 

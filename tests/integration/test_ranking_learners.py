@@ -1,0 +1,49 @@
+"""The ranking learners through the command line on the tiny preset, from a ladder."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _cli(*args: str) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    out = subprocess.run(
+        [sys.executable, "-m", "drive_il", *args, "--quiet", "--json"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+    )
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout)
+
+
+def test_collect_a_ladder_reports_rungs_and_returns(tmp_path):
+    res = _cli(
+        "collect", "--expert", "ladder-fast", "--preset", "tiny", "--episodes", "3",
+        "--seed", "200000", "--out", str(tmp_path / "d"),
+    )  # fmt: skip
+    rows = res["demonstrations"]
+    assert [r["rung"] for r in rows] == ["random", "fast-eps-0.9", "fast-eps-0.7"]
+    assert res["best_return"] == max(r["return"] for r in rows)
+    assert all(r["length"] <= 18 for r in rows)
+
+
+def test_train_trex_from_a_ladder_then_eval(tmp_path):
+    model = tmp_path / "trex.pt"
+    res = _cli(
+        "train", "trex", "--expert", "ladder-fast", "--episodes", "6", "--preset", "tiny",
+        "--pairs", "64", "--heldout-pairs", "32", "--snippet-length", "3", "--epochs", "2",
+        "--planner-lookahead-steps", "1", "--out", str(model),
+    )  # fmt: skip
+    assert res["ensemble"] == 3 and 0 <= res["heldout_accuracy"] <= 1
+    ev = _cli("eval", str(model), "--preset", "tiny", "--episodes", "1", "--seed", "200000")
+    assert ev["policy"] == "trex" and np.isfinite(ev["return"])
