@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from drive_il.algos.reward.model import LearnedReward, mean_reward, reward_from_state, reward_state
+from drive_il.algos.reward.model import (
+    LearnedReward,
+    embedding,
+    mean_reward,
+    reward_from_state,
+    reward_state,
+)
 from drive_il.algos.reward.ranking import (
     check_snippet_length,
     flip_pairs,
@@ -86,6 +92,9 @@ def test_mean_reward_is_the_members_mean_and_round_trips():
     np.testing.assert_allclose(ens(x), np.mean([m(x) for m in members], 0) + 0.5, atol=1e-12)
     back = reward_from_state(reward_state(ens))
     np.testing.assert_allclose(back(x), ens(x))
+    w, b = ens.layers[-1]
+    np.testing.assert_allclose(embedding(ens, x) @ w[:, 0] + b[0], ens(x), atol=1e-12)
+    assert embedding(ens, x).shape == (7, 12)  # the three members' hidden layers side by side
     with pytest.raises(DriveILError, match="unbounded"):
         mean_reward([LearnedReward(mean, std, 1.0, members[0].layers)])
 

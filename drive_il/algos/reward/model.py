@@ -230,3 +230,14 @@ def mean_reward(members: Sequence[LearnedReward], offset: float = 0.0) -> Learne
             raise DriveILError("mean_reward: either every member has a linear skip or none")
         skip = (np.mean([s[0] for s in skips], axis=0), np.mean([s[1] for s in skips], axis=0))
     return LearnedReward(first.mean, first.std, 0.0, layers, skip)
+
+
+def embedding(reward: LearnedReward, phi: np.ndarray) -> np.ndarray:
+    """The input of the reward's last linear layer, ``(..., d)``: the last hidden layer's ReLU
+    activations, or the standardized features ``(phi - mean) / std`` for a linear reward, so
+    ``reward(phi) = embedding(phi) @ W + b`` for an unbounded reward without skip (the last-layer
+    linear weights Bayesian REX samples over, Brown et al. 2020)."""
+    x = (np.asarray(phi, dtype=np.float64) - reward.mean) / reward.std
+    for w, b in reward.layers[:-1]:
+        x = np.maximum(x @ w + b, 0.0)
+    return x
