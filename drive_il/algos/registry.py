@@ -45,6 +45,9 @@ class Learner:
     simulator; evaluation costs a planner decision per step)."""
     defaults: tuple[tuple[str, Any], ...] = ()
     """Config fields this entry fixes (e.g. ``maxent-linear``: ``model='linear'``)."""
+    demonstrator: str | None = None
+    """The demonstrator the bench gives it instead of the sweep's expert (the ranking learners
+    learn from a ladder of suboptimal demonstrators, :mod:`drive_il.ladder`)."""
 
     def load(self) -> LearnerModule:
         mod: Any = importlib.import_module(self.module)
@@ -136,6 +139,35 @@ LEARNERS: dict[str, Learner] = {
             "Bayesian REX (Brown et al. 2020): MCMC from preferences over noisy expert rollouts",
             queries_expert=True,
             planner_based=True,
+        ),
+        Learner(
+            "trex",
+            "drive_il.algos.reward.trex",
+            "TREXConfig",
+            "reward",
+            "T-REX (Brown et al. 2019): a reward from ranked demonstrations (Bradley-Terry on "
+            "snippets)",
+            min_demos=2,
+            planner_based=True,
+            demonstrator="ladder-fast",
+        ),
+        Learner(
+            "drex",
+            "drive_il.algos.reward.drex",
+            "DREXConfig",
+            "reward",
+            "D-REX (Brown et al. 2019): T-REX on BC rollouts ranked by injected noise",
+            planner_based=True,
+            demonstrator="ladder-fast",
+        ),
+        Learner(
+            "mwal",
+            "drive_il.algos.reward.mwal",
+            "MWALConfig",
+            "reward",
+            "MWAL (Syed & Schapire 2007): multiplicative weights over sign-known features",
+            planner_based=True,
+            demonstrator="ladder-fast",
         ),
     )
 }
