@@ -173,11 +173,11 @@ def test_failed_write_keeps_existing_dataset(
     real = data_io._episode_buffer
     calls = []
 
-    def failing(i, tr):
+    def failing(i, tr, *rest):
         calls.append(i)
         if i == 2:  # fail mid-write, after episodes 0 and 1 hit the HDF5 file
             raise RuntimeError("disk on fire")
-        return real(i, tr)
+        return real(i, tr, *rest)
 
     monkeypatch.setattr(data_io, "_episode_buffer", failing)
     with pytest.raises(RuntimeError, match="disk on fire"):
@@ -192,7 +192,7 @@ def test_failed_write_keeps_existing_dataset(
 def test_failed_first_write_leaves_nothing(
     tmp_path: Path, trajs: list[Trajectory], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    def failing(i, tr):
+    def failing(i, tr, *rest):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(data_io, "_episode_buffer", failing)

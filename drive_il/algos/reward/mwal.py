@@ -103,6 +103,10 @@ class MWALConfig:
 
     def validate(self) -> None:
         check_finite_fields(self)
+        require(
+            all(isinstance(x, (tuple, list)) and len(x) == 2 for x in self.signs),
+            f"signs must be (feature, sign) pairs, got {self.signs!r}",
+        )
         names = [n for n, _ in self.signs]
         unknown = sorted(set(names) - set(FEATURE_INDEX))
         require(not unknown, f"unknown sign features {unknown}")
