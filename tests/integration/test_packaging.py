@@ -71,5 +71,8 @@ def test_wheel_ships_the_experts_and_an_installed_copy_finds_them(tmp_path):
     assert out.returncode == 0, out.stderr
     where, names_line, fast = out.stdout.split()
     assert Path(where) == site / "drive_il" / "_experts"
-    assert names_line.split(",") == sorted(p.stem for p in (ROOT / "experts").glob("*.toml"))
+    # the installed copy lists the same experts as the checkout (ladders are not experts)
+    from drive_il.experts import available_experts
+
+    assert names_line.split(",") == sorted(available_experts())
     assert fast == "fast"

@@ -19,7 +19,16 @@ REWARD_LEARNERS = [n for n, e in registry.LEARNERS.items() if e.family == "rewar
 def test_the_reward_family_is_registered_as_planner_based():
     from drive_il.bench.sweeps import build_sweep, is_planner_based
 
-    assert REWARD_LEARNERS == ["apprenticeship", "maxent", "maxent-linear", "birl", "brex"]
+    assert REWARD_LEARNERS == [
+        "apprenticeship",
+        "maxent",
+        "maxent-linear",
+        "birl",
+        "brex",
+        "trex",
+        "drex",
+        "mwal",
+    ]
     assert all(registry.get(n).planner_based for n in REWARD_LEARNERS)
     assert registry.get("maxent-linear").default_config().model == "linear"
     assert is_planner_based("maxent") and not is_planner_based("bc")
@@ -36,6 +45,9 @@ def demos(tiny_expert_episodes):
     return Demos(trajs, expert="fast", preset="tiny", source={"test": "tiny"})
 
 
+FROM_RANKINGS = {"trex", "drex"}
+
+
 @pytest.mark.parametrize("name", REWARD_LEARNERS)
 def test_train_save_load_act_through_the_registry(name, demos, tmp_path):
     from drive_il.envs import make_env
@@ -48,14 +60,18 @@ def test_train_save_load_act_through_the_registry(name, demos, tmp_path):
     assert res.algo == name
     summary = res.summary()
     assert list(summary)[: len(SUMMARY_KEYS)] == list(SUMMARY_KEYS)
-    assert summary["demos"] == 2 and summary["expert_labels"] == demos.steps
+    # learners from rankings use no demonstrated action as a label
+    labels = 0 if name in FROM_RANKINGS else demos.steps
+    assert summary["demos"] == 2 and summary["expert_labels"] == labels
     # the bench's row keeps its own keys (the saved model's path, the evaluation)
     assert not set(summary) & {"model", "policy", "episodes", "return", "crash_rate", "curves"}
     assert res.records and all(isinstance(r, dict) for r in res.records)
-    for c in module.bench_curves(res):
+    for c in getattr(module, "bench_curves", lambda _: [])(res):  # the optional hooks
         assert {"plot", "label", "x", "y", "xlabel", "ylabel"} <= set(c)
-        assert len(c["x"]) == len(c["y"]) == len(res.records)
-    assert isinstance(module.bench_tables(res), dict)
+        assert len(c["x"]) == len(c["y"]) > 0
+        if name not in FROM_RANKINGS:  # their curves run over ensemble members, not records
+            assert len(c["x"]) == len(res.records)
+    assert isinstance(getattr(module, "bench_tables", lambda _: {})(res), dict)
     path = res.save(tmp_path / f"{name}.pt")
     policy = registry.load_model(path)
     assert policy.name == name
