@@ -295,6 +295,49 @@ def plot_scatter(est: pd.DataFrame, single: pd.DataFrame | None, path: Path) -> 
     return path
 
 
+def model_vs_wdr(est: pd.DataFrame) -> pd.DataFrame:
+    """Per candidate, mean over logs: the balance weights' ESS/n, and the model-based and WDR
+    (balance) estimates with their relative errors."""
+    g = est[(est["estimator"] == "model") | ((est["estimator"] == "wdr") & (est["weighting"] ==
+            "balance"))]  # fmt: skip
+    ess = (
+        est[(est["weighting"] == "balance") & (est["estimator"] == "wdr")]
+        .groupby("policy", sort=False)["ess_over_n"]
+        .mean()
+    )
+    wide = g.pivot_table(index="policy", columns="estimator", values=["value", "rel_error"],
+                         sort=False)  # fmt: skip
+    wide.columns = [f"{e}_{v}" for v, e in wide.columns]
+    out = wide.join(est.groupby("policy", sort=False)["truth"].first()).join(ess)
+    out["covered"] = out["ess_over_n"] >= 0.1
+    cols = ["truth", "ess_over_n", "covered", "model_value", "model_rel_error", "wdr_value",
+            "wdr_rel_error"]  # fmt: skip
+    return out[cols].reset_index()
+
+
+def plot_model(table: pd.DataFrame, path: Path) -> Path:
+    """The model-based estimate and WDR (balance) against the truth, with the diagonal;
+    filled markers where the log covers the candidate (ESS/n >= 0.1)."""
+    fig, ax = plt.subplots(figsize=(5.5, 5))
+    for col, marker, label in (("model_value", "s", "model"), ("wdr_value", "o", "wdr")):
+        for cov, fill in ((True, None), (False, "none")):
+            g = table[table["covered"] == cov]
+            ax.scatter(g["truth"], g[col], marker=marker, facecolors=fill,
+                       edgecolors=f"C{0 if label == 'model' else 1}",
+                       c=None if fill else f"C{0 if label == 'model' else 1}",
+                       label=f"{label} ({'covered' if cov else 'ESS/n < 0.1'})")  # fmt: skip
+    for _, r in table.iterrows():
+        ax.annotate(_short(str(r["policy"])), (r["truth"], r["model_value"]), fontsize=6)
+    lo, hi = float(table["truth"].min()) - 2, float(table["truth"].max()) + 2
+    ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)
+    ax.set(xlabel="on-policy truth", ylabel="estimate (mean over logs)", xlim=(lo, hi))
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plot_bounds(summary: pd.DataFrame, path: Path, key: str) -> Path:
     """Coverage and mean width of each bound, per candidate."""
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.5))
@@ -391,8 +434,11 @@ def run(args: argparse.Namespace, argv: list[str]) -> int:
         side.to_csv(out / "driving_side_by_side.csv", index=False)
     plot_scatter(est, single, out / "plots" / "estimate_vs_truth.png")
     plot_bounds(bsum, out / "plots" / "driving_bounds.png", "policy")
+    mvw = model_vs_wdr(est)
+    mvw.to_csv(out / "driving_model_vs_wdr.csv", index=False)
+    plot_model(mvw, out / "plots" / "model_vs_wdr.png")
     plot_bounds(tab["bounds"], out / "plots" / "tabular_bounds.png", "target")
-    write_summary(out, argv, pool, truth, est, sel, side, bsum, tab, times)
+    write_summary(out, argv, pool, truth, est, sel, side, mvw, bsum, tab, times)
     (out / "manifest.json").write_text(
         json.dumps({"argv": argv, "pool": meta, "times_s": times}, indent=1, default=str)
     )
@@ -407,6 +453,7 @@ def write_summary(
     est: pd.DataFrame,
     sel: pd.DataFrame,
     side: pd.DataFrame | None,
+    mvw: pd.DataFrame,
     bsum: pd.DataFrame,
     tab: dict[str, pd.DataFrame],
     times: dict[str, float],
@@ -470,6 +517,10 @@ def write_summary(
         "## Per target, mean absolute error over logs: balance vs own",
         "",
         md(wide),
+        "",
+        "## The model-based estimate beside WDR (balance), mean over logs",
+        "",
+        md(mvw),
         "",
         "## Per target, estimates over logs",
         "",
