@@ -50,10 +50,18 @@ def _references(path: Path, seeds: list[int]) -> dict[str, Any]:
     return ref
 
 
-def _heldout(ladder: str, seeds: list[int]) -> list[Any]:
+def _heldout(ladder: str, seeds: list[int], cache: Path) -> list[Any]:
+    """The ladder's trajectories on ``seeds`` (kept in ``cache``, outside the repository)."""
+    from drive_il.data import load_dataset, save_dataset
     from drive_il.ladder import collect_ladder
 
-    return [e.episode.trajectory for e in collect_ladder(ladder, "fast", seeds)]
+    if cache.exists():
+        trajs, meta = load_dataset(cache)
+        if [int(t.seed) for t in trajs] == seeds:
+            return trajs
+    trajs = [e.episode.trajectory for e in collect_ladder(ladder, "fast", seeds)]
+    save_dataset(cache, trajs, {"expert": ladder, "preset": "fast", "seeds": seeds}, overwrite=True)
+    return trajs
 
 
 def _config(learner: str, opts: list[str]) -> Any:
@@ -110,6 +118,7 @@ def main() -> None:
     ap.add_argument("--heldout-episodes", type=int, default=36)
     ap.add_argument("--opt", action="append", default=[], help="config field=value")
     ap.add_argument("--out", required=True)
+    ap.add_argument("--cache", default="/tmp/ranking-bench-cache", help="held-out trajectories")
     a = ap.parse_args()
     import torch
 
@@ -128,7 +137,9 @@ def main() -> None:
     seeds_eval = eval_seeds(a.eval_episodes, a.eval_seed)
     ref = _references(out.parent / f"references-{a.eval_seed}-{a.eval_episodes}.json", seeds_eval)
     r_exp, r_rand = ref["expert:fast"]["return"], ref["random"]["return"]
-    held = _heldout(a.ladder, list(range(a.heldout_seed, a.heldout_seed + a.heldout_episodes)))
+    held_seeds = list(range(a.heldout_seed, a.heldout_seed + a.heldout_episodes))
+    cache = Path(a.cache) / f"heldout-{a.ladder}-{a.heldout_seed}-{a.heldout_episodes}"
+    held = _heldout(a.ladder, held_seeds, cache)
     held_ret = [t.ret for t in held]
     rows = []
     for seed in [int(s) for s in a.seeds.split(",")]:
