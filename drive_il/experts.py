@@ -90,21 +90,27 @@ class ExpertSpec:
         return dict(zip(REWARD_FEATURES, self.reward.weights))
 
 
-def _resolve(name: str) -> Path:
+def find_toml(name: str, what: str, available: list[str]) -> Path:
+    """``name`` as a path to a ``.toml`` file, or ``experts_dir()/NAME.toml`` when ``name`` is
+    one of ``available`` (the experts, or the ladders of :mod:`drive_il.ladder`); a one-line
+    error naming ``what`` otherwise."""
     if not isinstance(name, str) or not name.strip():
-        raise DriveILError("an expert name is empty")
+        raise DriveILError(f"{what} name is empty")
     p = Path(name)
     if p.suffix == ".toml":
         if not p.is_file():
-            raise DriveILError(f"expert file not found: {p}")
+            raise DriveILError(f"{what} file not found: {p}")
         return p
-    candidate = experts_dir() / f"{name}.toml"
-    if name.startswith("ladder-"):
+    if name not in available:
+        known = ", ".join(available) or "(none found)"
+        raise DriveILError(f"unknown {what} {name!r}; available: {known}")
+    return experts_dir() / f"{name}.toml"
+
+
+def _resolve(name: str) -> Path:
+    if isinstance(name, str) and name.startswith("ladder-"):
         raise DriveILError(f"{name!r} is a ladder of demonstrators, not an expert")
-    if "/" in name or not candidate.is_file():
-        known = ", ".join(available_experts()) or "(none found)"
-        raise DriveILError(f"unknown expert {name!r}; available: {known}")
-    return candidate
+    return find_toml(name, "expert", available_experts())
 
 
 def _is_number(v: Any) -> bool:

@@ -115,20 +115,9 @@ def available_ladders() -> list[str]:
 
 
 def _resolve(name: str) -> Path:
-    from drive_il.experts import experts_dir
+    from drive_il.experts import find_toml
 
-    if not isinstance(name, str) or not name.strip():
-        raise DriveILError("a ladder name is empty")
-    p = Path(name)
-    if p.suffix == ".toml":
-        if not p.is_file():
-            raise DriveILError(f"ladder file not found: {p}")
-        return p
-    candidate = experts_dir() / f"{name}.toml"
-    if "/" in name or not is_ladder(name) or not candidate.is_file():
-        known = ", ".join(available_ladders()) or "(none found)"
-        raise DriveILError(f"unknown ladder {name!r}; available: {known}")
-    return candidate
+    return find_toml(name, "ladder", available_ladders())
 
 
 def _number(v: Any, where: str, path: Path) -> float:

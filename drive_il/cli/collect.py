@@ -47,42 +47,59 @@ def add_parser(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from drive_il.experts import load_expert, load_spec
+    from drive_il.experts import load_spec
     from drive_il.ladder import is_ladder, load_ladder
-    from drive_il.seeds import ROLLOUTS, TRAINING, VALIDATION, seed_range
+    from drive_il.seeds import ROLLOUTS, TRAINING, VALIDATION, SeedBand, seed_range
 
     # Every input first: nothing is rolled out before they all pass.
+    ladder = None
+    bands: tuple[SeedBand, ...] = (TRAINING, ROLLOUTS)
     if is_ladder(args.expert):
         ladder = load_ladder(args.expert)
         if args.temperature:
             raise DriveILError("--temperature applies to an expert, not to a ladder")
-        bands = (TRAINING, VALIDATION, ROLLOUTS)
-        seeds = seed_range(args.seed, args.episodes, bands, "demonstration")
-        out = common.check_dataset_output(args.out, overwrite=args.overwrite)
-        return _collect_ladder(args, ladder, seeds, out)
-    load_spec(args.expert)
-    seeds = seed_range(args.seed, args.episodes, (TRAINING, ROLLOUTS), "demonstration")
+        bands = (TRAINING, VALIDATION, ROLLOUTS)  # a ladder's spread is checked on validation
+    else:
+        load_spec(args.expert)
+    seeds = seed_range(args.seed, args.episodes, bands, "demonstration")
     out = common.check_dataset_output(args.out, overwrite=args.overwrite)
 
     from drive_il.data import save_dataset
     from drive_il.data.rollout import collect
+    from drive_il.experts import load_expert
+    from drive_il.ladder import collect_ladder, ladder_rows
 
-    expert = load_expert(args.expert, temperature=args.temperature)
     t0 = time.perf_counter()
-    eps = collect(
-        expert,
-        args.preset,
-        seeds,
-        obs_type=args.obs_type,
-        workers=args.workers,
-        progress=not args.quiet,
-        desc=f"collect {expert.name}",
-    )
+    rows = None
+    if ladder is None:
+        expert = load_expert(args.expert, temperature=args.temperature)
+        eps = collect(
+            expert,
+            args.preset,
+            seeds,
+            obs_type=args.obs_type,
+            workers=args.workers,
+            progress=not args.quiet,
+            desc=f"collect {expert.name}",
+        )
+        policy, extra = expert.name, {"temperature": args.temperature}
+    else:
+        demos = collect_ladder(
+            ladder,
+            args.preset,
+            seeds,
+            obs_type=args.obs_type,
+            workers=args.workers,
+            progress=not args.quiet,
+        )
+        eps, policy = [e.episode for e in demos], f"ladder:{ladder.name}"
+        rows = ladder_rows(ladder, demos)
+        extra = {"rungs": [r["rung"] for r in rows]}
     wall = time.perf_counter() - t0
     meta = {
         "expert": args.expert,
-        "policy": expert.name,
-        "temperature": args.temperature,
+        "policy": policy,
+        **extra,
         "preset": args.preset,
         "obs_type": args.obs_type,
         "seeds": seeds,
@@ -92,7 +109,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     path = save_dataset(out, [e.trajectory for e in eps], meta, overwrite=args.overwrite)
     rets = [e.stats["return"] for e in eps]
     crashes = sum(bool(e.stats["crashed"]) for e in eps)
-    return {
+    result = {
         "out": str(path),
         "episodes": len(eps),
         "steps": int(sum(e.stats["length"] for e in eps)),
@@ -100,43 +117,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "crash_rate": crashes / len(eps),
         "wall_time_s": wall,
     }
-
-
-def _collect_ladder(args: argparse.Namespace, ladder: Any, seeds: list[int], out: Any) -> dict:
-    """A ladder's ranked demonstrations: the dataset, and each one's rung and true return."""
-    from drive_il.data import save_dataset
-    from drive_il.ladder import collect_ladder, ladder_rows
-
-    t0 = time.perf_counter()
-    eps = collect_ladder(
-        ladder,
-        args.preset,
-        seeds,
-        obs_type=args.obs_type,
-        workers=args.workers,
-        progress=not args.quiet,
-    )
-    wall = time.perf_counter() - t0
-    rows = ladder_rows(ladder, eps)
-    meta = {
-        "expert": ladder.name,
-        "policy": f"ladder:{ladder.name}",
-        "preset": args.preset,
-        "obs_type": args.obs_type,
-        "seeds": seeds,
-        "rungs": [r["rung"] for r in rows],
-        "workers": args.workers,
-        "wall_time_s": wall,
-    }
-    path = save_dataset(out, [e.episode.trajectory for e in eps], meta, overwrite=args.overwrite)
-    rets = [r["return"] for r in rows]
-    return {
-        "out": str(path),
-        "episodes": len(rows),
-        "steps": int(sum(r["length"] for r in rows)),
-        "mean_return": sum(rets) / len(rets),
-        "best_return": max(rets),
-        "crash_rate": sum(r["crashed"] for r in rows) / len(rows),
-        "wall_time_s": wall,
-        "demonstrations": rows,
-    }
+    if rows is not None:  # a ladder: each demonstration's rung and true return
+        result.update(best_return=max(rets), demonstrations=rows)
+    return result

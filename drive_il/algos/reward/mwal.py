@@ -251,13 +251,10 @@ def train(
 
 
 def load_policy(model: dict[str, Any], name: str) -> Policy:
-    """The saved mixture or the best single planner."""
-    from drive_il.algos.reward.apprenticeship import Apprentice
+    """The saved mixture or the best single planner (the apprenticeship learner's model)."""
+    from drive_il.algos.reward import apprenticeship
 
-    which = str(model["policy"])
-    if which not in POLICIES:
-        raise DriveILError(f"unknown MWAL policy {which!r}; choose mixture or best")
-    return Apprentice.from_model(model).policy(which, name)
+    return apprenticeship.load_policy(model, name)
 
 
 def bench_curves(res: Result) -> list[dict[str, Any]]:
