@@ -103,6 +103,16 @@ class MWALConfig:
 
     def validate(self) -> None:
         check_finite_fields(self)
+        require(
+            all(
+                isinstance(p, tuple)
+                and len(p) == 2
+                and isinstance(p[0], str)
+                and isinstance(p[1], (int, float))
+                for p in self.signs
+            ),
+            f"signs must be (feature, +1 or -1) pairs, got {self.signs!r}",
+        )
         names = [n for n, _ in self.signs]
         unknown = sorted(set(names) - set(FEATURE_INDEX))
         require(not unknown, f"unknown sign features {unknown}")
