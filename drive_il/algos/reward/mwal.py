@@ -104,8 +104,14 @@ class MWALConfig:
     def validate(self) -> None:
         check_finite_fields(self)
         require(
-            all(isinstance(x, (tuple, list)) and len(x) == 2 for x in self.signs),
-            f"signs must be (feature, sign) pairs, got {self.signs!r}",
+            all(
+                isinstance(p, tuple)
+                and len(p) == 2
+                and isinstance(p[0], str)
+                and isinstance(p[1], (int, float))
+                for p in self.signs
+            ),
+            f"signs must be (feature, +1 or -1) pairs, got {self.signs!r}",
         )
         names = [n for n, _ in self.signs]
         unknown = sorted(set(names) - set(FEATURE_INDEX))
@@ -255,13 +261,10 @@ def train(
 
 
 def load_policy(model: dict[str, Any], name: str) -> Policy:
-    """The saved mixture or the best single planner."""
-    from drive_il.algos.reward.apprenticeship import Apprentice
+    """The saved mixture or the best single planner (the apprenticeship learner's model)."""
+    from drive_il.algos.reward import apprenticeship
 
-    which = str(model["policy"])
-    if which not in POLICIES:
-        raise DriveILError(f"unknown MWAL policy {which!r}; choose mixture or best")
-    return Apprentice.from_model(model).policy(which, name)
+    return apprenticeship.load_policy(model, name)
 
 
 def bench_curves(res: Result) -> list[dict[str, Any]]:
