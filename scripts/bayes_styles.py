@@ -3,8 +3,10 @@ credible intervals per weight, and the cosine similarity of each posterior-mean 
 every expert's weights (both as unit vectors on the model's scaled feature subset), so that each
 style should be most similar to its own expert.
 
-    nice python scripts/bayes_styles.py --model fast=/tmp/m/birl-fast.pt \\
+    nice python scripts/bayes_styles.py --model fast@s0=/tmp/m/birl-fast-s0.pt \\
         --model cautious=/tmp/m/birl-cautious.pt ... --out reports/bayes/styles.md
+
+(a model's label is its style, the expert's name, optionally followed by ``@TAG``).
 
 Writes a Markdown file (``--out``) and prints it.
 """
@@ -47,10 +49,11 @@ def main() -> None:
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
     models = dict(m.split("=", 1) for m in args.model)
-    styles = list(dict.fromkeys([*models, *EXPERTS]))
+    styles = list(dict.fromkeys([*(m.split("@")[0] for m in models), *EXPERTS]))
     lines: list[str] = []
     cos_rows = []
-    for style, path in models.items():
+    for label, path in models.items():
+        style = label.split("@")[0]
         post, kind = posterior_of_model(path)
         mean = post.mean_direction()
         cos = {
@@ -59,8 +62,8 @@ def main() -> None:
             for other in styles
         }  # fmt: skip
         best = max(cos, key=lambda o: cos[o])
-        cos_rows.append((style, kind, cos, best))
-        lines += [f"### {style} ({kind}, {len(post.samples)} samples, `{Path(path).name}`)", ""]
+        cos_rows.append((label, style, kind, cos, best))
+        lines += [f"### {label} ({kind}, {len(post.samples)} samples, `{Path(path).name}`)", ""]
         own = sphere_weights(expert_weights(style, post.features), post.features, post.scales)
         lines += ["| feature | scale | posterior mean | 95 % credible | MAP | expert (unit) |",
                   "|---|---|---|---|---|---|"]  # fmt: skip
@@ -73,12 +76,12 @@ def main() -> None:
     head = ["| posterior of \\ expert | " + " | ".join(styles) + " | most similar | own? |",
             "|---" * (len(styles) + 3) + "|"]  # fmt: skip
     body = [
-        f"| {s} ({k}) | "
+        f"| {lab} ({k}) | "
         + " | ".join(f"**{c[o]:.3f}**" if o == b else f"{c[o]:.3f}" for o in styles)
         + f" | {b} | {'yes' if b == s else 'no'} |"
-        for s, k, c, b in cos_rows
+        for lab, s, k, c, b in cos_rows
     ]
-    hits = sum(b == s for s, _, _, b in cos_rows)
+    hits = sum(b == s for _, s, _, _, b in cos_rows)
     text = "\n".join(
         ["## Cosine similarity of the posterior-mean direction with each expert's weights", ""]
         + head + body
