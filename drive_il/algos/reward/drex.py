@@ -159,7 +159,7 @@ def train(
         train_time_s=time.perf_counter() - t0,
         demos=len(demos),
         demo_steps=demos.steps,
-        expert_labels=0,
+        expert_labels=demos.steps,
         env_steps=sum(len(t) for t in trajs[:n_roll]),
         stats=plain(stats),
         records=[{"noise": k, "mean_return": v} for k, v in by_level.items()],
@@ -191,3 +191,8 @@ def bench_curves(res: Result) -> list[dict[str, Any]]:
             "ylabel": "mean true return of the noisy rollouts",
         }
     ]
+
+
+def bench_tables(res: Result) -> dict[str, list[dict[str, Any]]]:
+    """The noisy rollouts' mean true return per noise level."""
+    return {"drex_noise_levels": list(res.records)}

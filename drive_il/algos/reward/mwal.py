@@ -279,3 +279,19 @@ def bench_curves(res: Result) -> list[dict[str, Any]]:
             "ylabel": "min_k G_k(psi_t) - G_k(E)",
         }
     ]
+
+
+def bench_tables(res: Result) -> dict[str, list[dict[str, Any]]]:
+    """The demonstrations' and the mixture's game features G_k, and the last weights."""
+    st = res.stats
+    return {
+        "mwal_game": [
+            {
+                "feature": k,
+                "demonstrations": st["demo_game_features"][k],
+                "mixture": st["mixture_game_features"][k],
+                "final_w": st["final_w"][k],
+            }
+            for k in st["final_w"]
+        ]
+    }

@@ -240,6 +240,7 @@ def fit_stats(fit: RankingFit, returns: Sequence[float], pairs: np.ndarray) -> d
         "ensemble": len(fit.members),
         "ranked_pairs": int(len(pairs)),
         "train_accuracy": float(np.mean(fit.train_accuracy)),
+        "member_train_accuracy": list(fit.train_accuracy),
         "heldout_accuracy": fit.heldout_accuracy,
         "member_heldout_accuracy": fit.member_heldout_accuracy,
         "trajectory_pair_accuracy": float(np.mean(pred[pairs[:, 1]] > pred[pairs[:, 0]])),
@@ -249,6 +250,14 @@ def fit_stats(fit: RankingFit, returns: Sequence[float], pairs: np.ndarray) -> d
         "reward_offset": fit.offset,
         "fit_time_s": fit.fit_time_s,
     }
+
+
+def demo_records(fit: RankingFit, returns: Sequence[float]) -> list[dict[str, Any]]:
+    """One record per ranked trajectory: its true and its predicted return."""
+    return [
+        {"trajectory": i, "true_return": float(r), "predicted_return": float(p)}
+        for i, (r, p) in enumerate(zip(returns, fit.predicted_returns))
+    ]
 
 
 def fit_model(fit: RankingFit, planner: PlannerConfig, returns: Sequence[float]) -> dict[str, Any]:
@@ -282,10 +291,7 @@ def train(
     pairs = ranked_pairs(cfg, returns)
     fit = fit_ranking(cfg, [tr.features for tr in trajs], pairs, seed=seed)
     stats = {**fit_stats(fit, returns, pairs), "flip_share": cfg.flip_share}
-    records = [
-        {"member": m, "train_accuracy": a, "heldout_accuracy": h}
-        for m, (a, h) in enumerate(zip(fit.train_accuracy, fit.member_heldout_accuracy))
-    ]
+    records = demo_records(fit, returns)
     if progress:
         import sys
 
@@ -302,7 +308,7 @@ def train(
         train_time_s=time.perf_counter() - t0,
         demos=len(trajs),
         demo_steps=demos.steps,
-        expert_labels=0,
+        expert_labels=demos.steps,
         stats=plain(stats),
         records=records,
     )
@@ -319,14 +325,15 @@ def load_policy(model: dict[str, Any], name: str) -> TTCPlanner:
 
 
 def bench_curves(res: Result) -> list[dict[str, Any]]:
-    """The extrapolation picture's data: each demonstration's predicted against true return."""
-    order = np.argsort(res.model["demo_returns"])
+    """The extrapolation picture's data: each ranked trajectory's predicted against its true
+    return."""
+    recs = sorted(res.records, key=lambda r: r["true_return"])
     return [
         {
             "plot": f"{res.algo}_extrapolation",
-            "label": "demonstrations",
-            "x": [res.model["demo_returns"][i] for i in order],
-            "y": [res.model["demo_predicted"][i] for i in order],
+            "label": "ranked trajectories",
+            "x": [r["true_return"] for r in recs],
+            "y": [r["predicted_return"] for r in recs],
             "xlabel": "true return",
             "ylabel": "predicted return (learned reward)",
         }
@@ -335,4 +342,10 @@ def bench_curves(res: Result) -> list[dict[str, Any]]:
 
 def bench_tables(res: Result) -> dict[str, list[dict[str, Any]]]:
     """Each ensemble member's accuracies."""
-    return {f"{res.algo}_members": list(res.records)}
+    rows = zip(res.stats["member_train_accuracy"], res.stats["member_heldout_accuracy"])
+    return {
+        f"{res.algo}_members": [
+            {"member": m, "train_accuracy": a, "heldout_accuracy": h}
+            for m, (a, h) in enumerate(rows)
+        ]
+    }
