@@ -45,9 +45,6 @@ def demos(tiny_expert_episodes):
     return Demos(trajs, expert="fast", preset="tiny", source={"test": "tiny"})
 
 
-FROM_RANKINGS = {"trex", "drex"}
-
-
 @pytest.mark.parametrize("name", REWARD_LEARNERS)
 def test_train_save_load_act_through_the_registry(name, demos, tmp_path):
     from drive_il.envs import make_env
@@ -60,17 +57,13 @@ def test_train_save_load_act_through_the_registry(name, demos, tmp_path):
     assert res.algo == name
     summary = res.summary()
     assert list(summary)[: len(SUMMARY_KEYS)] == list(SUMMARY_KEYS)
-    # learners from rankings use no demonstrated action as a label
-    labels = 0 if name in FROM_RANKINGS else demos.steps
-    assert summary["demos"] == 2 and summary["expert_labels"] == labels
+    assert summary["demos"] == 2 and summary["expert_labels"] == demos.steps
     # the bench's row keeps its own keys (the saved model's path, the evaluation)
     assert not set(summary) & {"model", "policy", "episodes", "return", "crash_rate", "curves"}
     assert res.records and all(isinstance(r, dict) for r in res.records)
-    for c in getattr(module, "bench_curves", lambda _: [])(res):  # the optional hooks
+    for c in getattr(module, "bench_curves", lambda _: [])(res):  # optional hooks
         assert {"plot", "label", "x", "y", "xlabel", "ylabel"} <= set(c)
-        assert len(c["x"]) == len(c["y"]) > 0
-        if name not in FROM_RANKINGS:  # their curves run over ensemble members, not records
-            assert len(c["x"]) == len(res.records)
+        assert len(c["x"]) == len(c["y"]) == len(res.records)
     assert isinstance(getattr(module, "bench_tables", lambda _: {})(res), dict)
     path = res.save(tmp_path / f"{name}.pt")
     policy = registry.load_model(path)
