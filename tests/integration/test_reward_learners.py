@@ -19,7 +19,7 @@ REWARD_LEARNERS = [n for n, e in registry.LEARNERS.items() if e.family == "rewar
 def test_the_reward_family_is_registered_as_planner_based():
     from drive_il.bench.sweeps import build_sweep, is_planner_based
 
-    assert REWARD_LEARNERS == ["apprenticeship", "maxent", "maxent-linear"]
+    assert REWARD_LEARNERS == ["apprenticeship", "maxent", "maxent-linear", "trex", "drex", "mwal"]
     assert all(registry.get(n).planner_based for n in REWARD_LEARNERS)
     assert registry.get("maxent-linear").default_config().model == "linear"
     assert is_planner_based("maxent") and not is_planner_based("bc")
