@@ -71,5 +71,6 @@ def test_wheel_ships_the_experts_and_an_installed_copy_finds_them(tmp_path):
     assert out.returncode == 0, out.stderr
     where, names_line, fast = out.stdout.split()
     assert Path(where) == site / "drive_il" / "_experts"
-    assert names_line.split(",") == sorted(p.stem for p in (ROOT / "experts").glob("*.toml"))
+    experts = (p.stem for p in (ROOT / "experts").glob("*.toml"))
+    assert names_line.split(",") == sorted(n for n in experts if not n.startswith("ladder-"))
     assert fast == "fast"
