@@ -57,11 +57,7 @@ def _show(v: Any) -> str:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any] | common.Outcome:
-    from drive_il.bench.sweeps import OVERRIDABLE, skipped_learners, sweep_preset, sweep_runs
-
-    overrides = {k: getattr(args, k) for k in OVERRIDABLE if getattr(args, k) is not None}
-    sw = sweep_preset(args.preset, overrides)
-    specs = sweep_runs(sw)
+    # The output folder first: it needs no import of the benchmark's modules.
     out = args.out or f"reports/{args.preset}"
     out_path = Path(out)
     if out_path.exists() and not out_path.is_dir():
@@ -70,6 +66,12 @@ def run(args: argparse.Namespace) -> dict[str, Any] | common.Outcome:
         raise DriveILError(f"--out {out} is a file; give a report folder")
     if not out_path.exists():
         common.check_output(out_path, overwrite=False, kind="dir")
+
+    from drive_il.bench.sweeps import OVERRIDABLE, skipped_learners, sweep_preset, sweep_runs
+
+    overrides = {k: getattr(args, k) for k in OVERRIDABLE if getattr(args, k) is not None}
+    sw = sweep_preset(args.preset, overrides)
+    specs = sweep_runs(sw)
 
     from drive_il.bench.report import write_report
     from drive_il.bench.runner import run_sweep
