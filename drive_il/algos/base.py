@@ -159,6 +159,22 @@ class LearnerModule(Protocol):
     def load_policy(self, model: dict[str, Any], name: str) -> Policy: ...
 
 
+def records_curve(
+    res: Result, plot: str, x: str, y: str, *, xlabel: str, ylabel: str, label: str = ""
+) -> list[dict[str, Any]]:
+    """A learner's ``bench_curves``: one curve of ``res.records``' field ``y`` against ``x``."""
+    return [
+        {
+            "plot": plot,
+            "label": label,
+            "x": [r[x] for r in res.records],
+            "y": [r[y] for r in res.records],
+            "xlabel": xlabel,
+            "ylabel": ylabel,
+        }
+    ]
+
+
 def config_dict(cfg: Any) -> dict[str, Any]:
     """A config dataclass as plain data (tuples as lists; nested configs as dicts)."""
     from drive_il.checkpoints import plain

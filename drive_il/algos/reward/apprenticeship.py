@@ -52,7 +52,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from drive_il.algos.base import Demos, Result, check_finite_fields, require
+from drive_il.algos.base import Demos, Result, check_finite_fields, records_curve, require
 from drive_il.algos.reward.model import feature_columns, full_weights
 from drive_il.errors import DriveILError
 from drive_il.planners.config import PlannerConfig
@@ -470,16 +470,15 @@ def load_policy(model: dict[str, Any], name: str) -> Policy:
 # -- the bench's hooks ---------------------------------------------------------------------------
 def bench_curves(res: Result) -> list[dict[str, Any]]:
     """Convergence: each iteration's relative distance ||mu_i - mu_E|| / ||mu_E||."""
-    return [
-        {
-            "plot": "apprenticeship_convergence",
-            "label": res.config.variant,
-            "x": [r["index"] for r in res.records],
-            "y": [r["rel_distance"] for r in res.records],
-            "xlabel": "iteration",
-            "ylabel": "||mu_i - mu_E|| / ||mu_E||",
-        }
-    ]
+    return records_curve(
+        res,
+        "apprenticeship_convergence",
+        "index",
+        "rel_distance",
+        xlabel="iteration",
+        ylabel="||mu_i - mu_E|| / ||mu_E||",
+        label=res.config.variant,
+    )
 
 
 def bench_tables(res: Result) -> dict[str, list[dict[str, Any]]]:

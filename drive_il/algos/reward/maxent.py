@@ -59,7 +59,7 @@ import sys
 import time
 from typing import TYPE_CHECKING, Any, Literal
 
-from drive_il.algos.base import Demos, Result, check_finite_fields, require
+from drive_il.algos.base import Demos, Result, check_finite_fields, records_curve, require
 from drive_il.errors import DriveILError
 from drive_il.planners.config import PlannerConfig
 from drive_il.spaces import N_FEATURES
@@ -407,16 +407,14 @@ def load_policy(model: dict[str, Any], name: str) -> TTCPlanner:
 # -- the bench's hooks ---------------------------------------------------------------------------
 def bench_curves(res: Result) -> list[dict[str, Any]]:
     """The learning curve: the demonstrations' mean log-likelihood per epoch."""
-    return [
-        {
-            "plot": "maxent_learning_curve",
-            "label": "",
-            "x": [r["epoch"] for r in res.records],
-            "y": [r["log_lik"] for r in res.records],
-            "xlabel": "epoch",
-            "ylabel": "demonstrations' mean log-likelihood",
-        }
-    ]
+    return records_curve(
+        res,
+        "maxent_learning_curve",
+        "epoch",
+        "log_lik",
+        xlabel="epoch",
+        ylabel="demonstrations' mean log-likelihood",
+    )
 
 
 def bench_tables(res: Result) -> dict[str, list[dict[str, Any]]]:

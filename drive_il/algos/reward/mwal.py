@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from drive_il.algos.base import Demos, Result, check_finite_fields, require
+from drive_il.algos.base import Demos, Result, check_finite_fields, records_curve, require
 from drive_il.errors import DriveILError
 from drive_il.planners.config import PlannerConfig
 from drive_il.seeds import EVAL_SEED_BASE, ROLLOUT_SEED_BASE
@@ -269,16 +269,14 @@ def load_policy(model: dict[str, Any], name: str) -> Policy:
 
 def bench_curves(res: Result) -> list[dict[str, Any]]:
     """The game margin ``min_k (G_k(psi_t) - G_k(E))`` per iteration."""
-    return [
-        {
-            "plot": "mwal_margin",
-            "label": "",
-            "x": [r["iteration"] for r in res.records],
-            "y": [r["margin"] for r in res.records],
-            "xlabel": "iteration",
-            "ylabel": "min_k G_k(psi_t) - G_k(E)",
-        }
-    ]
+    return records_curve(
+        res,
+        "mwal_margin",
+        "iteration",
+        "margin",
+        xlabel="iteration",
+        ylabel="min_k G_k(psi_t) - G_k(E)",
+    )
 
 
 def bench_tables(res: Result) -> dict[str, list[dict[str, Any]]]:
