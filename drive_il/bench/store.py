@@ -29,6 +29,10 @@ RUNNER_KEYS = (
 )
 """The keys the runner writes into every row (a run's own row must not use them)."""
 
+MEASUREMENT_KEYS = ("wall_time_s", "steps_per_s", "peak_rss_mb")
+"""Runner keys that measure the machine (time, memory), not the run: they differ between
+two executions of the same spec, so a resumed sweep is compared without them."""
+
 
 @dataclasses.dataclass(frozen=True)
 class RunSpec:

@@ -6,7 +6,7 @@ import pytest
 
 from drive_il.bench import runs as algos
 from drive_il.bench.runner import run_sweep
-from drive_il.bench.store import RowStore, make_spec
+from drive_il.bench.store import MEASUREMENT_KEYS, RowStore, make_spec
 from drive_il.bench.sweeps import build_sweep
 from drive_il.errors import DriveILError
 
@@ -69,7 +69,9 @@ def test_killed_sweep_resumes_with_identical_rows(tmp_path, fake_algo):
     run_sweep(specs[:2], tmp_path, quiet=True)  # "killed" after two runs
     resumed = run_sweep(specs, tmp_path / ".." / tmp_path.name, quiet=True)
     fresh = run_sweep(specs, tmp_path.parent / "fresh", quiet=True)
-    strip = lambda rs: [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rs]  # noqa: E731
+    strip = lambda rs: [  # noqa: E731
+        {k: v for k, v in r.items() if k not in MEASUREMENT_KEYS} for r in rs
+    ]
     assert strip(resumed) == strip(fresh)
 
 
