@@ -9,7 +9,10 @@ A learner is a module with
   global seeding), deterministic given ``seed`` (a training seed, :mod:`drive_il.seeds`);
 * ``load_policy(model, name) -> Policy``: rebuilds the policy from ``Result.model``.
 
-and one line in :data:`drive_il.algos.registry.LEARNERS`. Importing a learner module must stay
+and one line in :data:`drive_il.algos.registry.LEARNERS`. Optional hooks: ``check_demos(cfg,
+demos)`` (the checks that need the demonstrations, run by the command line before training),
+``for_budget(cfg, budget)`` and ``bench_curves(res)`` (how the bench sizes and plots it).
+Importing a learner module must stay
 cheap (stdlib, numpy and the light drive-il modules only; torch, gymnasium, highway-env, pandas
 and imitation are imported inside functions), so that the command line checks every input
 before anything heavy loads. A test enforces it.

@@ -11,7 +11,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from drive_il.algos.base import LearnerModule, config_from_dict
+from drive_il.algos.base import Demos, LearnerModule, config_from_dict
 from drive_il.errors import DriveILError
 from drive_il.types import Policy
 
@@ -58,6 +58,15 @@ class Learner:
 
     def default_config(self) -> Any:
         return dataclasses.replace(self.config_class()(), **dict(self.defaults))
+
+    def check_demos(self, cfg: Any, demos: Demos) -> None:
+        """The checks that need the demonstrations, made before training (and before torch
+        loads): at least :attr:`min_demos` of them, then the module's own ``check_demos(cfg,
+        demos)`` hook if it has one (a one-line :class:`DriveILError` each)."""
+        demos.require(self.min_demos, self.name)
+        hook = getattr(self.load(), "check_demos", None)
+        if hook is not None:
+            hook(cfg, demos)
 
 
 LEARNERS: dict[str, Learner] = {

@@ -22,7 +22,6 @@ import numpy as np
 
 from drive_il.bench.store import RUNNER_KEYS, RunContext, RunSpec
 from drive_il.errors import DriveILError
-from drive_il.eval import evaluate
 from drive_il.seeds import DEMO_SEED_STRIDE, EVAL_SEED_BASE, demo_seeds
 from drive_il.types import Policy, RandomPolicy, Trajectory
 
@@ -80,6 +79,8 @@ def eval_row(policy: Policy, spec: RunSpec, obs_type: str = "features") -> dict[
     """Evaluate on the spec's evaluation preset (and its transfer preset, if any): one record per
     episode tagged with its ``eval_preset``."""
     import pandas as pd
+
+    from drive_il.eval import evaluate  # the simulator: imported by runs, not by a sweep's names
 
     targets = [(spec.eval_preset, spec.eval_episodes)]
     if spec.opts.get("transfer"):

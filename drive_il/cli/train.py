@@ -154,10 +154,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
     from drive_il.data.demos import load_demos
 
-    common.single_thread()
     t0 = time.perf_counter()
     demos = load_demos(source, workers=args.workers, progress=not args.quiet)
-    demos.require(entry.min_demos, entry.name)
+    entry.check_demos(cfg, demos)
+    common.single_thread()
     res = entry.load().train(
         cfg, demos, seed=args.seed, progress=not args.quiet, workers=args.workers
     )

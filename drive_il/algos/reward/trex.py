@@ -218,6 +218,16 @@ def fit_ranking(
     )
 
 
+def check_demos(cfg: TREXConfig, demos: Demos) -> None:
+    """Before training: two demonstrations or more, a ranking they satisfy (indices in range,
+    not all of equal return) and a snippet length some of them can hold."""
+    from drive_il.algos.reward.ranking import check_snippet_length
+
+    demos.require(2, NAME)
+    ranked_pairs(cfg, [float(tr.ret) for tr in demos.trajectories])
+    check_snippet_length(cfg.snippet_length, [len(tr.features) for tr in demos.trajectories])
+
+
 def ranked_pairs(cfg: TREXConfig, returns: Sequence[float]) -> np.ndarray:
     """The ranking to train on: ``cfg.ranking`` if given, else by true return."""
     from drive_il.algos.reward.ranking import pairs_from_returns, parse_ranking
@@ -285,7 +295,7 @@ def train(
 
     cfg.validate()
     t0 = time.perf_counter()
-    demos.require(2, NAME)
+    check_demos(cfg, demos)
     trajs = demos.trajectories
     returns = [float(tr.ret) for tr in trajs]
     pairs = ranked_pairs(cfg, returns)
