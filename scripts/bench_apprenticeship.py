@@ -43,9 +43,10 @@ from drive_il.algos.reward.apprenticeship import (
 )
 from drive_il.algos.reward.model import feature_columns
 from drive_il.algos.reward.planner_policy import feature_expectations
+from drive_il.bench.report import write_summary
 from drive_il.cli import comma_names, exit_code
+from drive_il.cli.common import write_text_atomic
 from drive_il.cli.options import pairs
-from drive_il.data.io import git_commit, package_versions
 from drive_il.data.rollout import Episode, collect
 from drive_il.envs import get_preset
 from drive_il.errors import DriveILError
@@ -356,20 +357,18 @@ def main(argv: list[str] | None = None) -> int:
     wall = time.perf_counter() - t_all
 
     plots(out / "plots", df, it_df, confusion, styles, variants)
-    write_summary(out, args, df, it_df, w_df, confusion, styles, variants, wall)
+    text = summary_text(args, df, it_df, w_df, confusion, styles, variants, wall)
     manifest = {
         "script": "scripts/bench_apprenticeship.py",
         "argv": sys.argv[1:] if argv is None else argv,
-        "git_commit": git_commit(),
-        "packages": package_versions(),
         "configs": configs,
         "demo_seeds": demo_seeds,
         "eval_seeds": [test_seeds[0], test_seeds[-1]],
         "wall_times_s": walls,
         "total_wall_time_s": wall,
     }
-    (out / "manifest.json").write_text(json.dumps(manifest, indent=2, default=str))
-    print((out / "summary.md").read_text())
+    write_summary(out, text, manifest)
+    print(text)
     return 0
 
 
@@ -397,9 +396,10 @@ def replot(out: Path, args: argparse.Namespace) -> int:
         setattr(known, a, int(getattr(known, a)))
     known.gamma = float(known.gamma)
     plots(out / "plots", df, it_df, confusion, styles, variants)
-    write_summary(
-        out, known, df, it_df, w_df, confusion, styles, variants, manifest["total_wall_time_s"]
+    text = summary_text(
+        known, df, it_df, w_df, confusion, styles, variants, manifest["total_wall_time_s"]
     )
+    write_text_atomic(out / "summary.md", text)
     return 0
 
 
@@ -497,8 +497,7 @@ def _md(df: pd.DataFrame, floatfmt: str = ".3f") -> str:
     return "\n".join(lines)
 
 
-def write_summary(
-    out: Path,
+def summary_text(
     args: argparse.Namespace,
     df: pd.DataFrame,
     it_df: pd.DataFrame,
@@ -507,7 +506,7 @@ def write_summary(
     styles: list[str],
     variants: list[str],
     wall: float,
-) -> None:
+) -> str:
     app = df[df["policy"] != "expert"].copy()
     app["own_nearest"] = app["nearest_expert"] == app["style"]
     cols = ["style", "policy", "iterations", "stop_reason", "components", "train_rel_distance",
@@ -600,7 +599,7 @@ def write_summary(
         "",
         "Plots: `plots/distance.png`, `plots/confusion.png`, `plots/behaviour.png`.",
     ]
-    (out / "summary.md").write_text("\n".join(lines) + "\n")
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":

@@ -18,7 +18,6 @@ ratio of the summed times. No rollout or evaluation: quality is measured by ``dr
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from collections.abc import Sequence
@@ -147,11 +146,9 @@ def main(argv: list[str] | None = None) -> int:
             "",
         ]
     )
-    (out / "summary.md").write_text(text)
-    from drive_il.data.io import git_commit, package_versions
+    from drive_il.bench.report import write_summary
 
-    manifest = {"argv": sys.argv, "git_commit": git_commit(), "versions": package_versions()}
-    (out / "manifest.json").write_text(json.dumps(manifest, indent=1))
+    write_summary(out, text, {"command": cmd})
     print(text)
     return 0
 

@@ -23,7 +23,6 @@ Writes ``results.csv`` (one row per evaluation episode), ``summary.csv``/``summa
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -36,8 +35,8 @@ from drive_il.algos.base import Demos, Result, config_dict
 from drive_il.algos.cloning import bc
 from drive_il.algos.reward import maxent as M
 from drive_il.algos.reward.maxent_grid import build_grid_demos
+from drive_il.bench.report import write_summary
 from drive_il.cli import exit_code
-from drive_il.data.io import git_commit, package_versions
 from drive_il.data.rollout import collect
 from drive_il.errors import DriveILError
 from drive_il.eval import evaluate, summarize
@@ -380,8 +379,6 @@ def main(argv: list[str] | None = None) -> int:
     plots(out, curves_df, summary, quality)
     manifest = {
         "command": " ".join(["python", "scripts/bench_maxent.py", *(argv or sys.argv[1:])]),
-        "git_commit": git_commit(),
-        "packages": package_versions(),
         "expert": args.expert,
         "demo_seeds": demo_seeds,
         "eval_seeds": {"first": EVAL_SEED_BASE, "fast": args.eval_episodes},
@@ -392,8 +389,8 @@ def main(argv: list[str] | None = None) -> int:
         "wall_times_s": walls,
         "spearman": corr,
     }
-    (out / "manifest.json").write_text(json.dumps(manifest, indent=2, default=float))
-    write_markdown(out, args, configs, summary, curves_df, quality, corr, walls, len(grid))
+    text = summary_text(args, configs, summary, curves_df, quality, corr, walls, len(grid))
+    write_summary(out, text, manifest)
     log(f"wrote {out} in {walls['total_s']:.0f} s")
     return 0
 
@@ -419,8 +416,7 @@ def deep_text(cfg: M.MaxEntConfig, linear: M.MaxEntConfig) -> str:
     )
 
 
-def write_markdown(
-    out: Path,
+def summary_text(
     args: argparse.Namespace,
     configs: dict[str, M.MaxEntConfig],
     summary: pd.DataFrame,
@@ -429,7 +425,7 @@ def write_markdown(
     corr: dict[str, dict[str, float]],
     walls: dict[str, Any],
     n_states: int,
-) -> None:
+) -> str:
     def ci(r: pd.Series, c: str, fmt: str = "{:.2f}") -> str:
         if c not in r or pd.isna(r[c]):
             return ""
@@ -506,7 +502,7 @@ def write_markdown(
         "Plots: `plots/learning_curves.png`, `plots/scores.png`, `plots/reward_quality.png`.",
         "",
     ]
-    (out / "summary.md").write_text("\n".join(lines))
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

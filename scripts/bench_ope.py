@@ -33,8 +33,6 @@ under ``--out``/data and reused by a rerun with the same settings (delete them t
 from __future__ import annotations
 
 import argparse
-import datetime
-import json
 import re
 import sys
 import time
@@ -569,7 +567,7 @@ FQE_TEXT = {
 }
 
 
-def write_summary(out: Path, args: argparse.Namespace, drv: dict | None, tab: dict | None) -> str:
+def summary_text(args: argparse.Namespace, drv: dict | None, tab: dict | None) -> str:
     lines = ["# Off-policy evaluation benchmark", ""]
     lines.append(f"Command: `{' '.join(sys.argv)}`")
     lines.append("")
@@ -719,9 +717,7 @@ def write_summary(out: Path, args: argparse.Namespace, drv: dict | None, tab: di
             "![vs horizon](plots/tabular_vs_horizon.png)",
             "",
         ]
-    text = "\n".join(lines)
-    (out / "summary.md").write_text(text)
-    return text
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -801,22 +797,18 @@ def main(argv: list[str] | None = None) -> int:
             drv["per_target"].to_csv(out / "driving_per_target_over_logs.csv", index=False)
         drv["truth"].to_csv(out / "driving_truth.csv", index=False)
         plot_driving(drv["estimates"], plots / "driving_estimates.png")
-    text = write_summary(out, args, drv, tab)
-    from drive_il.data.io import git_commit, package_versions
-
+    text = summary_text(args, drv, tab)
     manifest = {
         "script": "scripts/bench_ope.py",
-        "argv": sys.argv,
         "args": vars(args),
-        "created": datetime.datetime.now(datetime.UTC).isoformat(),
-        "git_commit": git_commit(),
-        "package_versions": package_versions(),
         "wall_time_s": wall,
         "driving_timings_s": drv["timings"] if drv else None,
         "seeds": {"logged": drv["log_seeds"], "truth": drv["truth_seeds"]} if drv else None,
         "truth_rank_ceiling": drv["truth_rank_ceiling"] if drv else None,
     }
-    (out / "manifest.json").write_text(json.dumps(manifest, indent=1, default=str))
+    from drive_il.bench.report import write_summary
+
+    write_summary(out, text, manifest)
     if not args.quiet:
         print(text)
     return 0

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 import time
 from pathlib import Path
@@ -35,6 +34,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from drive_il.bench.report import write_summary  # noqa: E402
 from drive_il.cli import exit_code  # noqa: E402
 from drive_il.errors import DriveILError  # noqa: E402
 from drive_il.ope import ranking  # noqa: E402
@@ -438,15 +438,12 @@ def run(args: argparse.Namespace, argv: list[str]) -> int:
     mvw.to_csv(out / "driving_model_vs_wdr.csv", index=False)
     plot_model(mvw, out / "plots" / "model_vs_wdr.png")
     plot_bounds(tab["bounds"], out / "plots" / "tabular_bounds.png", "target")
-    write_summary(out, argv, pool, truth, est, sel, side, mvw, bsum, tab, times)
-    (out / "manifest.json").write_text(
-        json.dumps({"argv": argv, "pool": meta, "times_s": times}, indent=1, default=str)
-    )
+    text = summary_text(argv, pool, truth, est, sel, side, mvw, bsum, tab, times)
+    write_summary(out, text, {"argv": argv, "pool": meta, "times_s": times})
     return 0
 
 
-def write_summary(
-    out: Path,
+def summary_text(
     argv: list[str],
     pool: LoggerLog,
     truth: pd.DataFrame,
@@ -457,7 +454,7 @@ def write_summary(
     bsum: pd.DataFrame,
     tab: dict[str, pd.DataFrame],
     times: dict[str, float],
-) -> None:
+) -> str:
     mean_sel = (
         sel.groupby(["weighting", "estimator"], sort=False)
         .agg(
@@ -541,7 +538,7 @@ def write_summary(
         "Wall times (s): " + ", ".join(f"{k} {v:.0f}" for k, v in times.items()),
         "",
     ]
-    (out / "summary.md").write_text("\n".join(lines))
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -39,7 +39,6 @@ Writes ``results.csv`` (one row per fold, learner, observation and data fraction
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from collections.abc import Callable
@@ -52,8 +51,8 @@ import pandas as pd
 
 from drive_il.algos.cloning import bc
 from drive_il.algos.cloning.arrays import softmax
+from drive_il.bench.report import write_summary
 from drive_il.cli import exit_code
-from drive_il.data.io import git_commit, package_versions
 from drive_il.data.rollout import collect, replay
 from drive_il.envs import make_env
 from drive_il.errors import DriveILError
@@ -250,9 +249,7 @@ def plot(out: Path, summary: pd.DataFrame) -> None:
     plt.close(fig)
 
 
-def write_markdown(
-    out: Path, command: str, summary: pd.DataFrame, ref: dict[str, float], k: int
-) -> str:
+def summary_text(command: str, summary: pd.DataFrame, ref: dict[str, float], k: int) -> str:
     lines = [
         "# Realizability of the planner expert from observations",
         "",
@@ -277,9 +274,7 @@ def write_markdown(
             f"{r.regret:.3f} ({r.regret_sd:.3f}) | {r.costly:.3f} ({r.costly_sd:.3f}) |"
         )
     lines += ["", "![learning curve](plots/learning_curve.png)", ""]
-    text = "\n".join(lines)
-    (out / "summary.md").write_text(text)
-    return text
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -313,15 +308,14 @@ def main(argv: list[str] | None = None) -> int:
     command = " ".join(["python", "scripts/bench_realizability.py", *(argv or sys.argv[1:])])
     manifest = {
         "command": command,
-        "git_commit": git_commit(),
-        "packages": package_versions(),
         "expert": args.expert,
         "demo_seeds": [0, args.episodes - 1],
         "reference": ref,
         "wall_times_s": {"data": t_data, "total": time.perf_counter() - t0},
     }
-    (out / "manifest.json").write_text(json.dumps(manifest, indent=2))
-    print(write_markdown(out, command, summary, ref, args.folds))
+    text = summary_text(command, summary, ref, args.folds)
+    write_summary(out, text, manifest)
+    print(text)
     return 0
 
 

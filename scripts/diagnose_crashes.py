@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import json
 import sys
 import time
 from pathlib import Path
@@ -35,8 +34,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from drive_il.bench.report import write_summary
 from drive_il.cli.common import POLICY_HELP, exit_code
-from drive_il.data.io import git_commit, package_versions
 from drive_il.data.rollout import collect, replay
 from drive_il.envs import get_preset, make_env
 from drive_il.errors import DriveILError
@@ -188,11 +187,8 @@ def main(argv: list[str] | None = None) -> int:
     mean_return = float(np.mean([e.stats["return"] for e in eps]))
     header = f"# Crash diagnosis: {policy.name} judged by expert:{args.expert}\n\n`{command}`\n\n"
     header += f"Seeds {seeds[0]}-{seeds[-1]} on `{preset.name}`; mean return {mean_return:.2f}.\n\n"
-    (out / "summary.md").write_text(header + text)
     manifest = {
         "command": command,
-        "git_commit": git_commit(),
-        "packages": package_versions(),
         "policy": args.policy,
         "expert": args.expert,
         "seeds": [seeds[0], seeds[-1]],
@@ -201,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
         "mean_return": mean_return,
         "wall_time_s": time.perf_counter() - t0,
     }
-    (out / "manifest.json").write_text(json.dumps(manifest, indent=2))
+    write_summary(out, header + text, manifest)
     print(header + text)
     return 0
 

@@ -9,7 +9,7 @@ the demonstrations, the held-out trajectories and the policy's episodes).
 
     python scripts/ranking_bench.py --learner trex --seeds 0,1,2 --out reports/ranking/trex
 
-Writes OUT/results.json, OUT/summary.md and OUT/extrapolation-sSEED.png.
+Writes OUT/results.json, OUT/summary.md, OUT/manifest.json and OUT/extrapolation-sSEED.png.
 """
 
 from __future__ import annotations
@@ -189,7 +189,9 @@ def main() -> None:
         "mean_normalized": float(np.mean([r["normalized"] for r in rows])),
         "mean_crash_rate": float(np.mean([r["crash_rate"] for r in rows])),
     }
-    (out / "results.json").write_text(json.dumps(summary, indent=1))
+    from drive_il.bench.report import write_json, write_summary
+
+    write_json(out / "results.json", summary)
     cols = ["seed", "best_demo_normalized", "normalized", "return", "crash_rate"]
     cols += [c for c in ("heldout_accuracy", "spearman_heldout") if c in rows[0]]
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
@@ -199,7 +201,7 @@ def main() -> None:
             + " | ".join(f"{r[c]:.3g}" if isinstance(r[c], float) else str(r[c]) for c in cols)
             + " |"
         )
-    (out / "summary.md").write_text("\n".join(lines) + "\n")
+    write_summary(out, "\n".join(lines), {"results": "results.json", "options": a.opt})
     print(json.dumps({k: v for k, v in summary.items() if k != "rows"}))
 
 

@@ -24,6 +24,7 @@ import pandas as pd
 
 from drive_il.bench import stats
 from drive_il.bench.page import Page, interval_text, main_table_display
+from drive_il.cli.common import write_text_atomic
 from drive_il.data.io import git_commit
 
 EPISODE_COLS = ("return", "length", "crashed", "mean_speed", "lane_changes", "right_lane_share")
@@ -303,6 +304,40 @@ def reading(mt: pd.DataFrame, poi: pd.DataFrame, expert: str) -> str:
 
 
 # -- manifest, videos ----------------------------------------------------------------------------
+def provenance() -> dict[str, Any]:
+    """What every report's ``manifest.json`` starts with: the command line, when, the commit
+    and the package versions."""
+    import sys
+
+    from drive_il.data.io import package_versions
+
+    return {
+        "argv": list(sys.argv),
+        "created": datetime.datetime.now(datetime.UTC).isoformat(),
+        "git_commit": git_commit(),
+        "package_versions": package_versions(),
+    }
+
+
+def write_json(path: Path, data: Any) -> Path:
+    """``data`` as indented JSON at ``path``, written atomically (numpy scalars, paths and
+    other objects as strings)."""
+    return write_text_atomic(Path(path), json.dumps(data, indent=1, default=_json_default) + "\n")
+
+
+def _json_default(x: Any) -> Any:
+    return x.item() if isinstance(x, np.generic) else str(x)
+
+
+def write_summary(out: str | Path, summary: str, manifest: dict[str, Any]) -> None:
+    """A report's ``summary.md`` (``summary``) and ``manifest.json`` (:func:`provenance`, then
+    ``manifest``'s keys) under ``out``, each written atomically: the two files every
+    benchmark script and the bench write the same way."""
+    out = Path(out)
+    write_json(out / "manifest.json", {**provenance(), **manifest})
+    write_text_atomic(out / "summary.md", summary if summary.endswith("\n") else summary + "\n")
+
+
 def manifest(
     rows: list[dict[str, Any]],
     sweep: str,
@@ -310,14 +345,11 @@ def manifest(
     throughput: dict[str, Any] | None = None,
     computed_at: str | None = None,
 ) -> dict[str, Any]:
-    from drive_il.data.io import package_versions
-
     return {
+        **provenance(),
         "sweep": sweep,
-        "created": datetime.datetime.now(datetime.UTC).isoformat(),
         "git_commit": computed_at or git_commit(),
         "rendered_at_commit": git_commit(),
-        "package_versions": package_versions(),
         "wall_time_s": wall,
         "throughput": throughput,
         "runs": [
@@ -510,9 +542,7 @@ def write_report(
         ep.to_csv(out / "results.csv", index=False)
     runs = runs_frame(rows)
     runs.to_csv(out / "runs.csv", index=False)
-    (out / "manifest.json").write_text(
-        json.dumps(manifest(rows, sweep, wall, throughput, computed_at), indent=1, default=str)
-    )
+    write_json(out / "manifest.json", manifest(rows, sweep, wall, throughput, computed_at))
     scored = not ep.empty and ep["normalized"].notna().any()
     mt = main_table(ep) if scored else pd.DataFrame()
     bt = budget_table(ep) if scored else pd.DataFrame()
@@ -563,8 +593,8 @@ def write_report(
         *(notes or []),
     ]
     page = Page(sweep, ref_expert, header, text, mt, bt, poi, tables, plots, grid, failed, out)
-    (out / "summary.md").write_text(page.markdown())
-    (out / "report.html").write_text(page.html())
+    write_text_atomic(out / "summary.md", page.markdown())
+    write_text_atomic(out / "report.html", page.html())
     return {
         "out": str(out),
         "runs": len(runs),

@@ -285,3 +285,18 @@ def test_dagger_configs_for_a_budget(budget, shape):
         cfg = learner_config(get(name), spec)
         assert (cfg.rounds, cfg.episodes_per_round, cfg.beta_rampdown) == shape
         assert cfg.eval_episodes == 2
+
+
+def test_script_reports_share_the_summary_and_manifest_writer(tmp_path):
+    import numpy as np
+
+    from drive_il.bench.report import write_summary
+    from drive_il.data.io import git_commit
+
+    write_summary(tmp_path, "# title", {"argv": ["x", "--n", "3"], "value": np.float64(0.5)})
+    assert (tmp_path / "summary.md").read_text() == "# title\n"
+    m = json.loads((tmp_path / "manifest.json").read_text())
+    assert m["argv"] == ["x", "--n", "3"]  # the script's own command wins over sys.argv
+    assert m["value"] == 0.5 and m["git_commit"] == git_commit()
+    assert {"created", "package_versions"} <= set(m)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["manifest.json", "summary.md"]
