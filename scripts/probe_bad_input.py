@@ -170,6 +170,22 @@ def probes() -> list[Probe]:
         # report
         Probe("report of a missing folder", ("report", "no-such-folder"), "not a folder"),
         Probe("report of a folder without runs", ("report", "demos"), "no bench runs"),
+        Probe("tracks report without --out", ("report", "demos", "corrupt"), "--out"),
+        Probe(
+            "tracks report of one folder twice",
+            ("report", "demos", "demos/", "--out", "t"),
+            "twice",
+        ),
+        Probe(
+            "tracks report of folders without runs",
+            ("report", "demos", "corrupt", "--out", "t"),
+            "no bench runs",
+        ),
+        Probe(
+            "tracks report onto a file",
+            ("report", "demos", "corrupt", "--out", "existing.csv", "--overwrite"),
+            "is a file",
+        ),
         # log with several loggers, ope bounds
         Probe(
             "log shares do not sum to 1",

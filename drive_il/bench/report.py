@@ -13,6 +13,7 @@ Normalized scores use the random policy and the demonstrator (the sweep's ``expe
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import datetime
 import json
 from collections import defaultdict
@@ -119,6 +120,34 @@ def add_normalized(ep: pd.DataFrame, refs: dict[str, tuple[float, float]]) -> pd
         m = ep["eval_preset"] == preset
         ep.loc[m, "normalized"] = (ep.loc[m, "return"] - r0) / (r1 - r0)
     return ep
+
+
+@dataclasses.dataclass(frozen=True)
+class Scored:
+    """A sweep's rows scored: one row per evaluation episode with its normalized score, the
+    demonstrator and its references, the main table, P(improvement over bc) and their reading.
+    The bench's report and the tracks report (:mod:`drive_il.bench.tracks`) both start here."""
+
+    episodes: pd.DataFrame
+    expert: str
+    refs: dict[str, tuple[float, float]]
+    main: pd.DataFrame
+    improvement: pd.DataFrame
+    reading: str
+
+
+def score(rows: list[dict[str, Any]]) -> Scored:
+    """Score a sweep's rows (see :class:`Scored`)."""
+    ep = episodes_frame(rows)
+    expert = reference_expert(rows)
+    refs = references(ep, expert) if not ep.empty else {}
+    if not ep.empty:
+        ep = add_normalized(ep, refs)
+    scored = not ep.empty and bool(ep["normalized"].notna().any())
+    mt = main_table(ep) if scored else pd.DataFrame()
+    poi = improvement_table(ep) if scored else pd.DataFrame()
+    text = reading(mt, poi, expert) if not mt.empty else "No scored results."
+    return Scored(ep, expert, refs, mt, poi, text)
 
 
 REFERENCE_ALGOS = ("expert", "random")
@@ -533,21 +562,17 @@ def write_report(
 
     out = Path(out)
     (out / "plots").mkdir(parents=True, exist_ok=True)
-    ep = episodes_frame(rows)
-    ref_expert = reference_expert(rows)
-    refs = references(ep, ref_expert) if not ep.empty else {}
+    sc = score(rows)
+    ep, ref_expert, refs, mt, poi = sc.episodes, sc.expert, sc.refs, sc.main, sc.improvement
     if not ep.empty:
-        ep = add_normalized(ep, refs)
         ep.to_parquet(out / "results.parquet", index=False)
         ep.to_csv(out / "results.csv", index=False)
     runs = runs_frame(rows)
     runs.to_csv(out / "runs.csv", index=False)
     write_json(out / "manifest.json", manifest(rows, sweep, wall, throughput, computed_at))
-    scored = not ep.empty and ep["normalized"].notna().any()
-    mt = main_table(ep) if scored else pd.DataFrame()
+    scored = not mt.empty
     bt = budget_table(ep) if scored else pd.DataFrame()
-    poi = improvement_table(ep) if scored else pd.DataFrame()
-    text = reading(mt, poi, ref_expert) if not mt.empty else "No scored results."
+    text = sc.reading
     plots: dict[str, list[tuple[str, Path]]] = defaultdict(list)
 
     def add(section: str, title: str, path: Path | None) -> None:

@@ -1,4 +1,6 @@
-"""``drive-il report DIR``: re-render a benchmark report from its stored runs, running nothing."""
+"""``drive-il report DIR``: re-render a benchmark report from its stored runs, running nothing;
+``drive-il report DIR DIR ... --out OUT``: the demonstrator tracks of several bench folders side
+by side (:mod:`drive_il.bench.tracks`)."""
 
 from __future__ import annotations
 
@@ -15,7 +17,20 @@ def add_parser(sub: Any) -> None:
         "report",
         help="re-render a bench report from its stored runs (rewrites the report's own files)",
     )
-    p.add_argument("dir", help="a bench output folder (holds runs/)")
+    p.add_argument(
+        "dir", nargs="+", help="a bench output folder (holds runs/); several: one track each"
+    )
+    p.add_argument(
+        "--out", default=None, help="with several folders: the tracks report's folder (required)"
+    )
+    p.add_argument(
+        "--finding",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="with several folders: a report folder the tracks page links as background",
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out folder")
     p.add_argument("--no-videos", action="store_true", help="skip the video grid")
     common.add_output_options(p)
     p.set_defaults(func=run)
@@ -31,7 +46,9 @@ def _json(path: Path) -> Any:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from drive_il.errors import DriveILError
 
-    out = Path(args.dir)
+    if len(args.dir) > 1 or args.out is not None or args.finding:
+        return _tracks(args)
+    out = Path(args.dir[0])
     if not out.is_dir():
         raise DriveILError(f"{out} is not a folder")
     if not (out / "runs").is_dir():
@@ -66,3 +83,32 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         print(headline_text(summary))
         summary = {k: v for k, v in summary.items() if k not in ("main_table", "throughput")}
     return summary
+
+
+def _tracks(args: argparse.Namespace) -> dict[str, Any]:
+    from drive_il.errors import DriveILError
+
+    if len(args.dir) < 2 or args.out is None:
+        raise DriveILError("a tracks report needs two bench folders or more and --out OUT")
+    folders = [Path(d) for d in args.dir]
+    for f in [*folders, *map(Path, args.finding)]:
+        if not f.is_dir():
+            raise DriveILError(f"{f} is not a folder")
+    if len(set(map(Path.resolve, folders))) < len(folders):
+        raise DriveILError("the same folder is given twice")
+    out = common.check_output(args.out, overwrite=args.overwrite, kind="dir")
+    if out.resolve() in {f.resolve() for f in folders}:
+        raise DriveILError(f"--out {out} is one of the tracks; give a new folder")
+    if (out / "runs").is_dir():
+        raise DriveILError(f"--out {out} is a bench folder; give a new folder")
+    for f in folders:
+        if not (f / "runs").is_dir():
+            raise DriveILError(f"{f} holds no bench runs (no runs/ folder)")
+    from drive_il.bench.tracks import write_tracks_report
+
+    summary = write_tracks_report(folders, out, findings=[Path(f) for f in args.finding])
+    if not args.json and not args.quiet:
+        import pandas as pd
+
+        print(pd.DataFrame(summary["table"]).to_string(index=False))
+    return {"out": summary["out"], "tracks": summary["tracks"]}
