@@ -252,3 +252,45 @@ def test_diagnose_crashes_bad_input_exits_2_before_writing(
     err = capsys.readouterr().err
     assert match in err and "Traceback" not in err and err.count("\n") == 1
     assert not out.exists()
+
+
+@pytest.fixture(scope="module")
+def compounding(load_script):
+    return load_script("compounding")
+
+
+def _steps(learner: str, slope: float, rng, seeds=(0, 1, 2), episodes=30, horizon=40):
+    """Episodes whose per-step disagreement is Bernoulli(0.1 + slope * t)."""
+    rows = []
+    for s in seeds:
+        for e in range(episodes):
+            for t in range(1, horizon + 1):
+                p = min(max(0.1 + slope * t, 0.0), 1.0)
+                rows.append({"learner": learner, "train_seed": s, "episode": e, "t": t,
+                             "disagree": float(rng.random() < p), "crash": 0.0})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def test_compounding_slope_is_least_squares_and_its_interval_covers_it(compounding, rng):
+    df = _steps("bc", 0.01, rng)
+    st, strata = compounding.episode_stats(df, "disagree")
+    assert len(st) == 90 and set(strata) == {0, 1, 2}
+    ols = stats.linregress(df["t"], df["disagree"]).slope
+    assert compounding.slope_of(st.sum(0)) == pytest.approx(ols)
+    table, _ = compounding.slopes(pd.concat([df, _steps("dagger", 0.0, rng)]), seed=0)
+    bc = table.query("learner == 'bc' and quantity == 'disagree'").iloc[0]
+    assert bc["lo"] < 0.01 < bc["hi"] and bc["lo"] < bc["slope"] < bc["hi"]
+
+
+def test_compounding_tells_a_steeper_learner_apart_and_says_so(compounding, rng):
+    df = pd.concat([_steps("bc", 0.01, rng), _steps("dagger", 0.0, rng)])
+    _, diff = compounding.slopes(df, seed=0)
+    d = diff.query("quantity == 'disagree'").iloc[0]
+    assert d["lo"] > 0 and d["difference"] == "bc - dagger"
+    text = compounding.verdict(diff.query("quantity == 'disagree'"), "bc", "dagger")
+    assert "bc's per-step disagreement grows faster than dagger's" in text
+    same = pd.concat([_steps("bc", 0.0, rng), _steps("dagger", 0.0, rng)])
+    _, diff = compounding.slopes(same, seed=1)
+    assert "not told apart" in compounding.verdict(
+        diff.query("quantity == 'disagree'"), "bc", "dagger"
+    )
