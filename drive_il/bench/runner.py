@@ -119,7 +119,10 @@ def _ray_map(specs: Sequence[RunSpec], ctx: RunContext, workers: int) -> Iterabl
         except Exception as e:  # unreachable cluster, bad address, ...
             addr = os.environ.get("RAY_ADDRESS", "local")
             raise DriveILError(f"cannot start or reach Ray at {addr}: {e}") from None
-    remote = ray.remote(num_cpus=1)(execute)
+    # A run whose worker process dies (killed, out of memory, node lost) is run again; a run
+    # that raises is a failed row, not a retry. Runs are deterministic, so a retry gives the
+    # same row.
+    remote = ray.remote(num_cpus=1, max_retries=3, retry_exceptions=False)(execute)
     pending = [remote.remote(s, ctx) for s in specs]
     while pending:
         ready, pending = ray.wait(pending, num_returns=1)
