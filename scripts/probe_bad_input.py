@@ -270,6 +270,20 @@ def _ranking_probes() -> list[Probe]:
             ("train", "mwal", "--demos", "demos", "--signs", "speed=1", "--out", "m.pt"),
             "collision",
         ),
+        *(
+            Probe(
+                f"train preferences {name}",
+                ("train", "preferences", "--expert", "fast", *extra, "--out", "m.pt"),
+                needle,
+            )  # fmt: skip
+            for name, extra, needle in (
+                ("rationality 0", ("--rationality", "0"), "rationality"),
+                ("rationality inf", ("--rationality", "inf"), "rationality"),
+                ("label noise 0.6", ("--label-noise", "0.6"), "label_noise"),
+                ("fewer queries than rounds", ("--queries", "2", "--rounds", "3"), "queries"),
+                ("unknown selection", ("--selection", "best"), "selection"),
+            )
+        ),
         Probe(
             "collect unknown ladder",
             ("collect", "--expert", "ladder-nope", "--episodes", "2", "--out", "d"),

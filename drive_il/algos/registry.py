@@ -170,6 +170,16 @@ LEARNERS: dict[str, Learner] = {
             demonstrator="ladder-fast",
         ),
         Learner(
+            "preferences",
+            "drive_il.algos.reward.preferences",
+            "PreferencesConfig",
+            "reward",
+            "preference learning (Christiano et al. 2017): a labeler compares fragments of the "
+            "learner's own driving",
+            min_demos=0,
+            planner_based=True,
+        ),
+        Learner(
             "mwal",
             "drive_il.algos.reward.mwal",
             "MWALConfig",

@@ -153,6 +153,21 @@ class RankingFit:
     fit_time_s: float
 
 
+def fit_settings(cfg: TREXConfig) -> Any:
+    """The Bradley-Terry fit's settings (:class:`~drive_il.algos.reward.bradley_terry.FitSettings`)
+    of ``cfg``: T-REX's and every learner that fits its ensemble the same way."""
+    from drive_il.algos.reward import bradley_terry as bt
+
+    return bt.FitSettings(
+        tuple(int(h) for h in cfg.hidden_sizes),
+        cfg.lr,
+        cfg.weight_decay,
+        cfg.epochs,
+        cfg.batch_size,
+        cfg.reward_l2,
+    )
+
+
 def fit_ranking(
     cfg: TREXConfig,
     features: Sequence[np.ndarray],
@@ -172,14 +187,7 @@ def fit_ranking(
     rng = np.random.default_rng([seed, 0])
     pairs = flip_pairs(true_pairs, cfg.flip_share, rng)
     mean, std = bt.standardization(features)
-    settings = bt.FitSettings(
-        tuple(int(h) for h in cfg.hidden_sizes),
-        cfg.lr,
-        cfg.weight_decay,
-        cfg.epochs,
-        cfg.batch_size,
-        cfg.reward_l2,
-    )
+    settings = fit_settings(cfg)
     members, accs = [], []
     for m in range(cfg.ensemble):
         snips = sample_snippets(

@@ -1,0 +1,346 @@
+"""Reward learning from preferences over the learner's own behaviour (Christiano, Leike, Brown,
+Martic, Legg & Amodei, NeurIPS 2017: "Deep reinforcement learning from human preferences").
+
+No demonstrations: in each of ``rounds`` rounds the current policy (the planner driven by the
+current reward, sampling from ``softmax(Q / rollout_temperature)``) drives ``episodes_per_round``
+episodes; they are cut into fragments of ``fragment_length`` consecutive steps (windows aligned
+to the episode's end, so a crash is always in a fragment); candidate pairs of fragments from
+every round so far are scored and the round's share of the ``queries`` budget is asked of a
+synthetic labeler, who prefers fragment A over B with the Bradley-Terry probability
+
+    P(A > B) = sigmoid(beta (R(A) - R(B))),   R = the environment's reward summed over the fragment
+
+(``beta`` the labeler's ``rationality``) and then flips a ``label_noise`` share of its answers.
+The reward ensemble is refitted on every answer so far with the Bradley-Terry loss
+(:mod:`~drive_il.algos.reward.bradley_terry`, the answers as soft targets), and the planner
+re-plans with it. ``selection="disagreement"`` asks the pairs on which the ensemble members'
+``P(A > B)`` vary most (the paper's active selection); ``"random"`` asks random pairs.
+
+Fragments have one length: an episode shorter than ``fragment_length`` gives none (a crash
+after fewer steps is still seen inside the fragments of longer episodes, at their end); no
+fragment is padded, so neither the labeler's return nor the model's sums steps that did not
+happen. The reward is levelled as T-REX's (``trex.level``) over the steps of every fragment.
+
+Light to import: torch and the simulator load when training or a policy runs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+
+from drive_il.algos.base import Demos, Result, check_finite_fields, require
+from drive_il.algos.reward.trex import TREXConfig
+from drive_il.seeds import EVAL_SEED_BASE, ROLLOUT_SEED_BASE
+from drive_il.spaces import N_FEATURES
+
+if TYPE_CHECKING:
+    from drive_il.algos.reward.model import LearnedReward
+    from drive_il.algos.reward.ranking import SnippetPairs
+    from drive_il.planners.ttc_vi import TTCPlanner
+    from drive_il.types import Trajectory
+
+NAME = "preferences"
+SELECTIONS = ("disagreement", "random")
+
+
+@dataclasses.dataclass(frozen=True)
+class PreferencesConfig:
+    """Preference-learning hyperparameters."""
+
+    queries: int = 200
+    """Synthetic preference queries in all (the budget), split evenly over the rounds."""
+    rounds: int = 5
+    """Rounds of roll out, query, refit, re-plan."""
+    episodes_per_round: int = 6
+    """Episodes the current policy drives each round."""
+    fragment_length: int = 8
+    """Steps per fragment."""
+    candidates: int = 500
+    """Random fragment pairs scored each round, of which the round's queries are chosen."""
+    selection: Literal["disagreement", "random"] = "disagreement"
+    """Which candidates to ask: where the ensemble members disagree most, or at random."""
+    rationality: float = 1.0
+    """The labeler's beta: P(A > B) = sigmoid(beta (R(A) - R(B))); > 0."""
+    label_noise: float = 0.0
+    """Share of the labeler's answers flipped, in [0, 0.5]."""
+    rollout_temperature: float = 0.3
+    """The planner's softmax temperature while collecting fragments (> 0: varied behaviour);
+    the learned policy itself acts as ``trex.planner`` says (greedy by default)."""
+    seed_base: int = ROLLOUT_SEED_BASE + 5_000
+    """First reset seed of the rollouts (training seed s adds 10000 (s mod 40)); rollout band."""
+    trex: TREXConfig = dataclasses.field(
+        default_factory=TREXConfig, metadata={"flag_prefix": "fit-"}
+    )
+    """The reward ensemble, its Bradley-Terry fit, level and planner (T-REX's; its snippet,
+    ranking and flip options are unused here)."""
+
+    @classmethod
+    def fast(cls) -> PreferencesConfig:
+        """Tiny setting for tests."""
+        return cls(
+            queries=8,
+            rounds=2,
+            episodes_per_round=2,
+            fragment_length=2,
+            candidates=16,
+            trex=TREXConfig.fast(),
+        )
+
+    def validate(self) -> None:
+        check_finite_fields(self)
+        require(self.rounds >= 1, f"rounds must be >= 1, got {self.rounds}")
+        require(
+            self.queries >= self.rounds,
+            f"queries must be >= rounds (one a round at least), got {self.queries}",
+        )
+        require(
+            self.episodes_per_round >= 1,
+            f"episodes_per_round must be >= 1, got {self.episodes_per_round}",
+        )
+        require(
+            self.fragment_length >= 1, f"fragment_length must be >= 1, got {self.fragment_length}"
+        )
+        require(self.candidates >= 1, f"candidates must be >= 1, got {self.candidates}")
+        require(
+            self.selection in SELECTIONS,
+            f"unknown selection {self.selection!r}; choose from {SELECTIONS}",
+        )
+        require(self.rationality > 0, f"rationality must be > 0, got {self.rationality}")
+        require(
+            0.0 <= self.label_noise <= 0.5,
+            f"label_noise must lie in [0, 0.5], got {self.label_noise}",
+        )
+        require(
+            self.rollout_temperature > 0,
+            f"rollout_temperature must be > 0, got {self.rollout_temperature}",
+        )
+        require(
+            ROLLOUT_SEED_BASE <= self.seed_base < EVAL_SEED_BASE - 400_000,
+            f"seed_base must lie in [{ROLLOUT_SEED_BASE}, {EVAL_SEED_BASE - 400_000}) "
+            "(the rollout band)",
+        )
+        self.trex.validate()
+
+
+# -- fragments and the labeler -------------------------------------------------------------------
+@dataclasses.dataclass
+class Fragments:
+    """Fragments of equal length: features ``(N, L, k)``, true returns ``(N,)``, and the round
+    each came from."""
+
+    features: np.ndarray
+    returns: np.ndarray
+    round: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.returns)
+
+
+def cut_fragments(trajs: Sequence[Trajectory], length: int, round_: int) -> Fragments:
+    """Non-overlapping windows of ``length`` steps aligned to each episode's end."""
+    feats, rets = [], []
+    for tr in trajs:
+        for start in range(len(tr) - length, -1, -length):
+            feats.append(np.asarray(tr.features[start : start + length], dtype=np.float64))
+            rets.append(float(np.sum(tr.rews[start : start + length])))
+    k = trajs[0].features.shape[-1] if trajs else 0
+    return Fragments(
+        np.asarray(feats).reshape(len(feats), length, k),
+        np.asarray(rets, dtype=np.float64),
+        np.full(len(rets), round_),
+    )
+
+
+def join(a: Fragments, b: Fragments) -> Fragments:
+    return Fragments(
+        np.concatenate([a.features, b.features]),
+        np.concatenate([a.returns, b.returns]),
+        np.concatenate([a.round, b.round]),
+    )
+
+
+def label(
+    returns_a: np.ndarray, returns_b: np.ndarray, cfg: PreferencesConfig, rng: np.random.Generator
+) -> np.ndarray:
+    """The synthetic labeler's answers (1: A preferred): Bradley-Terry with rationality beta,
+    then a ``label_noise`` share flipped."""
+    p = 1.0 / (1.0 + np.exp(-cfg.rationality * (returns_a - returns_b)))
+    y = (rng.random(len(p)) < p).astype(np.float64)
+    flip = rng.random(len(p)) < cfg.label_noise
+    return np.where(flip, 1.0 - y, y)
+
+
+def member_preferences(
+    members: Sequence[LearnedReward], frags: Fragments, pairs: np.ndarray
+) -> np.ndarray:
+    """``(M, P)``: each member's ``P(A > B)`` on the fragment pairs ``(P, 2)``."""
+    out = []
+    for r in members:
+        ret = r(frags.features).sum(-1)
+        out.append(1.0 / (1.0 + np.exp(-(ret[pairs[:, 0]] - ret[pairs[:, 1]]))))
+    return np.asarray(out)
+
+
+def choose(
+    cfg: PreferencesConfig,
+    members: Sequence[LearnedReward] | None,
+    frags: Fragments,
+    n: int,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """``n`` fragment pairs ``(n, 2)`` to ask, from ``cfg.candidates`` random pairs of distinct
+    fragments: the highest variance of the members' ``P(A > B)`` (``disagreement``; at random
+    before any fit) or random ones."""
+    m = len(frags)
+    a = rng.integers(0, m, size=cfg.candidates)
+    b = (a + rng.integers(1, m, size=cfg.candidates)) % m
+    cand = np.stack([a, b], 1)
+    if cfg.selection == "random" or not members or len(members) < 2:
+        return cand[rng.permutation(len(cand))[:n]]
+    var = member_preferences(members, frags, cand).var(0)
+    return cand[np.argsort(-var, kind="stable")[:n]]
+
+
+def as_pairs(frags: Fragments, pairs: np.ndarray) -> SnippetPairs:
+    """Asked pairs as Bradley-Terry training pairs (A as ``better``; the answer is its label)."""
+    from drive_il.algos.reward.ranking import SnippetPairs
+
+    length = frags.features.shape[1]
+    return SnippetPairs(
+        worse=frags.features[pairs[:, 1]],
+        better=frags.features[pairs[:, 0]],
+        mask=np.ones((len(pairs), length)),
+        traj=pairs.copy(),
+        starts=np.zeros_like(pairs),
+    )
+
+
+def fit(
+    cfg: PreferencesConfig, frags: Fragments, pairs: np.ndarray, answers: np.ndarray, *, seed: int
+) -> tuple[list[LearnedReward], LearnedReward, float]:
+    """The ensemble refitted on every answer so far; its levelled mean and the offset."""
+    from drive_il.algos.reward import bradley_terry as bt
+    from drive_il.algos.reward.model import mean_reward
+    from drive_il.algos.reward.trex import fit_settings
+
+    flat = frags.features.reshape(-1, frags.features.shape[-1])
+    mean, std = bt.standardization([flat])
+    settings = fit_settings(cfg.trex)
+    train = as_pairs(frags, pairs)
+    members = [
+        bt.fit_member(train, mean, std, settings, seed=seed * 1000 + m, labels=answers)[0]
+        for m in range(cfg.trex.ensemble)
+    ]
+    offset = -float(mean_reward(members)(flat).min()) if cfg.trex.level == "demo-min" else 0.0
+    return members, mean_reward(members, offset), offset
+
+
+def train(
+    cfg: PreferencesConfig, demos: Demos, *, seed: int, progress: bool = False, workers: int = 1
+) -> Result:
+    """Rounds of roll out, query, refit (see the module doc); ``demos`` gives only the preset
+    (no demonstration is used)."""
+    from drive_il.algos.cloning.labels import soft_expert
+    from drive_il.algos.reward.model import reward_state
+    from drive_il.algos.reward.planner_policy import planner_policy, rollout_seeds
+    from drive_il.checkpoints import plain
+    from drive_il.data.rollout import collect
+    from drive_il.errors import DriveILError
+    from drive_il.ope.ranking import spearman
+
+    cfg.validate()
+    t0 = time.perf_counter()
+    rng = np.random.default_rng([seed, 7])
+    seeds = rollout_seeds(
+        [], cfg.rounds * cfg.episodes_per_round, seed=seed, paired=False, seed_base=cfg.seed_base
+    )
+    per_round = np.diff(np.linspace(0, cfg.queries, cfg.rounds + 1).round().astype(int))
+    frags: Fragments | None = None
+    members: list[LearnedReward] = []
+    reward: LearnedReward | None = None
+    asked = np.zeros((0, 2), dtype=np.int64)
+    answers = np.zeros(0)
+    records: list[dict[str, Any]] = []
+    env_steps = 0
+    for r in range(cfg.rounds):
+        # Round 1: the zero reward, under which the softmax explorer drives at random.
+        policy = planner_policy(
+            reward if reward is not None else np.zeros(N_FEATURES), cfg.trex.planner, NAME
+        )
+        explorer = soft_expert(policy, cfg.rollout_temperature)
+        batch = seeds[r * cfg.episodes_per_round : (r + 1) * cfg.episodes_per_round]
+        eps = collect(explorer, demos.preset, batch, obs_type=demos.obs_type, workers=workers)
+        env_steps += sum(len(e.trajectory) for e in eps)
+        new = cut_fragments([e.trajectory for e in eps], cfg.fragment_length, r)
+        frags = new if frags is None else join(frags, new)
+        if len(frags) < 2:
+            raise DriveILError(
+                f"round {r + 1}: fewer than 2 fragments of {cfg.fragment_length} steps "
+                "(episodes too short): lower fragment_length"
+            )
+        pairs = choose(cfg, members, frags, int(per_round[r]), rng)
+        asked = np.concatenate([asked, pairs])
+        answers = np.concatenate(
+            [answers, label(frags.returns[pairs[:, 0]], frags.returns[pairs[:, 1]], cfg, rng)]
+        )
+        members, reward, offset = fit(cfg, frags, asked, answers, seed=seed)
+        pred = reward(frags.features).sum(-1)
+        records.append(
+            {
+                "round": r + 1,
+                "queries": int(len(asked)),
+                "fragments": int(len(frags)),
+                "rollout_return": float(np.mean([e.trajectory.ret for e in eps])),
+                "rollout_crash_rate": float(np.mean([e.trajectory.crashed for e in eps])),
+                "answer_agreement": float(
+                    np.mean((pred[asked[:, 0]] > pred[asked[:, 1]]) == (answers > 0.5))
+                ),
+                "spearman_fragments": float(spearman(pred, frags.returns)),
+            }
+        )
+        if progress:
+            import sys
+
+            print(f"[{NAME}] {records[-1]}", file=sys.stderr)
+    assert reward is not None and frags is not None
+    return Result(
+        algo=NAME,
+        policy=planner_policy(reward, cfg.trex.planner, NAME),
+        config=cfg,
+        model={
+            "reward": reward_state(reward),
+            "members": [reward_state(m) for m in members],
+            "offset": offset,
+            "planner": plain(dataclasses.asdict(cfg.trex.planner)),
+        },
+        train_time_s=time.perf_counter() - t0,
+        demos=0,
+        env_steps=env_steps,
+        stats=plain({"queries": int(len(asked)), **records[-1]}),
+        records=records,
+    )
+
+
+def load_policy(model: dict[str, Any], name: str) -> TTCPlanner:
+    """The planner with the saved ensemble reward."""
+    from drive_il.algos.reward.trex import load_policy as trex_policy
+
+    return trex_policy(model, name)
+
+
+def bench_curves(res: Result) -> list[dict[str, Any]]:
+    """The rollouts' return and the reward's rank correlation with the true return of the
+    fragments, round by round, against the queries asked."""
+    from drive_il.algos.base import records_curve
+
+    return [
+        *records_curve(res, f"{res.algo}_rollouts", "queries", "rollout_return",
+                       xlabel="queries asked", ylabel="return of the round's rollouts"),
+        *records_curve(res, f"{res.algo}_spearman", "queries", "spearman_fragments",
+                       xlabel="queries asked", ylabel="Spearman(learned, true), fragments"),
+    ]  # fmt: skip
