@@ -284,6 +284,18 @@ def _ranking_probes() -> list[Probe]:
                 ("unknown selection", ("--selection", "best"), "selection"),
             )
         ),
+        *(
+            Probe(
+                f"train imitation-preferences {name}",
+                ("train", "imitation-preferences", "--demos", "demos", *extra, "--out", "m.pt"),
+                needle,
+            )  # fmt: skip
+            for name, extra, needle in (
+                ("one comparison", ("--comparisons", "1"), "comparisons"),
+                ("fragment longer than every trajectory", ("--fragment-length", "50"), "longer"),
+                ("gatherer temperature 0", ("--gatherer-temperature", "0"), "temperature"),
+            )
+        ),
         Probe(
             "collect unknown ladder",
             ("collect", "--expert", "ladder-nope", "--episodes", "2", "--out", "d"),

@@ -180,6 +180,17 @@ LEARNERS: dict[str, Learner] = {
             planner_based=True,
         ),
         Learner(
+            "imitation-preferences",
+            "drive_il.algos.peers.preferences",
+            "ImitationPreferencesConfig",
+            "peers",
+            "imitation library's preference comparisons on the ranked demonstrations, its reward "
+            "driving the planner",
+            min_demos=2,
+            planner_based=True,
+            demonstrator="ladder-fast",
+        ),
+        Learner(
             "mwal",
             "drive_il.algos.reward.mwal",
             "MWALConfig",

@@ -47,3 +47,27 @@ def test_train_trex_from_a_ladder_then_eval(tmp_path):
     assert res["ensemble"] == 3 and 0 <= res["heldout_accuracy"] <= 1
     ev = _cli("eval", str(model), "--preset", "tiny", "--episodes", "1", "--seed", "200000")
     assert ev["policy"] == "trex" and np.isfinite(ev["return"])
+
+
+def test_imitation_reward_net_becomes_the_planners_reward():
+    """The peer's reward as the planner sees it equals imitation's BasicRewardNet."""
+    import gymnasium as gym
+    import torch
+    from imitation.rewards.reward_nets import BasicRewardNet
+
+    from drive_il.algos.peers.preferences import to_learned_reward
+    from drive_il.spaces import N_ACTIONS, N_FEATURES
+
+    phi = np.random.default_rng(0).normal(size=(50, N_FEATURES))
+    for hidden in ((), (8, 4)):
+        torch.manual_seed(0)
+        net = BasicRewardNet(
+            gym.spaces.Box(-np.inf, np.inf, shape=(N_FEATURES,), dtype=np.float32),
+            gym.spaces.Discrete(N_ACTIONS),
+            use_state=True, use_action=False, use_next_state=False, use_done=False,
+            hid_sizes=hidden,
+        )  # fmt: skip
+        with torch.no_grad():
+            want = net.mlp(torch.as_tensor(phi, dtype=torch.float32)).double().numpy()
+        got = to_learned_reward(net, N_FEATURES)(phi)
+        np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
