@@ -273,7 +273,7 @@ def _ranking_probes() -> list[Probe]:
         *(
             Probe(
                 f"train preferences {name}",
-                ("train", "preferences", "--expert", "fast", *extra, "--out", "m.pt"),
+                ("train", "preferences", *extra, "--out", "m.pt"),
                 needle,
             )  # fmt: skip
             for name, extra, needle in (

@@ -112,8 +112,13 @@ def source_from_args(args: argparse.Namespace, entry: Any) -> Any:
             # The expert to query: --expert, else the one that recorded the dataset.
             load_spec(src.expert or meta.get("expert") or _missing_expert(entry))
         return src
-    if args.expert is None:
-        raise DriveILError("give --demos DIR or --expert NAME --episodes N")
+    expert = args.expert
+    if expert is None:
+        if entry.min_demos > 0 or entry.queries_expert:
+            raise DriveILError("give --demos DIR or --expert NAME --episodes N")
+        from drive_il.experts import DEFAULT_EXPERT
+
+        expert = DEFAULT_EXPERT  # a learner that needs no demonstration: only the preset counts
     episodes = args.episodes
     if episodes is None:
         if entry.min_demos > 0:
@@ -122,7 +127,7 @@ def source_from_args(args: argparse.Namespace, entry: Any) -> Any:
     if episodes < entry.min_demos:
         raise DriveILError(f"{entry.name} needs --episodes >= {entry.min_demos}, got {episodes}")
     src = ExpertSource(
-        args.expert,
+        expert,
         episodes,
         args.seed,
         preset=args.preset or "fast",
