@@ -14,8 +14,11 @@ seeds with the expert labelling every state it visits, and reports
   (a linear probability model in ``t``), with a 95 % interval from a bootstrap that resamples
   whole episodes within each training seed, and the slope difference between the learners.
 
-    python scripts/compounding.py --bench reports/bc-dagger-cautious-20 --learners bc,dagger \\
-        --episodes 20 --first-seed 4500000 --out reports/compounding-cautious-20
+    python scripts/compounding.py --train-seeds 0,1,2,3,4 --expert cautious --budget 20 \\
+        --learners bc,dagger --episodes 20 --first-seed 4500000 \\
+        --out reports/compounding-cautious-20
+
+(``--bench DIR`` takes a bench folder's stored models instead of training them.)
 
 Writes ``steps.csv`` (one row per learner, training seed, episode and step), ``slopes.csv``,
 ``shift.csv``, ``plots/*.png``, ``summary.md`` and ``manifest.json`` under ``--out``.
@@ -24,6 +27,7 @@ Writes ``steps.csv`` (one row per learner, training seed, episode and step), ``s
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -60,6 +64,39 @@ def bench_models(bench: Path, learners: list[str]) -> list[tuple[str, int, Path,
                 raise DriveILError(f"{path}: the run's model is not stored (re-run the bench)")
             spec = RunSpec(**{**r["spec"], "options": tuple(map(tuple, r["spec"]["options"]))})
             out.append((algo, int(r["spec"]["seed"]), path, expert_of(spec)))
+    return out
+
+
+def train_models(
+    learners: list[str], seeds: list[int], expert: str, budget: int, folder: Path, workers: int
+) -> list[tuple[str, int, Path, str]]:
+    """Each learner trained as the bench trains it at ``budget`` demonstrations of ``expert``
+    (its default config sized by its ``for_budget``; the bench's demonstration seeds), one
+    model per training seed under ``folder``; a model already there is reused."""
+    from drive_il.algos.registry import get
+    from drive_il.bench.runs import learner_config
+    from drive_il.bench.store import make_spec
+    from drive_il.data.demos import ExpertSource, load_demos
+
+    folder.mkdir(parents=True, exist_ok=True)
+    out = []
+    for algo in learners:
+        entry = get(algo)
+        for seed in seeds:
+            path = folder / f"{algo}-b{budget}-s{seed}.pt"
+            if not path.is_file():
+                opts: dict[str, Any] = {"expert": expert}
+                if "eval_episodes" in {f.name for f in dataclasses.fields(entry.config_class())}:
+                    opts["round_eval"] = 0  # no evaluation after each DAgger round
+                spec = make_spec(algo, seed=seed, budget=budget, preset="fast",
+                                 eval_preset="fast", eval_episodes=0, options=opts)  # fmt: skip
+                cfg = learner_config(entry, spec)
+                n = budget if entry.min_demos > 0 else 0
+                demos = load_demos(ExpertSource(expert, n, seed, preset="fast"), workers=workers)
+                res = entry.load().train(cfg, demos, seed=seed, workers=workers)
+                res.save(path, extra={"seed": seed, "expert": expert, "budget": budget})
+                print(f"trained {path.name} in {res.train_time_s:.0f} s", file=sys.stderr)
+            out.append((algo, seed, path, expert))
     return out
 
 
@@ -202,7 +239,13 @@ def verdict(diff: pd.DataFrame, a: str, b: str) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--bench", required=True, help="a bench folder with stored models")
+    src = ap.add_mutually_exclusive_group(required=True)
+    src.add_argument("--bench", help="a bench folder with stored models")
+    src.add_argument(
+        "--train-seeds", help="train the learners here instead, e.g. 0,1,2,3,4 (see --expert)"
+    )
+    ap.add_argument("--expert", default="cautious", help="with --train-seeds: the demonstrator")
+    ap.add_argument("--budget", type=int, default=20, help="with --train-seeds: demonstrations")
     ap.add_argument("--learners", default="bc,dagger", help="comma-separated, compared in order")
     ap.add_argument("--episodes", type=int, default=20, help="episodes per model")
     ap.add_argument("--first-seed", type=int, default=4_500_000, help="first evaluation seed")
@@ -216,7 +259,17 @@ def main(argv: list[str] | None = None) -> int:
         raise DriveILError(f"--episodes must be >= 2, got {args.episodes}")
     seeds = eval_seeds(args.episodes, args.first_seed)
     out = check_output(args.out, overwrite=True, kind="dir")
-    models = bench_models(Path(args.bench), [s for s in args.learners.split(",") if s])
+    learners = [s for s in args.learners.split(",") if s]
+    if args.bench is not None:
+        models = bench_models(Path(args.bench), learners)
+    else:
+        from drive_il.seeds import check_training_seed
+
+        train_seeds = [check_training_seed(int(x)) for x in args.train_seeds.split(",") if x]
+        if args.budget < 1:
+            raise DriveILError(f"--budget must be >= 1, got {args.budget}")
+        models = train_models(learners, train_seeds, args.expert, args.budget, out / "models",
+                              args.workers)  # fmt: skip
     experts = {m[3] for m in models}
     if len(experts) != 1:
         raise DriveILError(f"the models were trained on several demonstrators: {sorted(experts)}")
@@ -273,7 +326,7 @@ def main(argv: list[str] | None = None) -> int:
         out / "plots" / "hazard.png",
         min_alive,
     )
-    learners = list(dict.fromkeys(m[0] for m in models))
+    learners = list(dict.fromkeys(m[0] for m in models))  # the order of --learners
     wall = time.perf_counter() - t0
     command = " ".join(
         ["python", "scripts/compounding.py", *(argv if argv is not None else sys.argv[1:])]
