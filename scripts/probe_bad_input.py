@@ -57,6 +57,10 @@ BAD_TOML = {
 """Broken expert files (written into the probe folder; the non-UTF-8 one is added below)."""
 
 
+OFFLINE = ("train", "--out", "m.pt", "--logged", "demos")
+"""An offline learner's command up to its name (the name goes last, after these options)."""
+
+
 def probes() -> list[Probe]:
     """The table: (name, arguments, a word of the expected error)."""
     tiny = ("--preset", "tiny")
@@ -167,6 +171,30 @@ def probes() -> list[Probe]:
             ("train", "bc", "--demos", "demos", "--nope", "1", "--out", "m.pt"),
             "unrecognized",
         ),
+        # offline learners on a log
+        Probe("train cql negative weight", (*OFFLINE, "cql", "--alpha", "-1"), "alpha"),
+        Probe("train cql NaN weight", (*OFFLINE, "cql", "--alpha", "nan"), "alpha"),
+        Probe("train cql infinite weight", (*OFFLINE, "cql", "--alpha", "inf"), "alpha"),
+        Probe("train filtered-bc share 0", (*OFFLINE, "filtered-bc", "--share", "0"), "share"),
+        Probe("train filtered-bc share > 1", (*OFFLINE, "filtered-bc", "--share", "1.5"), "share"),
+        Probe("train bcq tau > 1", (*OFFLINE, "bcq", "--tau", "2"), "tau"),
+        Probe("train fqi gamma 1", (*OFFLINE, "fqi", "--gamma", "1"), "gamma"),
+        Probe(
+            "train fqi log without rewards",
+            ("train", "fqi", "--logged", "norewards", "--out", "m.pt"),
+            "reward",
+        ),
+        Probe(
+            "train filtered-bc log without rewards",
+            ("train", "filtered-bc", "--logged", "norewards", "--out", "m.pt"),
+            "reward",
+        ),
+        Probe(
+            "train cql empty log",
+            ("train", "cql", "--logged", "emptylog", "--out", "m.pt"),
+            "empty",
+        ),
+        Probe("train bcq no log", ("train", "bcq", "--out", "m.pt"), "--logged"),
         # report
         Probe("report of a missing folder", ("report", "no-such-folder"), "not a folder"),
         Probe("report of a folder without runs", ("report", "demos"), "no bench runs"),
@@ -289,6 +317,13 @@ def make_fixtures(folder: Path) -> None:
         for i in range(2)
     ]
     save_dataset(folder / "demos", trajs, {"preset": "tiny", "obs_type": "features"})
+    unrewarded = [dataclasses.replace(tr, rews=np.full(len(tr), np.nan)) for tr in trajs]
+    save_dataset(folder / "norewards", unrewarded, {"preset": "tiny", "obs_type": "features"})
+    shutil.copytree(folder / "demos", folder / "emptylog")
+    meta_file = folder / "emptylog" / "data" / "metadata.json"
+    meta_file.write_text(
+        meta_file.read_text().replace('"total_episodes": 2', '"total_episodes": 0')
+    )
     shutil.copytree(folder / "demos", folder / "corrupt")
     (folder / "corrupt" / "data" / "main_data.hdf5").write_bytes(b"not hdf5")
     (folder / "notes.txt").write_text("not a model\n")

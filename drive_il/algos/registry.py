@@ -19,6 +19,7 @@ FAMILIES = {
     "cloning": "behavioral cloning and DAgger",
     "reward": "inverse RL and reward learning: a learned reward drives the planner",
     "peers": "the imitation library's learners on the same data",
+    "offline": "offline RL on a logged dataset with rewards (drive-il log)",
 }
 
 
@@ -48,6 +49,8 @@ class Learner:
     demonstrator: str | None = None
     """The demonstrator the bench gives it instead of the sweep's expert (the ranking learners
     learn from a ladder of suboptimal demonstrators, :mod:`drive_il.ladder`)."""
+    logged: bool = False
+    """Learns from a logged dataset with rewards: ``drive-il train NAME --logged PATH``."""
 
     def load(self) -> LearnerModule:
         mod: Any = importlib.import_module(self.module)
@@ -168,6 +171,38 @@ LEARNERS: dict[str, Learner] = {
             "MWAL (Syed & Schapire 2007): multiplicative weights over sign-known features",
             planner_based=True,
             demonstrator="ladder-fast",
+        ),
+        Learner(
+            "filtered-bc",
+            "drive_il.algos.offline.filtered_bc",
+            "FilteredBCConfig",
+            "offline",
+            "filtered BC: behavioral cloning on the top share of logged episodes by return",
+            logged=True,
+        ),
+        Learner(
+            "fqi",
+            "drive_il.algos.offline.fqi",
+            "FQIConfig",
+            "offline",
+            "naive offline DQN / fitted Q iteration with a target network (Ernst et al. 2005)",
+            logged=True,
+        ),
+        Learner(
+            "cql",
+            "drive_il.algos.offline.cql",
+            "CQLConfig",
+            "offline",
+            "discrete conservative Q-learning (Kumar et al. 2020)",
+            logged=True,
+        ),
+        Learner(
+            "bcq",
+            "drive_il.algos.offline.bcq",
+            "BCQConfig",
+            "offline",
+            "discrete batch-constrained Q-learning (Fujimoto et al. 2019)",
+            logged=True,
         ),
     )
 }

@@ -46,6 +46,9 @@ def add_parser(sub: Any) -> None:
 def _source_options(p: argparse.ArgumentParser, entry: Any) -> None:
     from drive_il.envs import OBS_TYPES
 
+    if entry.logged:
+        _logged_options(p)
+        return
     g = p.add_argument_group("demonstrations")
     g.add_argument("--demos", metavar="DIR", help="dataset folder (drive-il collect)")
     expert_help = (
@@ -75,6 +78,23 @@ def _source_options(p: argparse.ArgumentParser, entry: Any) -> None:
     )
 
 
+def _logged_options(p: argparse.ArgumentParser) -> None:
+    """The one data source of the offline learners: a log with rewards (``drive-il log``)."""
+    g = p.add_argument_group("logged data")
+    g.add_argument(
+        "--logged",
+        required=True,
+        metavar="PATH",
+        help="logged dataset with rewards (drive-il log; any drive-il dataset with rewards)",
+    )
+    g.add_argument(
+        "--episodes",
+        type=common.positive_int,
+        default=None,
+        help="use the first N logged episodes (default: all)",
+    )
+
+
 def _common_options(p: argparse.ArgumentParser) -> None:
     from drive_il.seeds import MAX_TRAINING_SEED
 
@@ -95,6 +115,10 @@ def source_from_args(args: argparse.Namespace, entry: Any) -> Any:
     from drive_il.data.demos import DatasetSource, ExpertSource
     from drive_il.errors import DriveILError
 
+    if entry.logged:  # rewards are checked on load, by the learner, before it trains
+        logged = DatasetSource(args.logged, episodes=args.episodes)
+        logged.check()
+        return logged
     if args.demos is not None:
         if args.temperature:
             raise DriveILError("--temperature applies to --expert, not to --demos")
