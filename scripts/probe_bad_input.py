@@ -57,8 +57,9 @@ BAD_TOML = {
 """Broken expert files (written into the probe folder; the non-UTF-8 one is added below)."""
 
 
-OFFLINE = ("train", "--out", "m.pt", "--logged", "demos")
-"""An offline learner's command up to its name (the name goes last, after these options)."""
+def offline(name: str, *options: str) -> tuple[str, ...]:
+    """``drive-il train NAME`` of an offline learner on the good dataset, with ``options``."""
+    return ("train", name, "--logged", "demos", "--out", "m.pt", *options)
 
 
 def probes() -> list[Probe]:
@@ -172,13 +173,13 @@ def probes() -> list[Probe]:
             "unrecognized",
         ),
         # offline learners on a log
-        Probe("train cql negative weight", (*OFFLINE, "cql", "--alpha", "-1"), "alpha"),
-        Probe("train cql NaN weight", (*OFFLINE, "cql", "--alpha", "nan"), "alpha"),
-        Probe("train cql infinite weight", (*OFFLINE, "cql", "--alpha", "inf"), "alpha"),
-        Probe("train filtered-bc share 0", (*OFFLINE, "filtered-bc", "--share", "0"), "share"),
-        Probe("train filtered-bc share > 1", (*OFFLINE, "filtered-bc", "--share", "1.5"), "share"),
-        Probe("train bcq tau > 1", (*OFFLINE, "bcq", "--tau", "2"), "tau"),
-        Probe("train fqi gamma 1", (*OFFLINE, "fqi", "--gamma", "1"), "gamma"),
+        Probe("train cql negative weight", offline("cql", "--alpha", "-1"), "alpha"),
+        Probe("train cql NaN weight", offline("cql", "--alpha", "nan"), "alpha"),
+        Probe("train cql infinite weight", offline("cql", "--alpha", "inf"), "alpha"),
+        Probe("train filtered-bc share 0", offline("filtered-bc", "--share", "0"), "share"),
+        Probe("train filtered-bc share > 1", offline("filtered-bc", "--share", "1.5"), "share"),
+        Probe("train bcq tau > 1", offline("bcq", "--tau", "2"), "tau"),
+        Probe("train fqi gamma 1", offline("fqi", "--gamma", "1"), "gamma"),
         Probe(
             "train fqi log without rewards",
             ("train", "fqi", "--logged", "norewards", "--out", "m.pt"),
