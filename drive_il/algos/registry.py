@@ -70,6 +70,14 @@ LEARNERS: dict[str, Learner] = {
             "bc", "drive_il.algos.cloning.bc", "BCConfig", "cloning", "behavioral cloning (MLP)"
         ),
         Learner(
+            "bc-greedy",
+            "drive_il.algos.cloning.bc",
+            "BCConfig",
+            "cloning",
+            "behavioral cloning acting on its most likely action (bc --greedy)",
+            defaults=(("greedy", True),),
+        ),
+        Learner(
             "dagger",
             "drive_il.algos.cloning.dagger",
             "DAggerConfig",

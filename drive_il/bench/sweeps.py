@@ -94,6 +94,16 @@ SWEEPS: dict[str, SweepPreset] = {
             ("maxent-linear", (("epochs", 30),)),
         ),
     ),
+    "offline": SweepPreset(
+        name="offline",
+        preset="fast",
+        eval_presets=("fast",),
+        seeds=(0, 1, 2),
+        budgets=(20,),
+        eval_episodes=50,
+        transfer_eval_episodes=0,
+        learners=("bc", "bc-greedy", "filtered-bc", "fqi", "cql", "bcq"),
+    ),
     "full": SweepPreset(
         name="full",
         preset="fast",

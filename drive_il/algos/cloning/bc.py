@@ -150,7 +150,7 @@ def train(
         cfg, obs, acts, seed=seed, obs_type=kind, groups=groups, name="bc", progress=progress
     )
     return Result(
-        algo="bc",
+        algo="bc-greedy" if cfg.greedy else "bc",
         policy=fit.policy,
         config=cfg,
         model=fit.policy.payload(),
