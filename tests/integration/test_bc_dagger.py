@@ -417,7 +417,7 @@ def test_every_cloning_and_peer_learner_trains_saves_loads_and_acts(name, demos,
     entry's module trains on tiny-preset demonstrations (DAgger's also query the expert), the
     result saves, ``load_model`` rebuilds the same policy, and it drives an episode."""
     entry = registry.get(name)
-    cfg = entry.config_class().fast()
+    cfg = dataclasses.replace(entry.config_class().fast(), **dict(entry.defaults))
     res = entry.load().train(cfg, on_tiny(demos["features"]), seed=0)
     assert res.algo == name and res.demos == 4 and res.summary()["algo"] == name
     assert res.expert_labels >= res.demo_steps == sum(len(t) for t in demos["features"])

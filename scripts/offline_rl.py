@@ -1,0 +1,192 @@
+"""Offline RL against behavioral cloning on the same logs (reports/offline-rl).
+
+    python scripts/offline_rl.py --log mixed=/tmp/orl/logs/mixed --log eps03=/tmp/orl/logs/eps03 \
+        --split-loggers mixed --plan mixed:0,clean:0,eps03:0,mixed:1,mixed:2 \
+        --eval-episodes 50 --eval-seed 4100000 --out reports/offline-rl/results.json
+
+Every learner of :data:`LEARNERS` is trained on each (log, training seed) of ``--plan`` and its
+policy rolled out on the evaluation seeds ``--eval-seed ..``; the expert and the random policy
+are rolled out once on the same seeds (the normalized score's ends). ``--split-loggers NAME``
+adds the logs of each logger of the mixed log ``NAME`` (the episodes it drove), named after
+the logger's expert (``clean`` for ``expert:fast``). For the Q-learners, each evaluation
+episode also records the network's value of its own greedy policy at the start state,
+``max_a Q(s0, a)``, and the episode's discounted return (the Monte Carlo value). Results are
+written after every run (a partial file is a valid one).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+LEARNERS = ("bc", "bc-greedy", "filtered-bc", "fqi", "cql", "bcq")
+"""What every log is given to; filtered-bc acts greedily (see the report)."""
+SPLIT_NAMES = {"expert:fast": "clean", "expert:nasty": "nasty"}
+
+
+def load_logs(specs: list[str], split: list[str]) -> dict[str, Any]:
+    from drive_il.data.demos import DatasetSource
+    from drive_il.data.io import load_extras
+
+    logs: dict[str, Any] = {}
+    for spec in specs:
+        name, _, path = spec.partition("=")
+        demos = DatasetSource(Path(path)).load()
+        logs[name] = demos
+        if name in split:
+            extras = load_extras(path)
+            for i, policy in enumerate(_loggers(path)):
+                keep = tuple(
+                    tr for tr, ex in zip(demos.trajectories, extras) if int(ex["logger"]) == i
+                )
+                sub = SPLIT_NAMES.get(policy, policy)
+                logs[sub] = dataclasses.replace(demos, trajectories=keep)
+    return logs
+
+
+def _loggers(path: str) -> list[str]:
+    from drive_il.data.io import read_metadata
+
+    return [lg["policy"] for lg in read_metadata(path)["loggers"]]
+
+
+def config_for(name: str, steps: int) -> Any:
+    from drive_il.algos.registry import get
+
+    cfg = get(name).default_config()
+    if name == "filtered-bc":
+        return dataclasses.replace(cfg, bc=dataclasses.replace(cfg.bc, greedy=True))
+    if hasattr(cfg, "q"):
+        return dataclasses.replace(cfg, q=dataclasses.replace(cfg.q, steps=steps))
+    return cfg
+
+
+def rollout(policy: Any, seeds: list[int], gamma: float) -> list[dict[str, Any]]:
+    from drive_il.algos.offline.data import discounted_returns
+    from drive_il.data.rollout import collect
+
+    eps = collect(policy, "fast", seeds, obs_type="features")
+    rows = []
+    for e in eps:
+        tr = e.trajectory
+        row = {
+            "seed": tr.seed,
+            "return": tr.ret,
+            "crashed": tr.crashed,
+            "length": len(tr),
+            "mc_value": discounted_returns(tr.rews, gamma),
+        }
+        values = getattr(policy, "values", None)
+        if values is not None:
+            row["q_value"] = float(values(tr.obs[:1])[0])
+        rows.append(row)
+    return rows
+
+
+def summary(rows: list[dict[str, Any]]) -> dict[str, float]:
+    out = {
+        "return": float(np.mean([r["return"] for r in rows])),
+        "crash_rate": float(np.mean([r["crashed"] for r in rows])),
+        "mc_value": float(np.mean([r["mc_value"] for r in rows])),
+        "episodes": len(rows),
+    }
+    if rows and "q_value" in rows[0]:
+        out["q_value"] = float(np.mean([r["q_value"] for r in rows]))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--log", action="append", required=True, metavar="NAME=PATH")
+    ap.add_argument("--split-loggers", action="append", default=[], metavar="NAME")
+    ap.add_argument("--plan", required=True, help="comma-separated LOG:SEED runs, in order")
+    ap.add_argument("--learners", default=",".join(LEARNERS))
+    ap.add_argument("--eval-episodes", type=int, default=50)
+    ap.add_argument("--eval-seed", type=int, default=4_100_000)
+    ap.add_argument("--steps", type=int, default=5_000, help="Q-learners' gradient steps")
+    ap.add_argument("--out", required=True)
+    args = ap.parse_args()
+
+    import torch
+
+    from drive_il.algos.registry import get
+    from drive_il.experts import load_expert
+    from drive_il.seeds import eval_seeds
+    from drive_il.types import RandomPolicy
+
+    torch.set_num_threads(1)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    res: dict[str, Any] = json.loads(out.read_text()) if out.exists() else {}
+    res.setdefault("runs", [])
+    res["command"] = "python scripts/offline_rl.py " + " ".join(
+        [f"--log {s}" for s in args.log]
+        + [f"--split-loggers {s}" for s in args.split_loggers]
+        + [f"--plan {args.plan}", f"--learners {args.learners}"]
+        + [f"--eval-episodes {args.eval_episodes}", f"--eval-seed {args.eval_seed}"]
+        + [f"--steps {args.steps}", f"--out {args.out}"]
+    )
+    seeds = eval_seeds(args.eval_episodes, args.eval_seed)
+    gamma = config_for("fqi", args.steps).q.gamma
+    logs = load_logs(args.log, args.split_loggers)
+    res["logs"] = {
+        name: {
+            "episodes": len(d),
+            "steps": d.steps,
+            "mean_return": float(np.mean([t.ret for t in d.trajectories])),
+            "crash_rate": float(np.mean([t.crashed for t in d.trajectories])),
+            "seeds": [d.trajectories[0].seed, d.trajectories[-1].seed],
+        }
+        for name, d in logs.items()
+    }
+
+    def save() -> None:
+        out.write_text(json.dumps(res, indent=1))
+
+    refs = res.setdefault("references", {})
+    for name, make in (("random", RandomPolicy), ("expert", lambda: load_expert("fast"))):
+        if name not in refs:
+            t0 = time.perf_counter()
+            rows = rollout(make(), seeds, gamma)
+            refs[name] = {**summary(rows), "eval_time_s": time.perf_counter() - t0}
+            save()
+            print(name, refs[name], flush=True)
+    done = {(r["log"], r["seed"], r["learner"]) for r in res["runs"]}
+    for item in args.plan.split(","):
+        log, _, seed_text = item.partition(":")
+        seed = int(seed_text)
+        for name in args.learners.split(","):
+            if (log, seed, name) in done:
+                continue
+            entry = get(name)
+            cfg = config_for(name, args.steps)
+            t0 = time.perf_counter()
+            fit = entry.load().train(cfg, logs[log], seed=seed)
+            t1 = time.perf_counter()
+            rows = rollout(fit.policy, seeds, gamma)
+            run = {
+                "log": log,
+                "seed": seed,
+                "learner": name,
+                "train_time_s": fit.train_time_s,
+                "eval_time_s": time.perf_counter() - t1,
+                "train_wall_s": t1 - t0,
+                **summary(rows),
+                "records": [
+                    {k: v for k, v in r.items() if isinstance(v, (int, float))} for r in fit.records
+                ],
+            }
+            res["runs"].append(run)
+            save()
+            print(log, seed, name, {k: run[k] for k in ("return", "crash_rate", "train_time_s")},
+                  run.get("q_value"), run["mc_value"], flush=True)  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
