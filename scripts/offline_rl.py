@@ -125,13 +125,16 @@ def main() -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     res: dict[str, Any] = json.loads(out.read_text()) if out.exists() else {}
     res.setdefault("runs", [])
-    res["command"] = "python scripts/offline_rl.py " + " ".join(
+    command = "python scripts/offline_rl.py " + " ".join(
         [f"--log {s}" for s in args.log]
         + [f"--split-loggers {s}" for s in args.split_loggers]
         + [f"--plan {args.plan}", f"--learners {args.learners}"]
         + [f"--eval-episodes {args.eval_episodes}", f"--eval-seed {args.eval_seed}"]
         + [f"--steps {args.steps}", f"--out {args.out}"]
     )
+    if res.get("command"):  # the first invocation of a results file that predates "commands"
+        res.setdefault("commands", []).append(res.pop("command"))
+    res.setdefault("commands", []).append(command)
     seeds = eval_seeds(args.eval_episodes, args.eval_seed)
     gamma = config_for("fqi", args.steps).q.gamma
     logs = load_logs(args.log, args.split_loggers)
