@@ -169,6 +169,34 @@ LEARNERS: dict[str, Learner] = {
             planner_based=True,
             demonstrator="ladder-fast",
         ),
+        Learner(
+            "gcl",
+            "drive_il.algos.reward.gcl",
+            "GCLConfig",
+            "reward",
+            "guided cost learning (Finn et al. 2016): MaxEnt IRL with an importance-sampled "
+            "partition function",
+            planner_based=True,
+        ),
+        Learner(
+            "gail",
+            "drive_il.algos.reward.adversarial",
+            "AdversarialConfig",
+            "reward",
+            "GAIL (Ho & Ermon 2016) with the planner driven by the discriminator's reward as "
+            "generator",
+            planner_based=True,
+        ),
+        Learner(
+            "airl",
+            "drive_il.algos.reward.adversarial",
+            "AdversarialConfig",
+            "reward",
+            "AIRL (Fu et al. 2018): D = exp f / (exp f + pi), the planner driven by the recovered "
+            "reward g",
+            planner_based=True,
+            defaults=(("variant", "airl"), ("replay_iterations", 1)),
+        ),
     )
 }
 

@@ -28,6 +28,9 @@ def test_the_reward_family_is_registered_as_planner_based():
         "trex",
         "drex",
         "mwal",
+        "gcl",
+        "gail",
+        "airl",
     ]
     assert all(registry.get(n).planner_based for n in REWARD_LEARNERS)
     assert registry.get("maxent-linear").default_config().model == "linear"
@@ -109,6 +112,13 @@ def _console(*args: str) -> subprocess.CompletedProcess:
         ("brex", ("--noise", "0.5", "1.5"), "noise levels must lie in (0, 1]"),
         ("brex", ("--feature-source", "trex"), "pending the T-REX learner"),
         ("brex", ("--mcmc-burn-in", "25000"), "must be less than the number of samples"),
+        ("gail", ("--generator", "nosuch"), "unknown generator 'nosuch'"),
+        ("airl", ("--generator", "nosuch"), "unknown generator 'nosuch'"),
+        ("gail", ("--env-step-budget", "0"), "env_step_budget must be >= 1"),
+        ("airl", ("--env-step-budget", "-3"), "env_step_budget must be >= 1"),
+        ("gail", ("--sample-temperature", "0"), "sample_temperature must be > 0"),
+        ("gcl", ("--iterations", "0"), "iterations must be >= 1"),
+        ("gcl", ("--samples", "0"), "samples must be >= 1"),
     ],
 )
 def test_bad_config_is_one_line_before_any_demonstration(tmp_path, learner, flags, needle):

@@ -1,0 +1,201 @@
+"""Guided cost learning's importance-sampled partition function, GAIL's and AIRL's discriminator
+forms, the cached planner values, and the configs' bad input (milliseconds)."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+
+import numpy as np
+import pytest
+import torch
+
+from drive_il.algos.base import Demos
+from drive_il.algos.reward import sampling as smp
+from drive_il.algos.reward.adversarial import (
+    AdversarialConfig,
+    Transitions,
+    disc_logits,
+)
+from drive_il.algos.reward.adversarial import train as train_adversarial
+from drive_il.algos.reward.gcl import GCLConfig
+from drive_il.errors import DriveILError
+
+
+def _tree(rng: np.random.Generator, horizon: int = 3, n_actions: int = 2):
+    """Every action sequence of a tiny tree MDP, its return, and a per-step sampler."""
+    r = rng.normal(size=(horizon, n_actions))
+    probs = rng.dirichlet(np.full(n_actions, 5.0), size=horizon)
+    paths = np.array(list(itertools.product(range(n_actions), repeat=horizon)))
+    returns = r[np.arange(horizon), paths].sum(1)
+    log_q = np.log(probs[np.arange(horizon), paths]).sum(1)
+    return r, probs, paths, returns, log_q
+
+
+def test_log_partition_is_exact_when_the_proposal_is_the_maxent_distribution(rng):
+    _, _, _, returns, _ = _tree(rng)
+    log_z = float(np.log(np.exp(returns).sum()))
+    log_p = returns - log_z  # q = exp(R) / Z: every weight equals Z
+    idx = rng.integers(len(returns), size=7)
+    est = smp.log_partition(torch.tensor(returns[idx]), torch.tensor(log_p[idx]))
+    assert float(est.log_z) == pytest.approx(log_z, abs=1e-12)
+    assert est.ess == pytest.approx(7.0)
+    np.testing.assert_allclose(est.weights, np.full(7, 1 / 7))
+
+
+def test_log_partition_matches_the_exact_value_on_a_tiny_tree(rng):
+    r, probs, _, returns, _ = _tree(rng)
+    exact = float(np.log(np.exp(returns).sum()))
+    m = 200_000
+    acts = np.stack([rng.choice(2, size=m, p=probs[t]) for t in range(3)], axis=1)
+    ret = r[np.arange(3), acts].sum(1)
+    lq = np.log(probs[np.arange(3), acts]).sum(1)
+    est = smp.log_partition(torch.tensor(ret), torch.tensor(lq))
+    w = np.exp(ret - lq)
+    se = w.std() / w.mean() / np.sqrt(m)  # delta-method standard error of log(mean w)
+    assert float(est.log_z) == pytest.approx(exact, abs=4 * se)
+    assert se < 0.01
+    assert 0 < est.ess <= m
+    # its gradient in the returns is the self-normalized weights (what GCL's update uses)
+    rt = torch.tensor(ret[:50], requires_grad=True)
+    e2 = smp.log_partition(rt, torch.tensor(lq[:50]))
+    e2.log_z.backward()
+    np.testing.assert_allclose(rt.grad.numpy(), e2.weights, rtol=1e-10)
+
+
+def test_kish_ess_and_the_demonstration_mixture():
+    assert smp.kish_ess(np.zeros(4)) == pytest.approx(4.0)
+    assert smp.kish_ess(np.array([0.0, -1000.0])) == pytest.approx(1.0)
+    assert smp.kish_ess(np.array([])) == 0.0
+    # 2 samples, 1 demonstration: q = (2 q_theta + 1 q_D) / 3, q_D of a sample is 0
+    out = smp.mixture_log_density([-3.0, -4.0], [-5.0], [0.0])
+    np.testing.assert_allclose(out[:2], [np.log(2 / 3) - 3.0, np.log(2 / 3) - 4.0])
+    assert out[2] == pytest.approx(np.log(2 / 3 * np.exp(-5.0) + 1 / 3))
+
+
+def test_batched_value_iteration_matches_the_planner(rng):
+    from drive_il.planners.ttc_vi import value_iteration
+
+    n, s, a, sweeps = 3, 12, 5, 6
+    r = rng.normal(size=(n, s, a))
+    nxt = rng.integers(s, size=(n, s, a))
+    done = rng.random((n, s)) < 0.3
+    for soft in (0.0, 0.7):
+        v = smp.batched_value_iteration(r, nxt, done, 0.9, sweeps, soft)
+        for i in range(n):
+            _, vi = value_iteration(r[i], nxt[i], done[i], 0.9, sweeps, soft=soft)
+            np.testing.assert_allclose(v[i], vi, rtol=1e-12)
+
+
+def test_segment_sums_and_log_density():
+    x = torch.tensor([1.0, 2.0, 3.0, 4.0, 5.0])
+    np.testing.assert_allclose(smp.segment_sums(x, [2, 0, 3]).numpy(), [3.0, 0.0, 12.0])
+    p = np.array([[0.5, 0.5, 0, 0, 0], [0.0, 1.0, 0, 0, 0]])
+    np.testing.assert_allclose(smp.log_density(p, np.array([0, 2])), [np.log(0.5), np.log(1e-12)])
+
+
+def _nets():
+    from drive_il.algos.reward.nets import reward_net
+
+    torch.manual_seed(0)
+    return reward_net((4,), 0.0), reward_net((3,), 0.0, n_features=6)
+
+
+def _batch(rng: np.random.Generator, n: int = 7) -> Transitions:
+    from drive_il.spaces import N_FEATURES
+
+    def t(x):
+        return torch.as_tensor(x, dtype=torch.float32)
+
+    return Transitions(
+        phi=t(rng.random((n, N_FEATURES))),
+        obs=t(rng.normal(size=(n, 6))),
+        next_obs=t(rng.normal(size=(n, 6))),
+        done=t(rng.random(n) < 0.3),
+        log_pi=t(np.log(rng.uniform(0.05, 1.0, size=n))),
+    )
+
+
+def test_airl_discriminator_is_exp_f_over_exp_f_plus_pi(rng):
+    g, h = _nets()
+    x = _batch(rng)
+    gamma = 0.9
+    with torch.no_grad():
+        logit = disc_logits("airl", g, h, x, gamma)
+        f = g(x.phi) + gamma * (1 - x.done) * h(x.next_obs) - h(x.obs)
+        pi = torch.exp(x.log_pi)
+        d = torch.exp(f) / (torch.exp(f) + pi)
+    np.testing.assert_allclose(torch.sigmoid(logit).numpy(), d.numpy(), rtol=1e-5)
+    # a terminal transition carries no potential of its successor
+    x.done[:] = 1.0
+    with torch.no_grad():
+        np.testing.assert_allclose(
+            disc_logits("airl", g, h, x, gamma).numpy(),
+            (g(x.phi) - h(x.obs) - x.log_pi).numpy(),
+            rtol=1e-6,
+        )
+
+
+def test_gail_reward_is_log_d_minus_log_one_minus_d(rng):
+    d, _ = _nets()
+    x = _batch(rng)
+    with torch.no_grad():
+        logit = disc_logits("gail", d, None, x, 0.9)
+        p = torch.sigmoid(logit)
+        np.testing.assert_allclose((torch.log(p) - torch.log1p(-p)).numpy(), d(x.phi).numpy(), 1e-4)
+
+
+# -- bad input -----------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        ({"generator": "nosuch"}, "unknown generator 'nosuch'"),
+        ({"generator": "ppo"}, "generator 'ppo' is not built yet"),
+        ({"env_step_budget": 0}, "env_step_budget must be >= 1"),
+        ({"env_step_budget": -5}, "env_step_budget must be >= 1"),
+        ({"variant": "wgail"}, "unknown variant"),
+        ({"batch_size": 0}, "batch_size must be >= 1"),
+        ({"sample_temperature": 0.0}, "sample_temperature must be > 0"),
+        ({"hidden_sizes": (0,)}, "hidden_sizes must be positive"),
+        ({"lr": float("nan")}, "lr must be finite"),
+    ],
+)
+def test_adversarial_config_rejects(changes, message):
+    cfg = dataclasses.replace(AdversarialConfig(), **changes)
+    with pytest.raises(DriveILError, match=message):
+        cfg.validate()
+
+
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        ({"iterations": 0}, "iterations must be >= 1"),
+        ({"samples": 0}, "samples must be >= 1"),
+        ({"reward_steps": 0}, "reward_steps must be >= 1"),
+        ({"reward_l2": -1.0}, "reward_l2 must be >= 0"),
+        ({"sample_temperature": -1.0}, "sample_temperature must be > 0"),
+    ],
+)
+def test_gcl_config_rejects(changes, message):
+    cfg = dataclasses.replace(GCLConfig(), **changes)
+    with pytest.raises(DriveILError, match=message):
+        cfg.validate()
+
+
+def test_defaults_validate():
+    GCLConfig().validate()
+    GCLConfig.fast().validate()
+    AdversarialConfig().validate()
+    AdversarialConfig.fast().validate()
+    assert GCLConfig().sampler().temperature == GCLConfig().sample_temperature
+
+
+@pytest.mark.parametrize("variant", ["gail", "airl"])
+def test_a_demo_set_smaller_than_one_discriminator_batch_is_refused(variant, make_trajectory):
+    """Refused before anything is simulated (the trajectories here could not be replayed)."""
+    trajs = (make_trajectory(np.zeros((6, 125))), make_trajectory(np.zeros((4, 125))))
+    cfg = dataclasses.replace(AdversarialConfig(), variant=variant, batch_size=16)
+    with pytest.raises(DriveILError, match="at least batch_size=16 demonstrated transitions"):
+        train_adversarial(cfg, Demos(trajs), seed=0)
+    with pytest.raises(DriveILError, match="needs at least 1 non-empty"):
+        train_adversarial(cfg, Demos(), seed=0)
