@@ -99,6 +99,13 @@ LEARNERS: dict[str, Learner] = {
             "imitation library's GAIL (Ho & Ermon 2016) with a PPO generator",
         ),
         Learner(
+            "imitation-airl",
+            "drive_il.algos.peers.airl",
+            "ImitationGAILConfig",
+            "peers",
+            "imitation library's AIRL (Fu et al. 2018) with a PPO generator",
+        ),
+        Learner(
             "apprenticeship",
             "drive_il.algos.reward.apprenticeship",
             "ApprenticeshipConfig",

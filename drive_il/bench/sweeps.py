@@ -111,6 +111,7 @@ SWEEPS: dict[str, SweepPreset] = {
             "maxent",
             "maxent-linear",
             "imitation-gail",
+            "imitation-airl",
             "gcl",
             "gail",
             "airl",

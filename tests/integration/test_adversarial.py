@@ -65,6 +65,12 @@ def test_adversarial_records_the_discriminator_accuracy(demos, variant):
     assert len(res.records) == 2 and res.algo == variant
     for r in res.records:
         assert 0.0 <= r["disc_accuracy"] <= 1.0 and 0.0 <= r["disc_accuracy_after"] <= 1.0
+    # level demo-min: the reward driving the planner is 0 at its smallest demonstrated step
+    from drive_il.algos.reward.model import reward_from_state
+
+    reward = reward_from_state(res.model["reward"])
+    phi = np.concatenate([tr.features for tr in demos.trajectories])
+    assert float(reward(phi).min()) == pytest.approx(0.0, abs=1e-9)
     # the env-step budget stops training after the round that reaches it
     cfg = dataclasses.replace(cfg, env_step_budget=1)
     res = adversarial.train(cfg, demos, seed=0)

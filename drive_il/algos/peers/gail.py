@@ -92,14 +92,24 @@ def train(
     environments are seeded ``first, first + 1, ...`` at their first reset (``first``: the first
     episode seed of training seed ``seed``'s block, which also seeds torch and PPO) and continue
     their own random streams afterwards."""
+    return train_peer(cfg, demos, seed=seed, progress=progress, name="imitation-gail")
+
+
+def train_peer(
+    cfg: ImitationGAILConfig, demos: Demos, *, seed: int, progress: bool, name: str
+) -> Result:
+    """imitation's adversarial trainer ``name`` (``imitation-gail``: ``GAIL`` with a
+    ``BasicRewardNet``; ``imitation-airl``: ``AIRL`` with a ``BasicShapedRewardNet``, its
+    shaping discount the generator's) on ``demos``, seeded as :func:`train` says."""
     import contextlib
     import io
     import sys
     import tempfile
 
     import torch
+    from imitation.algorithms.adversarial.airl import AIRL
     from imitation.algorithms.adversarial.gail import GAIL
-    from imitation.rewards.reward_nets import BasicRewardNet
+    from imitation.rewards.reward_nets import BasicRewardNet, BasicShapedRewardNet
     from imitation.util.networks import RunningNorm
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv
@@ -119,15 +129,15 @@ def train(
     from drive_il.envs import make_env
 
     cfg.validate()
-    demos.require(1, "imitation-gail")
+    demos.require(1, name)
     require(
         demos.obs_type == "features",
-        f"imitation-gail is wired for the 'features' observation only, not {demos.obs_type!r}",
+        f"{name} is wired for the 'features' observation only, not {demos.obs_type!r}",
     )
     obs, _, _, kind = demos_to_arrays(demos.trajectories, obs_type=demos.obs_type)
     require(
         len(obs) >= cfg.demo_batch_size,
-        f"GAIL needs at least demo_batch_size={cfg.demo_batch_size} demonstrated transitions, "
+        f"{name} needs at least demo_batch_size={cfg.demo_batch_size} demonstrated transitions, "
         f"got {len(obs)}",
     )
     first = training_seeds(seed, cfg.n_envs)[0]
@@ -156,10 +166,20 @@ def train(
             device="cpu",
             verbose=0,
         )
-        reward_net = BasicRewardNet(
-            venv.observation_space, venv.action_space, normalize_input_layer=RunningNorm
-        )
-        trainer = GAIL(
+        if name == "imitation-airl":
+            trainer_cls: Any = AIRL
+            reward_net: Any = BasicShapedRewardNet(
+                venv.observation_space,
+                venv.action_space,
+                normalize_input_layer=RunningNorm,
+                discount_factor=float(learner.gamma),
+            )
+        else:
+            trainer_cls = GAIL
+            reward_net = BasicRewardNet(
+                venv.observation_space, venv.action_space, normalize_input_layer=RunningNorm
+            )
+        trainer = trainer_cls(
             demonstrations=to_imitation(flat_trajectories(demos.trajectories)),
             demo_batch_size=cfg.demo_batch_size,
             gen_replay_buffer_capacity=cfg.ppo_n_steps * cfg.n_envs,
@@ -183,9 +203,9 @@ def train(
         obs_shape=OBS_SHAPES[kind],
         hidden_sizes=cfg.hidden_sizes,
         activation=cfg.activation,
-        name="imitation-gail",
+        name=name,
         config=config_dict(cfg),
         history=hist,
     )
     stats = {"total_timesteps": steps}
-    return demos_result("imitation-gail", policy, cfg, demos, wall, stats, env_steps=steps)
+    return demos_result(name, policy, cfg, demos, wall, stats, env_steps=steps)

@@ -30,6 +30,14 @@ the round's new generator transitions is recorded before and after its update. T
 after ``iterations`` rounds or once the generator has taken ``env_step_budget`` environment
 steps.
 
+**Level.** The planner values the end of an episode (a crash) at 0, so the reward's constant
+decides whether living pays; AIRL leaves it free (a constant in ``g`` is absorbed by ``h``) and
+GAIL's ``log D - log(1 - D)`` is 0 on average only where the generator already matches the
+demonstrator, and negative wherever it does not, which makes an early crash the cheaper
+continuation. With ``level="demo-min"`` the reward driving the planner (while sampling and in
+the final policy) is shifted so that its smallest value over the demonstrated steps is 0, as
+T-REX does (:mod:`~drive_il.algos.reward.trex`); ``"none"`` keeps the fitted constant.
+
 ``generator="ppo"`` (the papers' model-free generator) is reserved: the imitation library's
 GAIL (``imitation-gail``) is the model-free form here.
 
@@ -47,6 +55,7 @@ from typing import Any, Literal
 from drive_il.algos.base import Demos, Result, check_finite_fields, records_curve, require
 from drive_il.algos.reward.gcl import check_sampler, check_widths, sample_seeds, sampler_config
 from drive_il.algos.reward.maxent import load_policy as load_policy
+from drive_il.algos.reward.trex import LEVELS
 from drive_il.errors import DriveILError
 from drive_il.planners.config import PlannerConfig
 
@@ -87,8 +96,11 @@ class AdversarialConfig:
     """Adam learning rate of the discriminator."""
     weight_decay: float = 1e-4
     """Adam weight decay."""
-    reward_bound: float = 10.0
-    """Output bound B of ``d`` / ``g``: ``B tanh(raw / B)`` (0: unbounded)."""
+    reward_bound: float = 0.0
+    """Output bound B of ``d`` / ``g``: ``B tanh(raw / B)`` (0: unbounded; ``level`` needs 0)."""
+    level: Literal["demo-min", "none"] = "demo-min"
+    """The constant of the reward that drives the planner (see the module doc): ``demo-min``
+    puts its smallest value over the demonstrated steps at 0."""
     sample_temperature: float = 1.0
     """Softmax temperature of the generator planner over its action values."""
     sample_soft_vi: bool = True
@@ -140,6 +152,11 @@ class AdversarialConfig:
         check_widths("shaping_hidden_sizes", self.shaping_hidden_sizes)
         require(self.disc_steps >= 1, f"disc_steps must be >= 1, got {self.disc_steps}")
         require(self.batch_size >= 1, f"batch_size must be >= 1, got {self.batch_size}")
+        require(self.level in LEVELS, f"unknown level {self.level!r}; choose from {LEVELS}")
+        require(
+            self.level == "none" or self.reward_bound == 0,
+            "level demo-min shifts an unbounded reward: set reward_bound 0 or level none",
+        )
         require(
             self.replay_iterations >= 0,
             f"replay_iterations must be >= 0, got {self.replay_iterations}",
@@ -218,7 +235,7 @@ def train(
     import torch.nn.functional as F
 
     from drive_il.algos.reward import sampling as smp
-    from drive_il.algos.reward.model import reward_state
+    from drive_il.algos.reward.model import LearnedReward, mean_reward, reward_state
     from drive_il.algos.reward.nets import learned_reward, reward_net
     from drive_il.algos.reward.planner_policy import planner_policy
     from drive_il.checkpoints import plain
@@ -262,13 +279,20 @@ def train(
         h.phi_std.copy_(osd)
     opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
     gen_rng = torch.Generator().manual_seed(seed)
+
+    def planner_reward() -> LearnedReward:
+        r = learned_reward(d)
+        if cfg.level == "none":
+            return r
+        return mean_reward([r], -float(r(expert.phi.double().numpy()).min()))
+
     seeds = sample_seeds(seed, cfg.iterations, cfg.samples)
     buffer: list[Transitions] = []
     records: list[dict[str, Any]] = []
     gen_steps = 0
     stop = "iterations"
     for it in range(cfg.iterations):
-        reward = learned_reward(d)
+        reward = planner_reward()
         eps = smp.sample_episodes(
             reward, sampler, demos.preset, seeds[it], name=f"{name}-generator", progress=progress
         )
@@ -325,7 +349,7 @@ def train(
             stop = "env_step_budget"
             break
     d.eval()
-    reward = learned_reward(d)
+    reward = planner_reward()
     stats: dict[str, Any] = {
         "variant": cfg.variant,
         "generator": cfg.generator,

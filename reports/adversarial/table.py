@@ -1,0 +1,64 @@
+"""Build reports/adversarial/results.json and the Markdown table from the JSON files of run.sh.
+
+Usage: python reports/adversarial/table.py OUT_DIR [ALGO ...]
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def load(path: Path) -> dict:
+    return json.loads(path.read_text())
+
+
+def main(out: Path, algos: list[str]) -> None:
+    expert, random = load(out / "eval_expert.json"), load(out / "eval_random.json")
+    r_e, r_r = expert["return"], random["return"]
+    rows = []
+    for algo in algos:
+        for s in (0, 1, 2):
+            ev, tr = out / f"eval_{algo}_s{s}.json", out / f"train_{algo}_s{s}.json"
+            if not (ev.exists() and tr.exists()):
+                continue
+            e, t = load(ev), load(tr)
+            rows.append(
+                {
+                    "algo": algo,
+                    "seed": s,
+                    "episodes": e["episodes"],
+                    "first_seed": e["first_seed"],
+                    "return": e["return"],
+                    "normalized": (e["return"] - r_r) / (r_e - r_r),
+                    "crash_rate": e["crash_rate"],
+                    "train_time_s": t["train_time_s"],
+                    "env_steps": t["env_steps"],
+                }
+            )
+    ref = {"expert": expert, "random": random}
+    (Path(__file__).parent / "results.json").write_text(
+        json.dumps({"references": ref, "runs": rows}, indent=1) + "\n"
+    )
+    print(f"expert {r_e:.2f} (crash {expert['crash_rate']:.0%}), random {r_r:.2f} "
+          f"(crash {random['crash_rate']:.0%}), {expert['episodes']} episodes from seed "
+          f"{expert['first_seed']}")
+    print("| learner | normalized per seed (0, 1, 2) | mean | crash per seed | mean crash | "
+          "train time (s) |")
+    print("|---|---|---|---|---|---|")
+    for algo in algos:
+        rs = [r for r in rows if r["algo"] == algo]
+        if not rs:
+            continue
+        ns = " / ".join(f"{r['normalized']:.3f}" for r in rs)
+        cs = " / ".join(f"{r['crash_rate']:.0%}" for r in rs)
+        ts = " / ".join(f"{r['train_time_s']:.0f}" for r in rs)
+        print(f"| {algo} | {ns} | {np.mean([r['normalized'] for r in rs]):.3f} | {cs} | "
+              f"{np.mean([r['crash_rate'] for r in rs]):.1%} | {ts} |")
+
+
+if __name__ == "__main__":
+    main(Path(sys.argv[1]), sys.argv[2:] or ["gcl", "gail", "airl"])
