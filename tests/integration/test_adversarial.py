@@ -70,7 +70,7 @@ def test_adversarial_records_the_discriminator_accuracy(demos, variant):
 
     reward = reward_from_state(res.model["reward"])
     phi = np.concatenate([tr.features for tr in demos.trajectories])
-    assert float(reward(phi).min()) == pytest.approx(0.0, abs=1e-9)
+    assert float(reward(phi).min()) == pytest.approx(0.0, abs=1e-6)  # features stored float32
     # the env-step budget stops training after the round that reaches it
     cfg = dataclasses.replace(cfg, env_step_budget=1)
     res = adversarial.train(cfg, demos, seed=0)
