@@ -7,7 +7,7 @@ cd "$(dirname "$0")/../.."
 export PYTHONPATH=$PWD
 OUT=${OUT:-/tmp/adv}
 EVAL_SEED=4300000   # evaluation seeds 4300000 .. 4300099, measured once
-EPISODES=${EPISODES:-100}
+EPISODES=${EPISODES:-50}
 mkdir -p "$OUT"
 run() { nice python -m drive_il "$@" --workers 1; }
 
@@ -19,12 +19,15 @@ done
 # references on the evaluation seeds
 run eval expert:fast --episodes "$EPISODES" --seed $EVAL_SEED --json --quiet > "$OUT/eval_expert.json"
 run eval random --episodes "$EPISODES" --seed $EVAL_SEED --json --quiet > "$OUT/eval_random.json"
-# the learners: train (default config) then evaluate, seed by seed
-for algo in ${ALGOS:-gcl gail airl}; do
-  for s in 0 1 2; do
-    run train "$algo" --demos "$OUT/demos_s$s" --seed "$s" --out "$OUT/${algo}_s$s.pt" \
-      --overwrite --json --quiet > "$OUT/train_${algo}_s$s.json"
-    run eval "$OUT/${algo}_s$s.pt" --episodes "$EPISODES" --seed $EVAL_SEED --json --quiet \
-      > "$OUT/eval_${algo}_s$s.json"
-  done
+# the learners: train (default config) then evaluate. GCL: seeds 0-2, EPISODES each; GAIL and
+# AIRL interleaved by seed, ADV_EPISODES each (the first of the same evaluation seeds).
+train_eval() {  # algo seed episodes
+  run train "$1" --demos "$OUT/demos_s$2" --seed "$2" --out "$OUT/${1}_s$2.pt" \
+    --overwrite --json --quiet > "$OUT/train_${1}_s$2.json"
+  run eval "$OUT/${1}_s$2.pt" --episodes "$3" --seed $EVAL_SEED --json --quiet \
+    > "$OUT/eval_${1}_s$2.json"
+}
+for s in 0 1 2; do train_eval gcl $s "$EPISODES"; done
+for s in ${ADV_SEEDS:-0 1 2}; do
+  for algo in gail airl; do train_eval $algo $s "${ADV_EPISODES:-30}"; done
 done

@@ -43,11 +43,15 @@ def main(out: Path, algos: list[str]) -> None:
     (Path(__file__).parent / "results.json").write_text(
         json.dumps({"references": ref, "runs": rows}, indent=1) + "\n"
     )
-    print(f"expert {r_e:.2f} (crash {expert['crash_rate']:.0%}), random {r_r:.2f} "
-          f"(crash {random['crash_rate']:.0%}), {expert['episodes']} episodes from seed "
-          f"{expert['first_seed']}")
-    print("| learner | normalized per seed (0, 1, 2) | mean | crash per seed | mean crash | "
-          "train time (s) |")
+    print(
+        f"expert {r_e:.2f} (crash {expert['crash_rate']:.0%}), random {r_r:.2f} "
+        f"(crash {random['crash_rate']:.0%}), {expert['episodes']} episodes from seed "
+        f"{expert['first_seed']}"
+    )
+    print(
+        "| learner | normalized per seed (0, 1, 2) | mean | crash per seed | mean crash | "
+        "train time (s) |"
+    )
     print("|---|---|---|---|---|---|")
     for algo in algos:
         rs = [r for r in rows if r["algo"] == algo]
@@ -56,8 +60,10 @@ def main(out: Path, algos: list[str]) -> None:
         ns = " / ".join(f"{r['normalized']:.3f}" for r in rs)
         cs = " / ".join(f"{r['crash_rate']:.0%}" for r in rs)
         ts = " / ".join(f"{r['train_time_s']:.0f}" for r in rs)
-        print(f"| {algo} | {ns} | {np.mean([r['normalized'] for r in rs]):.3f} | {cs} | "
-              f"{np.mean([r['crash_rate'] for r in rs]):.1%} | {ts} |")
+        print(
+            f"| {algo} | {ns} | {np.mean([r['normalized'] for r in rs]):.3f} | {cs} | "
+            f"{np.mean([r['crash_rate'] for r in rs]):.1%} | {ts} |"
+        )
 
 
 if __name__ == "__main__":
