@@ -407,7 +407,9 @@ def test_dagger_same_records_with_two_workers(expert) -> None:
 
 # -- through the registry and the command line ----------------------------------------------------
 CONTRACT_LEARNERS = [
-    name for name, e in registry.LEARNERS.items() if e.family in ("cloning", "peers")
+    name
+    for name, e in registry.LEARNERS.items()
+    if e.family in ("cloning", "peers") and not e.planner_based  # those: test_reward_learners
 ]
 
 

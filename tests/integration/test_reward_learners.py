@@ -14,6 +14,8 @@ from drive_il.algos import registry
 from drive_il.algos.base import SUMMARY_KEYS, Demos
 
 REWARD_LEARNERS = [n for n, e in registry.LEARNERS.items() if e.family == "reward"]
+PLANNER_LEARNERS = [n for n, e in registry.LEARNERS.items() if e.planner_based]
+"""The reward family and the planner-based peers (imitation's reward driving our planner)."""
 
 
 def test_the_reward_family_is_registered_as_planner_based():
@@ -27,6 +29,7 @@ def test_the_reward_family_is_registered_as_planner_based():
         "brex",
         "trex",
         "drex",
+        "preferences",
         "mwal",
         "gcl",
         "gail",
@@ -48,7 +51,7 @@ def demos(tiny_expert_episodes):
     return Demos(trajs, expert="fast", preset="tiny", source={"test": "tiny"})
 
 
-@pytest.mark.parametrize("name", REWARD_LEARNERS)
+@pytest.mark.parametrize("name", PLANNER_LEARNERS)
 def test_train_save_load_act_through_the_registry(name, demos, tmp_path):
     from drive_il.envs import make_env
 
@@ -60,7 +63,10 @@ def test_train_save_load_act_through_the_registry(name, demos, tmp_path):
     assert res.algo == name
     summary = res.summary()
     assert list(summary)[: len(SUMMARY_KEYS)] == list(SUMMARY_KEYS)
-    assert summary["demos"] == 2 and summary["expert_labels"] == demos.steps
+    if entry.min_demos == 0 and not entry.queries_expert:  # learns without demonstrations
+        assert summary["demos"] == 0 and summary["expert_labels"] == 0
+    else:
+        assert summary["demos"] == 2 and summary["expert_labels"] == demos.steps
     # the bench's row keeps its own keys (the saved model's path, the evaluation)
     assert not set(summary) & {"model", "policy", "episodes", "return", "crash_rate", "curves"}
     assert res.records and all(isinstance(r, dict) for r in res.records)
