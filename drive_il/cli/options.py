@@ -28,7 +28,7 @@ import ast
 import dataclasses
 import functools
 import inspect
-import textwrap
+import sys
 import types
 import typing
 from collections.abc import Callable
@@ -60,14 +60,31 @@ _OWNED_FLAGS = {"--" + n.replace("_", "-") for n in _FLAG_COLLISIONS}
 
 
 @functools.cache
-def field_docs(cls: type) -> dict[str, str]:
-    """The docstring under each field of a dataclass, read from its source."""
+def _class_nodes(module: str) -> dict[str, ast.ClassDef]:
+    """Every class of ``module``'s source by qualified name, from one parse of the module
+    (``inspect.getsource`` of a class parses its whole module again for each class)."""
     try:
-        src = textwrap.dedent(inspect.getsource(cls))
-    except (OSError, TypeError):
+        tree = ast.parse(inspect.getsource(sys.modules[module]))
+    except (KeyError, OSError, TypeError):
         return {}
-    body = ast.parse(src).body[0]
-    assert isinstance(body, ast.ClassDef)
+    nodes: dict[str, ast.ClassDef] = {}
+
+    def visit(body: list[ast.stmt], prefix: str) -> None:
+        for stmt in body:
+            if isinstance(stmt, ast.ClassDef):
+                nodes[prefix + stmt.name] = stmt
+                visit(stmt.body, f"{prefix}{stmt.name}.")
+
+    visit(tree.body, "")
+    return nodes
+
+
+@functools.cache
+def field_docs(cls: type) -> dict[str, str]:
+    """The docstring under each field of a dataclass, read from its module's source."""
+    body = _class_nodes(cls.__module__).get(cls.__qualname__)
+    if body is None:
+        return {}
     docs: dict[str, str] = {}
     stmts = body.body
     for stmt, nxt in zip(stmts, [*stmts[1:], None]):
