@@ -131,12 +131,12 @@ def tracks_reading(tracks: dict[str, Scored]) -> str:
     return " ".join(parts)
 
 
-def tracks_figure(tracks: dict[str, Scored], path: Path) -> Path:
-    """Every learner's normalized IQM with its 95 % interval, one colour per track."""
+def tracks_figure(tracks: dict[str, Scored], table: pd.DataFrame, path: Path) -> Path:
+    """Every learner's normalized IQM with its 95 % interval, one colour per track, in the
+    order of ``table`` (:func:`track_table`)."""
     from drive_il.bench.figures import _plt, _save
 
     plt = _plt()
-    table = track_table(tracks)
     learners = {a for sc in tracks.values() for a in _learners(sc).query("~reference")["algorithm"]}
     algos = [a for a in table["algorithm"] if a in learners][::-1]
     fig, ax = plt.subplots(figsize=(7.5, 0.5 * len(algos) + 1.4))
@@ -193,8 +193,8 @@ def write_tracks_report(
             )
         tracks[sc.expert] = sc
     (out / "plots").mkdir(parents=True, exist_ok=True)
-    figure = tracks_figure(tracks, out / "plots" / "tracks.png")
     table = track_table(tracks)
+    figure = tracks_figure(tracks, table, out / "plots" / "tracks.png")
     text = tracks_reading(tracks)
 
     def rel(p: Path, name: str) -> str:
