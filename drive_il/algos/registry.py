@@ -9,11 +9,13 @@ import dataclasses
 import importlib
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from drive_il.algos.base import Demos, LearnerModule, config_from_dict
 from drive_il.errors import DriveILError
-from drive_il.types import Policy
+
+if TYPE_CHECKING:  # the table loads without numpy: the command line lists it at start-up
+    from drive_il.algos.base import Demos, LearnerModule
+    from drive_il.types import Policy
 
 FAMILIES = {
     "cloning": "behavioral cloning and DAgger",
@@ -331,4 +333,6 @@ def load_model(path: str | Path, name: str | None = None) -> Policy:
 
 def saved_config(ckpt: Mapping[str, Any]) -> Any:
     """The config a checkpoint was trained with, as its dataclass."""
+    from drive_il.algos.base import config_from_dict
+
     return config_from_dict(get(ckpt["kind"]).config_class(), ckpt.get("config") or {})

@@ -34,7 +34,9 @@ def build_parser() -> common.Parser:
     parser = common.Parser(
         prog=common.PROG, description="Autonomous-driving imitation benchmark on highway-env."
     )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(
+        dest="command", required=True, metavar="COMMAND", parser_class=common.LazyParser
+    )
     collect.add_parser(sub)
     evaluate.add_parser(sub)
     train.add_parser(sub)

@@ -11,8 +11,6 @@ from drive_il.errors import DriveILError
 
 
 def add_parser(sub: Any) -> None:
-    from drive_il.envs import OBS_TYPES
-    from drive_il.experts import DEFAULT_EXPERT
     from drive_il.seeds import TRAINING
 
     p = sub.add_parser(
@@ -21,6 +19,13 @@ def add_parser(sub: Any) -> None:
         description=f"Roll the expert out on episode seeds SEED .. SEED+N-1 ({TRAINING}) and "
         "save the trajectories (Minari format).",
     )
+    common.add_arguments_later(p, _arguments)
+
+
+def _arguments(p: argparse.ArgumentParser) -> None:
+    from drive_il.envs import OBS_TYPES
+    from drive_il.experts import DEFAULT_EXPERT
+
     p.add_argument(
         "--expert",
         default=DEFAULT_EXPERT,

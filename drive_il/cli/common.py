@@ -35,6 +35,41 @@ class Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_USAGE)
 
 
+class LazyParser(Parser):
+    """A sub-command's parser whose arguments are added the first time it parses or shows its
+    help. ``drive-il train`` has one sub-command per learner, and adding a learner's options
+    imports its module and reads its config's field docs; a command that never names that
+    learner (every other command, every other learner) does not pay for it."""
+
+    populate: Callable[[argparse.ArgumentParser], None] | None = None
+
+    def complete(self) -> LazyParser:
+        """Add the pending arguments now (parsing and help do it first); returns the parser."""
+        build, self.populate = self.populate, None
+        if build is not None:
+            build(self)
+        return self
+
+    def parse_known_args(self, args: Any = None, namespace: Any = None) -> Any:
+        return super(LazyParser, self.complete()).parse_known_args(args, namespace)
+
+    def format_usage(self) -> str:
+        return super(LazyParser, self.complete()).format_usage()
+
+    def format_help(self) -> str:
+        return super(LazyParser, self.complete()).format_help()
+
+
+def add_arguments_later(
+    p: argparse.ArgumentParser, build: Callable[[argparse.ArgumentParser], None]
+) -> None:
+    """``build(p)`` when ``p`` first parses or shows help (a :class:`LazyParser`), else now."""
+    if isinstance(p, LazyParser):
+        p.populate = build
+    else:
+        build(p)
+
+
 @dataclasses.dataclass
 class Outcome:
     """A command's result with an exit code other than 0 (e.g. a sweep with failed runs: its

@@ -40,12 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from drive_il.cli import common
-from drive_il.envs import OBS_TYPES
 from drive_il.errors import DriveILError
-from drive_il.experts import DEFAULT_EXPERT
-from drive_il.ope.estimators import ESTIMATORS, CoverageError
-from drive_il.ope.fqe_features import FQE_FEATURES
-from drive_il.ope.offline import parse_estimators
 from drive_il.seeds import LOG_SEED_BASE, LOG_SEED_END
 
 
@@ -78,6 +73,8 @@ def logger_share(text: str) -> tuple[str, float]:
 
 def estimator_names(text: str) -> tuple[str, ...]:
     """Comma-separated estimator names (:data:`drive_il.ope.estimators.ESTIMATORS`)."""
+    from drive_il.ope.offline import parse_estimators
+
     try:
         return parse_estimators(text)
     except DriveILError as e:
@@ -216,6 +213,14 @@ def add_log_parser(subparsers: Any) -> argparse.ArgumentParser:
             f"range [{LOG_SEED_BASE}, {LOG_SEED_END}), apart from training and evaluation seeds."
         ),
     )
+    common.add_arguments_later(p, _log_arguments)
+    return p
+
+
+def _log_arguments(p: argparse.ArgumentParser) -> None:
+    from drive_il.envs import OBS_TYPES
+    from drive_il.experts import DEFAULT_EXPERT
+
     p.add_argument(
         "--logger",
         type=logger_share,
@@ -261,7 +266,6 @@ def add_log_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace an existing dataset")
     common.add_output_options(p)
     p.set_defaults(func=cmd_log)
-    return p
 
 
 # -- ope -----------------------------------------------------------------------------------------
@@ -392,6 +396,7 @@ def _target_dists(
 
 
 def _estimates(args: argparse.Namespace, log: Any, dists: Any, spec: str, several: bool) -> Any:
+    from drive_il.ope.estimators import CoverageError
     from drive_il.ope.offline import evaluate_logged, evaluate_offline
 
     options: dict[str, Any] = {
@@ -452,6 +457,14 @@ def add_ope_parser(subparsers: Any) -> argparse.ArgumentParser:
             "log'. Planner targets are queried by re-simulating the logged episodes."
         ),
     )
+    common.add_arguments_later(p, _ope_arguments)
+    return p
+
+
+def _ope_arguments(p: argparse.ArgumentParser) -> None:
+    from drive_il.ope.estimators import ESTIMATORS
+    from drive_il.ope.fqe_features import FQE_FEATURES
+
     p.add_argument("--logged", required=True, help="dataset folder written by 'drive-il log'")
     p.add_argument(
         "--policy",
@@ -514,7 +527,6 @@ def add_ope_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     common.add_output_options(p)
     p.set_defaults(func=cmd_ope)
-    return p
 
 
 __all__ = [

@@ -15,6 +15,7 @@ model written (atomically).
 from __future__ import annotations
 
 import argparse
+import functools
 import time
 from typing import Any
 
@@ -34,13 +35,21 @@ def add_parser(sub: Any) -> None:
             if any(e.family == fam for e in LEARNERS.values())
         ),
     )
-    names = train.add_subparsers(dest="algo", required=True, metavar="LEARNER")
+    names = train.add_subparsers(
+        dest="algo", required=True, metavar="LEARNER", parser_class=common.LazyParser
+    )
     for entry in LEARNERS.values():
         p = names.add_parser(entry.name, help=entry.help, description=entry.help)
-        _source_options(p, entry)
-        _common_options(p)
-        options.add_config_options(p, entry.default_config(), title=f"{entry.name} options")
+        common.add_arguments_later(p, functools.partial(_learner_options, entry=entry))
         p.set_defaults(func=run, learner=entry.name)
+
+
+def _learner_options(p: argparse.ArgumentParser, entry: Any) -> None:
+    """``drive-il train NAME``'s arguments: its data source, the common options, one option per
+    config field (added when NAME is parsed or asked for help, :class:`common.LazyParser`)."""
+    _source_options(p, entry)
+    _common_options(p)
+    options.add_config_options(p, entry.default_config(), title=f"{entry.name} options")
 
 
 def _source_options(p: argparse.ArgumentParser, entry: Any) -> None:

@@ -1,5 +1,6 @@
-"""The planner's configuration and reward, and the Q -> action-probabilities rule: plain numpy,
-no simulator import, so configs and experts load fast (the planner itself is
+"""The planner's configuration and reward, and the Q -> action-probabilities rule: no simulator
+import, and numpy only when an array is computed, so configs and experts load fast (the command
+line reads expert files before anything heavy loads; the planner itself is
 :mod:`drive_il.planners.ttc_vi`).
 """
 
@@ -7,11 +8,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from drive_il.errors import DriveILError
 from drive_il.spaces import IDLE, REWARD_FEATURES
+
+if TYPE_CHECKING:
+    import numpy as np
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,6 +37,8 @@ class LinearReward:
 
     @property
     def w(self) -> np.ndarray:
+        import numpy as np
+
         return np.asarray(self.weights)
 
     def __call__(self, phi: np.ndarray) -> np.ndarray:
@@ -76,6 +81,8 @@ def q_to_probs(q: np.ndarray, temperature: float) -> np.ndarray:
     LANE_LEFT in the leftmost lane, have exactly IDLE's value), else to the first maximizer, so the
     greedy expert labels a no-op consistently as IDLE.
     """
+    import numpy as np
+
     q = np.asarray(q)
     if temperature <= 0:
         best = q >= q.max(axis=-1, keepdims=True)

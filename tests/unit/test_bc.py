@@ -544,7 +544,7 @@ LEARNERS = ("bc", "dagger", "imitation-bc", "imitation-dagger", "imitation-gail"
 
 def _subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
     (sub,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
-    return dict(sub.choices)
+    return {name: p.complete() for name, p in sub.choices.items()}  # their arguments added
 
 
 def test_cli_fields_match_the_dataclasses() -> None:

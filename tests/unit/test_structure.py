@@ -162,3 +162,32 @@ def test_learner_modules_and_the_parser_are_light() -> None:
         "for e in LEARNERS.values(): e.default_config().validate()\n"
     )
     assert _heavy_after(code) == []
+
+
+def _modules_after(code: str) -> set[str]:
+    out = subprocess.run(
+        [sys.executable, "-c", f"{code}\nimport sys\nprint(' '.join(sys.modules))"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split()
+    return set(out)
+
+
+def test_a_command_builds_only_the_arguments_it_parses() -> None:
+    """``drive-il collect ...`` adds no learner's options (each imports its module) and loads no
+    numpy: a refusal while parsing costs the interpreter's start and little more. Naming a
+    learner adds that learner's options only."""
+    collect = _modules_after(
+        "from drive_il.cli import build_parser\n"
+        "build_parser().parse_args(['collect', '--out', 'x', '--expert', 'cautious'])\n"
+    )
+    assert "numpy" not in collect
+    assert not {m for m in collect if m.startswith("drive_il.algos.")} - {"drive_il.algos.registry"}
+    train = _modules_after(
+        "from drive_il.cli import build_parser\n"
+        "a = build_parser().parse_args(['train', 'bc', '--out', 'x', '--demos', 'd'])\n"
+        "assert a.learner == 'bc' and a.demos == 'd'\n"
+    )
+    assert "drive_il.algos.cloning.bc" in train
+    assert "drive_il.algos.reward.maxent" not in train and "drive_il.algos.offline.cql" not in train
