@@ -191,3 +191,15 @@ def test_a_command_builds_only_the_arguments_it_parses() -> None:
     )
     assert "drive_il.algos.cloning.bc" in train
     assert "drive_il.algos.reward.maxent" not in train and "drive_il.algos.offline.cql" not in train
+
+
+def test_every_learner_is_in_the_readme_table_and_docs() -> None:
+    """A registered learner appears in the README's learner table and in docs/learners.md."""
+    from drive_il.algos.registry import LEARNERS
+
+    root = Path(__file__).resolve().parents[2]
+    for doc in ("README.md", "docs/learners.md"):
+        text = (root / doc).read_text(encoding="utf-8")
+        table = "\n".join(line for line in text.splitlines() if line.startswith("| "))
+        missing = [n for n in LEARNERS if f"`{n}`" not in table]
+        assert not missing, f"{doc} lacks {missing}"
