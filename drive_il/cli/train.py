@@ -124,9 +124,9 @@ def source_from_args(args: argparse.Namespace, entry: Any) -> Any:
     from drive_il.data.demos import DatasetSource, ExpertSource
     from drive_il.errors import DriveILError
 
-    if entry.logged:  # rewards are checked on load, by the learner, before it trains
+    if entry.logged:  # rewards: from the header here, every step by the learner on load
         logged = DatasetSource(args.logged, episodes=args.episodes)
-        logged.check()
+        logged.check_rewards(entry.name)
         return logged
     if args.demos is not None:
         if args.temperature:

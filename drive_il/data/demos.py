@@ -54,6 +54,18 @@ class DatasetSource:
             )
         return meta
 
+    def check_rewards(self, learner: str) -> None:
+        """Refuse, from the header alone, a dataset whose episodes in use lack a finite reward
+        at some step (the learner checks every step again once they are read; headers written
+        before the key existed say nothing)."""
+        meta = self.check()
+        first = meta.get("first_unrewarded_episode")
+        if isinstance(first, int) and (self.episodes is None or first < self.episodes):
+            raise DriveILError(
+                f"{learner} learns from logged rewards: episode {first} of {self.path} has no "
+                "finite reward at some step; log with drive-il log"
+            )
+
     def load(self) -> Demos:
         from drive_il.data.io import load_dataset
 

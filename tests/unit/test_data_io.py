@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -441,3 +442,22 @@ def test_git_commit_names_head_and_a_dirty_tree_once_per_process(monkeypatch, st
         assert data_io.git_commit() == expected and len(calls) == n  # cached
     finally:
         data_io.git_commit.cache_clear()
+
+
+def test_the_header_names_the_first_episode_without_rewards(
+    tmp_path: Path, trajs: list[Trajectory]
+) -> None:
+    """An offline learner refuses a log without rewards from its header, before reading it; a
+    prefix of rewarded episodes (``--episodes``) is accepted."""
+    from drive_il.data.demos import DatasetSource
+
+    rewarded = save_dataset(tmp_path / "ok", trajs, {})
+    assert read_metadata(rewarded)["first_unrewarded_episode"] is None
+    DatasetSource(rewarded).check_rewards("cql")
+    holed = [*trajs[:2], dataclasses.replace(trajs[2], rews=np.full(30, np.nan)), trajs[3]]
+    path = save_dataset(tmp_path / "holed", holed, {"first_unrewarded_episode": None})
+    assert read_metadata(path)["first_unrewarded_episode"] == 2  # computed, never the caller's
+    DatasetSource(path, episodes=2).check_rewards("cql")
+    for episodes in (3, None):
+        with pytest.raises(DriveILError, match="cql learns from logged rewards: episode 2"):
+            DatasetSource(path, episodes=episodes).check_rewards("cql")
