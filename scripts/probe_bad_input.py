@@ -172,6 +172,17 @@ def probes() -> list[Probe]:
             ("train", "bc", "--demos", "demos", "--nope", "1", "--out", "m.pt"),
             "unrecognized",
         ),
+        # a learner's defining field is not an option (train airl always trains AIRL)
+        Probe(
+            "train airl as gail",
+            ("train", "airl", "--demos", "demos", "--out", "m.pt", "--variant", "gail"),
+            "unrecognized arguments",
+        ),
+        Probe(
+            "train maxent-linear as deep",
+            ("train", "maxent-linear", "--demos", "demos", "--out", "m.pt", "--model", "deep"),
+            "unrecognized arguments",
+        ),
         # offline learners on a log
         Probe("train cql negative weight", offline("cql", "--alpha", "-1"), "alpha"),
         Probe("train cql NaN weight", offline("cql", "--alpha", "nan"), "alpha"),

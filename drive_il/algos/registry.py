@@ -47,7 +47,11 @@ class Learner:
     """Its policy is the planner driven by a learned reward (each decision searches the
     simulator; evaluation costs a planner decision per step)."""
     defaults: tuple[tuple[str, Any], ...] = ()
-    """Config fields this entry fixes (e.g. ``maxent-linear``: ``model='linear'``)."""
+    """Config values this entry sets (e.g. ``maxent-linear``: ``model='linear'``)."""
+    fixed: tuple[str, ...] = ()
+    """Config fields that make the entry what it is (``airl``'s ``variant``): set by
+    :attr:`defaults` and not offered as options of ``drive-il train NAME``, so that ``train
+    airl`` always trains AIRL."""
     demonstrator: str | None = None
     """The demonstrator the bench gives it instead of the sweep's expert (the ranking learners
     learn from a ladder of suboptimal demonstrators, :mod:`drive_il.ladder`)."""
@@ -87,6 +91,7 @@ LEARNERS: dict[str, Learner] = {
             "cloning",
             "behavioral cloning acting on its most likely action (bc --greedy)",
             defaults=(("greedy", True),),
+            fixed=("greedy",),
         ),
         Learner(
             "dagger",
@@ -151,6 +156,7 @@ LEARNERS: dict[str, Learner] = {
             "MaxEnt IRL with a linear reward (Ziebart 2008)",
             planner_based=True,
             defaults=(("model", "linear"),),
+            fixed=("model",),
         ),
         Learner(
             "birl",
@@ -268,6 +274,8 @@ LEARNERS: dict[str, Learner] = {
             "GAIL (Ho & Ermon 2016) with the planner driven by the discriminator's reward as "
             "generator",
             planner_based=True,
+            defaults=(("variant", "gail"),),
+            fixed=("variant",),
         ),
         Learner(
             "airl",
@@ -278,6 +286,7 @@ LEARNERS: dict[str, Learner] = {
             "reward g",
             planner_based=True,
             defaults=(("variant", "airl"), ("replay_iterations", 1)),
+            fixed=("variant",),
         ),
     )
 }

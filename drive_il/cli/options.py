@@ -31,7 +31,7 @@ import inspect
 import sys
 import types
 import typing
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from typing import Any
 
 from drive_il.cli.common import finite_float, integer
@@ -182,17 +182,18 @@ def add_config_options(
     prefix: str = "cfg.",
     title: str | None = None,
     flag_prefix: str = "",
+    fixed: Collection[str] = (),
 ) -> None:
-    """One option per field of the config instance ``cfg`` (its values are the defaults shown);
-    ``dest`` is ``prefix + field``, default None (unset). Nested configs get their own group with
-    ``dest`` ``prefix + field + '.' + subfield`` (and flags prefixed by the field's
-    ``flag_prefix`` metadata, if any)."""
+    """One option per field of the config instance ``cfg`` (its values are the defaults shown)
+    but the top-level fields named in ``fixed``; ``dest`` is ``prefix + field``, default None
+    (unset). Nested configs get their own group with ``dest`` ``prefix + field + '.' +
+    subfield`` (and flags prefixed by the field's ``flag_prefix`` metadata, if any)."""
     cls: type = type(cfg)
     hints = typing.get_type_hints(cls)
     docs = field_docs(cls)
     group = parser.add_argument_group(title or f"{cls.__name__} options")
     for f in dataclasses.fields(cls):
-        if not f.init:
+        if not f.init or f.name in fixed:
             continue
         hint = hints[f.name]
         value = getattr(cfg, f.name)

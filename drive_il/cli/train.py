@@ -49,7 +49,9 @@ def _learner_options(p: argparse.ArgumentParser, entry: Any) -> None:
     config field (added when NAME is parsed or asked for help, :class:`common.LazyParser`)."""
     _source_options(p, entry)
     _common_options(p)
-    options.add_config_options(p, entry.default_config(), title=f"{entry.name} options")
+    options.add_config_options(
+        p, entry.default_config(), title=f"{entry.name} options", fixed=entry.fixed
+    )
 
 
 def _source_options(p: argparse.ArgumentParser, entry: Any) -> None:

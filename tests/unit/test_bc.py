@@ -557,11 +557,16 @@ def test_cli_fields_match_the_dataclasses() -> None:
     parser = build_parser()
     commands = _subcommands(_subcommands(parser)["train"])
 
-    def walk(cfg: object, actions: dict[str, argparse.Action], prefix: str) -> None:
+    def walk(
+        cfg: object, actions: dict[str, argparse.Action], prefix: str, fixed: tuple = ()
+    ) -> None:
         assert dataclasses.is_dataclass(cfg)
         docs = field_docs(type(cfg))
         for f in dataclasses.fields(cfg):
             assert docs.get(f.name), f"{type(cfg).__name__}.{f.name} has no docstring"
+            if f.name in fixed:  # what makes the learner what it is: no option
+                assert prefix + f.name not in actions, f.name
+                continue
             value = getattr(cfg, f.name)
             if dataclasses.is_dataclass(value):
                 walk(value, actions, f"{prefix}{f.name}.")
@@ -573,7 +578,7 @@ def test_cli_fields_match_the_dataclasses() -> None:
     for name in LEARNERS:
         entry = get(name)
         default = entry.default_config()
-        walk(default, {a.dest: a for a in commands[name]._actions}, "cfg.")
+        walk(default, {a.dest: a for a in commands[name]._actions}, "cfg.", entry.fixed)
         args = parser.parse_args(["train", name, "--expert", "fast", "--out", "m.pt"])
         assert config_from_args(default, args) == default
     # DAgger's retraining keeps its own BC defaults (all labels, 30 epochs, greedy)
