@@ -137,14 +137,19 @@ LIGHT = [
 ]
 
 
-def _heavy_after(code: str) -> list[str]:
+def _modules_after(code: str) -> set[str]:
+    """The modules a fresh interpreter has loaded after running ``code``."""
     out = subprocess.run(
         [sys.executable, "-c", f"{code}\nimport sys\nprint(' '.join(sys.modules))"],
         capture_output=True,
         text=True,
         check=True,
     ).stdout.split()
-    return sorted({m.split(".")[0] for m in out} & set(HEAVY))
+    return set(out)
+
+
+def _heavy_after(code: str) -> list[str]:
+    return sorted({m.split(".")[0] for m in _modules_after(code)} & set(HEAVY))
 
 
 @pytest.mark.parametrize("module", LIGHT)
@@ -162,16 +167,6 @@ def test_learner_modules_and_the_parser_are_light() -> None:
         "for e in LEARNERS.values(): e.default_config().validate()\n"
     )
     assert _heavy_after(code) == []
-
-
-def _modules_after(code: str) -> set[str]:
-    out = subprocess.run(
-        [sys.executable, "-c", f"{code}\nimport sys\nprint(' '.join(sys.modules))"],
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout.split()
-    return set(out)
 
 
 def test_a_command_builds_only_the_arguments_it_parses() -> None:
