@@ -89,18 +89,46 @@ def selection(run: dict[str, Any], refs: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def table(folders: list[Path]) -> str:
+    """The selection of every run in ``folders`` (each an ``--out`` of this script) as a
+    markdown table, then each estimator's mean regret and gain over the last checkpoint."""
+    runs = [r for f in folders for r in json.loads((f / "results.json").read_text())["runs"]]
+    head = "| learner | seed | best (checkpoint) | last | " + " | ".join(
+        f"{e}: picked, true, regret" for e in ESTIMATES
+    )
+    lines = [head + " |", "|---" * (4 + len(ESTIMATES)) + "|"]
+    for r in sorted(runs, key=lambda r: (r["learner"], r["seed"])):
+        sel = r["selection"]
+        cells = [f"{r['learner']}", f"{r['seed']}", f"{sel['best']:.3f} ({sel['best_index']})"]
+        cells.append(f"{sel['last']:.3f}")
+        cells += [f"{sel[e]['index']}, {sel[e]['true']:.3f}, {sel[e]['regret']:.3f}"
+                  for e in ESTIMATES]  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
+    for e in ESTIMATES:
+        regret = np.mean([r["selection"][e]["regret"] for r in runs])
+        gain = np.mean([r["selection"][e]["over_last"] for r in runs])
+        lines.append(f"\n{e}: mean regret {regret:.3f}, mean gain over the last {gain:+.3f}")
+    return "\n".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--log", required=True, help="a drive-il log with rewards")
-    ap.add_argument("--train-episodes", type=int, required=True)
+    ap.add_argument("--summarize", nargs="+", type=Path, metavar="DIR", help="print the table")
+    ap.add_argument("--log", help="a drive-il log with rewards")
+    ap.add_argument("--train-episodes", type=int)
     ap.add_argument("--learners", default="fqi,cql,bcq")
     ap.add_argument("--seeds", default="0,1,2")
     ap.add_argument("--eval-episodes", type=int, default=30)
     ap.add_argument("--eval-seed", type=int, default=4_110_000)
     ap.add_argument("--steps", type=int, default=5_000, help="gradient steps")
     ap.add_argument("--workers", type=int, default=1, help="rollout processes")
-    ap.add_argument("--out", required=True, help="folder: results.json")
+    ap.add_argument("--out", help="folder: results.json")
     args = ap.parse_args()
+    if args.summarize:
+        print(table(args.summarize))
+        return
+    if args.log is None or args.train_episodes is None or args.out is None:
+        raise SystemExit("--log, --train-episodes and --out are required (or --summarize DIR)")
 
     import torch
 

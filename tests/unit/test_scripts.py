@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -294,3 +296,33 @@ def test_compounding_tells_a_steeper_learner_apart_and_says_so(compounding, rng)
     assert "not told apart" in compounding.verdict(
         diff.query("quantity == 'disagree'"), "bc", "dagger"
     )
+
+
+@pytest.fixture(scope="module")
+def offline_select(load_script):
+    load_script("offline_rl")  # what offline_select imports its rollout helpers from
+    return load_script("offline_select")
+
+
+def test_checkpoint_selection_scores_the_pick_by_its_true_value(offline_select, tmp_path):
+    """Each estimator picks the checkpoint it values most; its regret is the best checkpoint's
+    true normalized score minus the pick's, its gain the pick's minus the last one's."""
+    refs = {"random": {"return": 10.0}, "expert": {"return": 30.0}}
+    true_returns, fqe, wdr = [20.0, 28.0, 24.0], [5.0, 4.0, 6.0], [1.0, 9.0, float("nan")]
+    run = {
+        "learner": "cql",
+        "seed": 0,
+        "checkpoints": [
+            {"return": r, "estimates": {"fqe": f, "wdr": w}}
+            for r, f, w in zip(true_returns, fqe, wdr)
+        ],
+    }
+    sel = offline_select.selection(run, refs)
+    assert (sel["best"], sel["best_index"], sel["last"]) == (0.9, 1, 0.7)
+    assert sel["fqe"]["index"] == 2 and sel["fqe"]["regret"] == pytest.approx(0.2)
+    assert sel["fqe"]["over_last"] == pytest.approx(0.0)
+    assert sel["wdr"]["index"] == 1 and sel["wdr"]["regret"] == 0.0  # a NaN estimate is skipped
+    (tmp_path / "results.json").write_text(json.dumps({"runs": [{**run, "selection": sel}]}))
+    text = offline_select.table([tmp_path])
+    assert "| cql | 0 | 0.900 (1) | 0.700 | 2, 0.700, 0.200 | 1, 0.900, 0.000 |" in text
+    assert "fqe: mean regret 0.200" in text
