@@ -63,6 +63,15 @@ class Trajectory:
     def ret(self) -> float:
         return float(self.rews.sum())
 
+    @property
+    def dones(self) -> np.ndarray:
+        """(T,) True only at the last step of an episode that terminated (a crash); a time-limit
+        truncation is not terminal, so value estimates bootstrap through it."""
+        d = np.zeros(len(self), dtype=bool)
+        if len(self) and self.terminated:
+            d[-1] = True
+        return d
+
 
 @runtime_checkable
 class Policy(Protocol):

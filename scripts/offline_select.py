@@ -41,14 +41,14 @@ def held_out_estimates(policy: Any, held_out: list[Any]) -> dict[str, float]:
     """The checkpoint's value on the held-out episodes by each of :data:`ESTIMATES`."""
     from drive_il.ope.fqe import fqe_values
     from drive_il.ope.fqe_features import default_fqe_features
-    from drive_il.ope.offline import _dones, evaluate_offline
+    from drive_il.ope.offline import evaluate_offline
 
     dists = [policy.batch_probs(np.asarray(tr.obs[:-1])) for tr in held_out]
     _, v = fqe_values(
         default_fqe_features(held_out),
         [tr.acts for tr in held_out],
         [tr.rews for tr in held_out],
-        _dones(held_out),
+        [tr.dones for tr in held_out],
         dists,
         gamma=1.0,
         n_iterations=max(len(tr) for tr in held_out),

@@ -129,7 +129,7 @@ def evaluate_offline(
             fqe_feature_map(fqe_features)(trajs),
             actions,
             rewards,
-            _dones(trajs),
+            [tr.dones for tr in trajs],
             dists,
             gamma=gamma,
             n_iterations=fqe_iterations or max(len(tr) for tr in trajs),
@@ -171,16 +171,6 @@ def _row(name: str, res: OPEResult, mean_weight: float) -> dict[str, Any]:
         "uncovered_mass": res.uncovered_mass,
         "n": res.n,
     }
-
-
-def _dones(trajs: Sequence[Trajectory]) -> list[np.ndarray]:
-    """Per episode (T,): True only at the last step of an episode that terminated."""
-    out = []
-    for tr in trajs:
-        d = np.zeros(len(tr), dtype=bool)
-        d[-1] = bool(tr.terminated)
-        out.append(d)
-    return out
 
 
 def _final_mean(log_w: np.ndarray) -> float:
@@ -259,7 +249,7 @@ def evaluate_logged(
             fqe_feature_map(fqe_features)(trajs),
             actions,
             rewards,
-            _dones(trajs),
+            [tr.dones for tr in trajs],
             spread,
             gamma=gamma,
             n_iterations=fqe_iterations or max(len(tr) for tr in trajs),

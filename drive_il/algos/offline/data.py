@@ -61,17 +61,10 @@ def logged_transitions(demos: Demos, learner: str) -> Transitions:
     obs, acts, episode, kind = demos_to_arrays(kept, obs_type=demos.obs_type)
     next_obs = np.concatenate([tr.obs[1:] for tr in kept]).astype(np.float32, copy=False)
     rews = np.concatenate([tr.rews for tr in kept]).astype(np.float32)
-    dones = np.concatenate([_dones(tr) for tr in kept])
+    dones = np.concatenate([tr.dones for tr in kept]).astype(np.float32)
     lengths = np.array([len(tr) for tr in kept])
     starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
     return Transitions(obs, acts, rews, next_obs, dones, episode, starts, kind)
-
-
-def _dones(tr: Trajectory) -> np.ndarray:
-    d = np.zeros(len(tr), dtype=np.float32)
-    if tr.terminated:
-        d[-1] = 1.0
-    return d
 
 
 def top_episodes(demos: Demos, share: float, learner: str) -> tuple[Trajectory, ...]:
