@@ -38,16 +38,19 @@ ESTIMATES = ("fqe", "wdr")
 
 
 def held_out_estimates(policy: Any, held_out: list[Any]) -> dict[str, float]:
-    """The checkpoint's value on the held-out episodes by each of :data:`ESTIMATES`."""
+    """The checkpoint's value on the held-out episodes by each of :data:`ESTIMATES`: one FQE
+    fit (the inputs :func:`drive_il.ope.offline.evaluate_offline` gives it) serves as the
+    direct estimate and as WDR's model."""
+    from drive_il.ope.estimators import estimate_from_distributions
     from drive_il.ope.fqe import fqe_values
     from drive_il.ope.fqe_features import default_fqe_features
-    from drive_il.ope.offline import evaluate_offline
 
     dists = [policy.batch_probs(np.asarray(tr.obs[:-1])) for tr in held_out]
-    _, v = fqe_values(
+    rewards, actions = [tr.rews for tr in held_out], [tr.acts for tr in held_out]
+    q, v = fqe_values(
         default_fqe_features(held_out),
-        [tr.acts for tr in held_out],
-        [tr.rews for tr in held_out],
+        actions,
+        rewards,
         [tr.dones for tr in held_out],
         dists,
         gamma=1.0,
@@ -55,14 +58,23 @@ def held_out_estimates(policy: Any, held_out: list[Any]) -> dict[str, float]:
         ridge=1.0,
         folds=2,
     )
-    wdr = evaluate_offline(
-        held_out, dists, estimators=("wdr",), gamma=1.0, on_uncovered="report", n_bootstrap=1
-    ).iloc[0]
+    wdr = estimate_from_distributions(
+        rewards,
+        [tr.behavior_probs for tr in held_out],
+        dists,
+        actions,
+        estimator="wdr",
+        gamma=1.0,
+        on_uncovered="report",
+        q_values=q,
+        v_values=v,
+        n_bootstrap=1,
+    )
     return {
         "fqe": float(np.mean([vi[0] for vi in v])),
-        "wdr": float(wdr["value"]),
-        "wdr_uncovered_mass": float(wdr["uncovered_mass"]),
-        "wdr_ess_over_n": float(wdr["ess_over_n"]),
+        "wdr": float(wdr.value),
+        "wdr_uncovered_mass": float(wdr.uncovered_mass),
+        "wdr_ess_over_n": float(wdr.ess / wdr.n),
     }
 
 

@@ -305,8 +305,9 @@ def _complete_metadata(trajs: list[Trajectory], meta: dict[str, Any]) -> dict[st
         meta.setdefault("obs_type", obs_types.pop())
     # A fact of these episodes (never the caller's): lets an offline learner refuse a log
     # without rewards from its header, before the episodes are read.
-    unrewarded = [i for i, t in enumerate(trajs) if not np.isfinite(np.asarray(t.rews)).all()]
-    meta["first_unrewarded_episode"] = unrewarded[0] if unrewarded else None
+    meta["first_unrewarded_episode"] = next(
+        (i for i, t in enumerate(trajs) if not np.isfinite(np.asarray(t.rews)).all()), None
+    )
     return meta
 
 
