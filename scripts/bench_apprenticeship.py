@@ -411,10 +411,9 @@ def plots(
     styles: list[str],
     variants: list[str],
 ) -> None:
-    import matplotlib
+    from drive_il.bench.figures import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     # Distance per iteration.
     fig, axes = plt.subplots(1, len(styles), figsize=(3.2 * len(styles), 3), squeeze=False)
@@ -431,9 +430,7 @@ def plots(
         ax.set_xlabel("iteration")
     axes[0][0].set_ylabel("||mu - mu_E|| / ||mu_E||")
     axes[0][-1].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(d / "distance.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, d / "distance.png", dpi=110)
 
     # Confusion heatmaps.
     keys = list(confusion)
@@ -451,9 +448,7 @@ def plots(
         ax.set_xlabel("expert")
         ax.set_ylabel("apprentice of")
         fig.colorbar(im, ax=ax, fraction=0.046)
-    fig.tight_layout()
-    fig.savefig(d / "confusion.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, d / "confusion.png", dpi=110)
 
     # Lane occupancy and behaviour.
     pols = ["expert"] + [
@@ -479,9 +474,7 @@ def plots(
     axes[0].legend(fontsize=7)
     axes[1].set_ylim(15, None)
     axes[2].legend(fontsize=6)
-    fig.tight_layout()
-    fig.savefig(d / "behaviour.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, d / "behaviour.png", dpi=110)
 
 
 def _md(df: pd.DataFrame, floatfmt: str = ".3f") -> str:

@@ -151,10 +151,9 @@ def spearman(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
 
 
 def plots(out: Path, curves: pd.DataFrame, summary: pd.DataFrame, quality: pd.DataFrame) -> None:
-    import matplotlib
+    from drive_il.bench.figures import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     pdir = out / "plots"
     pdir.mkdir(parents=True, exist_ok=True)
@@ -170,9 +169,7 @@ def plots(out: Path, curves: pd.DataFrame, summary: pd.DataFrame, quality: pd.Da
         ax.grid(alpha=0.3)
     axes[2].set_yscale("log")
     axes[0].legend()
-    fig.tight_layout()
-    fig.savefig(pdir / "learning_curves.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, pdir / "learning_curves.png", dpi=110)
 
     learners = [p for p in summary.policy.unique() if p not in ("random", "expert")]
     presets = list(summary.preset.unique())
@@ -193,9 +190,7 @@ def plots(out: Path, curves: pd.DataFrame, summary: pd.DataFrame, quality: pd.Da
         ax.grid(alpha=0.3, axis="y")
     axes[0].axhline(1.0, color="k", lw=0.8, ls="--")
     axes[0].legend()
-    fig.tight_layout()
-    fig.savefig(pdir / "scores.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, pdir / "scores.png", dpi=110)
 
     cols = [c for c in quality.columns if c.startswith("learned_return_")]
     fig, axes = plt.subplots(
@@ -208,8 +203,7 @@ def plots(out: Path, curves: pd.DataFrame, summary: pd.DataFrame, quality: pd.Da
         ax.set_title(c.replace("learned_return_", ""))
         ax.grid(alpha=0.3)
     fig.colorbar(sc, ax=axes[0].tolist(), label="epsilon")
-    fig.savefig(pdir / "reward_quality.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, pdir / "reward_quality.png", dpi=110, tight=False)
 
 
 def main(argv: list[str] | None = None) -> int:

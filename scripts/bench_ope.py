@@ -40,20 +40,19 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+import numpy as np
+import pandas as pd
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+from drive_il.bench.figures import pyplot, save_figure
+from drive_il.cli import exit_code
+from drive_il.errors import DriveILError
+from drive_il.ope import ESTIMATORS, estimate, fqe_values, ranking
+from drive_il.ope import tabular as tb
+from drive_il.ope.fqe_features import FQE_FEATURES
+from drive_il.ope.logs import behavior_kind
+from drive_il.ope.offline import ESS_WARNING
 
-from drive_il.cli import exit_code  # noqa: E402
-from drive_il.errors import DriveILError  # noqa: E402
-from drive_il.ope import ESTIMATORS, estimate, fqe_values, ranking  # noqa: E402
-from drive_il.ope import tabular as tb  # noqa: E402
-from drive_il.ope.fqe_features import FQE_FEATURES  # noqa: E402
-from drive_il.ope.logs import behavior_kind  # noqa: E402
-from drive_il.ope.offline import ESS_WARNING  # noqa: E402
+plt = pyplot()
 
 DEFAULT_TARGETS = (
     "expert:{e},expert:{e}@0.05,expert:{e}@0.3,expert:{e}@1,"
@@ -235,10 +234,8 @@ def plot_tabular(res: dict[str, pd.DataFrame], plots: Path) -> list[Path]:
     axes[2].axhline(0.95, color="k", lw=0.8)
     axes[2].set(xlabel="episodes n", ylabel="coverage", title="95% bootstrap CI coverage")
     axes[0].legend(fontsize=8)
-    fig.tight_layout()
     out.append(plots / "tabular_vs_n.png")
-    fig.savefig(out[-1], dpi=110)
-    plt.close(fig)
+    save_figure(fig, out[-1], dpi=110)
 
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     for est, g in vs_h.groupby("estimator", sort=False):
@@ -252,10 +249,8 @@ def plot_tabular(res: dict[str, pd.DataFrame], plots: Path) -> list[Path]:
     axes[2].axhline(0.95, color="k", lw=0.8)
     axes[2].set(xlabel="horizon H", ylabel="coverage", title="95% CI coverage vs H")
     axes[0].legend(fontsize=8)
-    fig.tight_layout()
     out.append(plots / "tabular_vs_horizon.png")
-    fig.savefig(out[-1], dpi=110)
-    plt.close(fig)
+    save_figure(fig, out[-1], dpi=110)
     return out
 
 
@@ -547,9 +542,7 @@ def plot_driving(est: pd.DataFrame, path: Path) -> Path:
             ax.annotate(_short(str(r["policy"])), (r["truth"], r["value"]), fontsize=7)
         ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)
         ax.set(title=name, xlabel="on-policy truth", ylabel="estimate")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
     return path
 
 

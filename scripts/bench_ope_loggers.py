@@ -27,23 +27,22 @@ import time
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+import numpy as np
+import pandas as pd
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+from drive_il.bench.figures import pyplot, save_figure
+from drive_il.bench.report import write_summary
+from drive_il.cli import exit_code
+from drive_il.errors import DriveILError
+from drive_il.ope import ranking
+from drive_il.ope import tabular as tb
+from drive_il.ope.bounds import BOUNDS, check_delta, lower_bounds, weight_bound
+from drive_il.ope.loggers import LoggerLog, load_logger_log, target_dists_on_log
+from drive_il.ope.mixture import WEIGHTINGS, estimate_loggers, logger_log_weights
+from drive_il.ope.model_based import knn_model_value
+from drive_il.ope.offline import evaluate_logged, logged_bounds
 
-from drive_il.bench.report import write_summary  # noqa: E402
-from drive_il.cli import exit_code  # noqa: E402
-from drive_il.errors import DriveILError  # noqa: E402
-from drive_il.ope import ranking  # noqa: E402
-from drive_il.ope import tabular as tb  # noqa: E402
-from drive_il.ope.bounds import BOUNDS, check_delta, lower_bounds, weight_bound  # noqa: E402
-from drive_il.ope.loggers import LoggerLog, load_logger_log, target_dists_on_log  # noqa: E402
-from drive_il.ope.mixture import WEIGHTINGS, estimate_loggers, logger_log_weights  # noqa: E402
-from drive_il.ope.model_based import knn_model_value  # noqa: E402
-from drive_il.ope.offline import evaluate_logged, logged_bounds  # noqa: E402
+plt = pyplot()
 
 
 # =============================================================================== driving
@@ -289,9 +288,7 @@ def plot_scatter(est: pd.DataFrame, single: pd.DataFrame | None, path: Path) -> 
         ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)
         ax.set(title=title, xlabel="on-policy truth", ylabel="estimate", xlim=(lo, hi))
         ax.set_ylim(lo, hi + 5)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
     return path
 
 
@@ -332,9 +329,7 @@ def plot_model(table: pd.DataFrame, path: Path) -> Path:
     ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)
     ax.set(xlabel="on-policy truth", ylabel="estimate (mean over logs)", xlim=(lo, hi))
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
     return path
 
 
@@ -353,9 +348,7 @@ def plot_bounds(summary: pd.DataFrame, path: Path, key: str) -> Path:
     for a in (a1, a2):
         a.set_xticks(x, [_short(n) for n in names], rotation=60, ha="right", fontsize=7)
         a.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
     return path
 
 

@@ -325,19 +325,14 @@ def child(checkout: Path, args: argparse.Namespace, out: Path) -> dict[str, Any]
 
 def git_label(checkout: Path) -> str:
     """``<commit>`` of a checkout, ``+changes`` when its tracked files differ from it."""
+
+    def git(*words: str) -> str:
+        cmd = ["git", "-C", str(checkout), *words]
+        return subprocess.run(cmd, capture_output=True, text=True, check=True).stdout.strip()
+
     try:
-        head = subprocess.run(
-            ["git", "-C", str(checkout), "rev-parse", "--short", "HEAD"],
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "-C", str(checkout), "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
+        head = git("rev-parse", "--short", "HEAD")
+        dirty = git("status", "--porcelain", "--untracked-files=no")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
     return head + (" +changes" if dirty else "")

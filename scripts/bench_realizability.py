@@ -230,10 +230,9 @@ def expert_reference(table: dict[str, np.ndarray]) -> dict[str, float]:
 
 
 def plot(out: Path, summary: pd.DataFrame) -> None:
-    import matplotlib
+    from drive_il.bench.figures import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     curve = summary[(summary.learner == "bc-mlp") & (summary.observation == "features")]
     curve = curve.sort_values("train_episodes")
@@ -243,10 +242,8 @@ def plot(out: Path, summary: pd.DataFrame) -> None:
         a.set_xlabel("training episodes")
         a.set_title(f"BC MLP on features: {title}")
         a.set_ylim(bottom=0)
-    fig.tight_layout()
     (out / "plots").mkdir(parents=True, exist_ok=True)
-    fig.savefig(out / "plots" / "learning_curve.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, out / "plots" / "learning_curve.png", dpi=110)
 
 
 def summary_text(command: str, summary: pd.DataFrame, ref: dict[str, float], k: int) -> str:

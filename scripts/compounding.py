@@ -209,9 +209,9 @@ def shift_table(shift: pd.DataFrame) -> pd.DataFrame:
 
 
 def plot_curves(curves: pd.DataFrame, ylabel: str, path: Path, min_alive: int) -> Path:
-    from drive_il.bench.figures import _plt, _save
+    from drive_il.bench.figures import pyplot, save_figure
 
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 4))
     for learner, g in curves[curves["alive"] >= min_alive].groupby("learner", sort=False):
         ax.plot(g["t"], g["mean"], label=str(learner))
@@ -220,7 +220,7 @@ def plot_curves(curves: pd.DataFrame, ylabel: str, path: Path, min_alive: int) -
     ax.set_ylabel(ylabel)
     ax.legend(frameon=False)
     ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def verdict(diff: pd.DataFrame, a: str, b: str) -> str:

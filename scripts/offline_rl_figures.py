@@ -98,10 +98,9 @@ def time_table(res: dict[str, Any]) -> str:
 
 
 def plots(res: dict[str, Any], folder: Path) -> None:
-    import matplotlib
+    from drive_il.bench.figures import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     refs, g = res["references"], groups(res)
     logs = [lg for lg in res["logs"] if any(k[0] == lg for k in g)]
@@ -125,8 +124,7 @@ def plots(res: dict[str, Any], folder: Path) -> None:
     ax.set_ylabel("normalized score")
     ax.axhline(1.0, color="grey", lw=0.5)
     ax.legend(fontsize=7, ncol=4)
-    fig.tight_layout()
-    fig.savefig(folder / "score.png", dpi=120)
+    save_figure(fig, folder / "score.png", dpi=120)
 
     fig, ax = plt.subplots(figsize=(6, 4))
     names = [k for k in sorted(g) if "q_value" in g[k][0]]
@@ -135,8 +133,7 @@ def plots(res: dict[str, Any], folder: Path) -> None:
     ax.set_xticks(range(len(names)), [f"{lg}\n{n}" for lg, n in names], fontsize=7)
     ax.set_ylabel("max_a Q(s0, a) - discounted return")
     ax.axhline(0, color="k", lw=0.5)
-    fig.tight_layout()
-    fig.savefig(folder / "overestimation.png", dpi=120)
+    save_figure(fig, folder / "overestimation.png", dpi=120)
 
 
 def main() -> None:

@@ -79,10 +79,9 @@ def _config(learner: str, opts: list[str]) -> Any:
 
 
 def _plot(path: Path, demo: tuple, held: tuple, pol: tuple, title: str) -> None:
-    import matplotlib
+    from drive_il.bench.figures import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(figsize=(5.2, 4))
     ax.scatter(*held, s=14, c="0.6", label="held-out ladder trajectories")
@@ -101,9 +100,7 @@ def _plot(path: Path, demo: tuple, held: tuple, pol: tuple, title: str) -> None:
     ax.set_ylabel("predicted return (learned reward)")
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
 
 
 def main() -> None:

@@ -19,7 +19,8 @@ REFERENCE_COLOR = "#888888"
 DPI = 100
 
 
-def _plt() -> Any:
+def pyplot() -> Any:
+    """matplotlib's pyplot on the Agg backend (off-screen)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -28,17 +29,19 @@ def _plt() -> Any:
     return plt
 
 
-def _save(fig: Any, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    _plt().close(fig)
+def save_figure(fig: Any, path: Path, *, dpi: int = DPI, tight: bool = True) -> Path:
+    """Lay out (``tight``), write and close ``fig``; the reports' and the scripts' one way."""
+    if tight:
+        fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    pyplot().close(fig)
     return path
 
 
 def headline(mt: pd.DataFrame, path: Path) -> Path:
     """Normalized score per algorithm: IQM (filled) and mean (open) with their 95 % intervals,
     best IQM on top; references (expert, random) in grey."""
-    plt = _plt()
+    plt = pyplot()
     mt = mt.sort_values("normalized_iqm", ascending=True)
     fig, ax = plt.subplots(figsize=(7.5, 0.42 * len(mt) + 1.2))
     y = np.arange(len(mt))
@@ -56,14 +59,14 @@ def headline(mt: pd.DataFrame, path: Path) -> Path:
     ax.plot([], [], "o", mfc="white", color="black", label="mean, 95% CI")
     ax.legend(loc="lower right", fontsize=8, frameon=False)
     ax.grid(axis="x", alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def budget_bands(bt: pd.DataFrame, path: Path, col: str, ylabel: str) -> Path | None:
     """``col`` (with ``col_lo``/``col_hi``) against demonstration budget, a band per learner."""
     if bt.empty:
         return None
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for label, g in bt.groupby("display", sort=False):
         g = g.sort_values("budget")
@@ -77,7 +80,7 @@ def budget_bands(bt: pd.DataFrame, path: Path, col: str, ylabel: str) -> Path | 
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def profiles(
@@ -86,7 +89,7 @@ def profiles(
     """Performance profiles ``P(normalized score > tau)`` with their bands."""
     if not curves:
         return None
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for label, (p, lo, hi) in curves.items():
         (line,) = ax.plot(taus, p, label=label)
@@ -95,14 +98,14 @@ def profiles(
     ax.set_ylabel("share of evaluation episodes above tau")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def improvement(poi: pd.DataFrame, baseline: str, path: Path) -> Path | None:
     """``P(X > baseline)`` per learner with its 95 % interval; 0.5 marked."""
     if poi.empty:
         return None
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 0.4 * len(poi) + 1.2))
     y = np.arange(len(poi))
     ax.errorbar(poi["p"], y, xerr=[poi["p"] - poi["lo"], poi["hi"] - poi["p"]], fmt="o", capsize=3)
@@ -111,13 +114,13 @@ def improvement(poi: pd.DataFrame, baseline: str, path: Path) -> Path | None:
     ax.set_xlim(0, 1)
     ax.set_xlabel(f"probability of improvement over {baseline}")
     ax.grid(axis="x", alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def averaged_curves(curves: list[dict[str, Any]], path: Path) -> Path:
     """Curves of one plot: those sharing a label and x values (the same learner over seeds) as
     their mean with a band from the lowest to the highest seed; any other as its own line."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     groups: dict[tuple[str, tuple[float, ...]], list[list[float]]] = defaultdict(list)
     for c in curves:
@@ -137,7 +140,7 @@ def averaged_curves(curves: list[dict[str, Any]], path: Path) -> Path:
     ax.grid(alpha=0.3)
     if any(label for label, _ in groups):
         ax.legend(fontsize=7)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def ope_scatter(est: pd.DataFrame, path: Path) -> Path | None:
@@ -146,7 +149,7 @@ def ope_scatter(est: pd.DataFrame, path: Path) -> Path | None:
     log axes when the values span more than two orders of magnitude."""
     if est.empty:
         return None
-    plt = _plt()
+    plt = pyplot()
     names = list(dict.fromkeys(est["estimator"]))
     cols = min(3, len(names))
     rows = -(-len(names) // cols)
@@ -178,4 +181,4 @@ def ope_scatter(est: pd.DataFrame, path: Path) -> Path | None:
         ax.axis("off")
     fig.supxlabel("on-policy return (truth)", fontsize=9)
     fig.supylabel("off-policy estimate", fontsize=9)
-    return _save(fig, path)
+    return save_figure(fig, path)

@@ -134,9 +134,9 @@ def tracks_reading(tracks: dict[str, Scored]) -> str:
 def tracks_figure(tracks: dict[str, Scored], table: pd.DataFrame, path: Path) -> Path:
     """Every learner's normalized IQM with its 95 % interval, one colour per track, in the
     order of ``table`` (:func:`track_table`)."""
-    from drive_il.bench.figures import _plt, _save
+    from drive_il.bench.figures import pyplot, save_figure
 
-    plt = _plt()
+    plt = pyplot()
     learners = {a for sc in tracks.values() for a in _learners(sc).query("~reference")["algorithm"]}
     algos = [a for a in table["algorithm"] if a in learners][::-1]
     fig, ax = plt.subplots(figsize=(7.5, 0.5 * len(algos) + 1.4))
@@ -157,7 +157,7 @@ def tracks_figure(tracks: dict[str, Scored], table: pd.DataFrame, path: Path) ->
     ax.set_ylim(-0.6, len(algos) - 0.4)
     ax.legend(loc="lower left", bbox_to_anchor=(0, 1), ncol=len(tracks), fontsize=8, frameon=False)
     ax.grid(axis="x", alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def track_videos(folder: Path) -> list[Path]:

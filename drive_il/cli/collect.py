@@ -75,28 +75,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from drive_il.ladder import collect_ladder, ladder_rows
 
     t0 = time.perf_counter()
+    run = {"obs_type": args.obs_type, "workers": args.workers, "progress": not args.quiet}
     rows = None
     if ladder is None:
         expert = load_expert(args.expert, temperature=args.temperature)
-        eps = collect(
-            expert,
-            args.preset,
-            seeds,
-            obs_type=args.obs_type,
-            workers=args.workers,
-            progress=not args.quiet,
-            desc=f"collect {expert.name}",
-        )
+        eps = collect(expert, args.preset, seeds, desc=f"collect {expert.name}", **run)
         policy, extra = expert.name, {"temperature": args.temperature}
     else:
-        demos = collect_ladder(
-            ladder,
-            args.preset,
-            seeds,
-            obs_type=args.obs_type,
-            workers=args.workers,
-            progress=not args.quiet,
-        )
+        demos = collect_ladder(ladder, args.preset, seeds, **run)
         eps, policy = [e.episode for e in demos], f"ladder:{ladder.name}"
         rows = ladder_rows(ladder, demos)
         extra = {"rungs": [r["rung"] for r in rows]}

@@ -16,7 +16,7 @@ import sys
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any, NoReturn, TypeVar
 
 from drive_il.errors import EXIT_USAGE, DriveILError
 
@@ -97,36 +97,30 @@ def finite_float(text: str) -> float:
     return float(x)
 
 
-def positive_float(text: str) -> float:
-    x = finite_float(text)
-    if x <= 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
-    return x
-
-
-def nonneg_float(text: str) -> float:
-    x = finite_float(text)
-    if x < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
-    return x
-
-
 def integer(text: str) -> int:
     return int(_number(text, int))
 
 
-def positive_int(text: str) -> int:
-    x = integer(text)
-    if x < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
-    return x
+N = TypeVar("N", int, float)
 
 
-def nonneg_int(text: str) -> int:
-    x = integer(text)
-    if x < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
-    return x
+def _bounded(parse: Callable[[str], N], low: N, *, strict: bool) -> Callable[[str], N]:
+    """``parse`` with ``x > low`` (``strict``) or ``x >= low`` required."""
+
+    def check(text: str) -> N:
+        x = parse(text)
+        if x < low or (strict and x == low):
+            sign = ">" if strict else ">="
+            raise argparse.ArgumentTypeError(f"must be {sign} {low:g}, got {text!r}")
+        return x
+
+    return check
+
+
+positive_float = _bounded(finite_float, 0.0, strict=True)
+nonneg_float = _bounded(finite_float, 0.0, strict=False)
+positive_int = _bounded(integer, 1, strict=False)
+nonneg_int = _bounded(integer, 0, strict=False)
 
 
 def workers(text: str) -> int:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from drive_il.errors import DriveILError
 from drive_il.spaces import IDLE, REWARD_FEATURES
@@ -71,6 +71,24 @@ class PlannerConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise DriveILError(f"{name} must be finite and >= 0, got {v}")
+
+    @classmethod
+    def learned_reward(cls) -> PlannerConfig:
+        """The planner a learned reward drives: the expert's search within 50 m of the ego."""
+        return cls(lookahead_steps=3, lookahead_radius=50.0)
+
+    @classmethod
+    def tiny(cls) -> PlannerConfig:
+        """The tests' planner: one lookahead step within 50 m."""
+        return cls(lookahead_steps=1, lookahead_radius=50.0)
+
+
+def planner_field() -> Any:
+    """A learner config's ``planner`` field: :meth:`PlannerConfig.learned_reward` by default,
+    its options on the command line as ``--planner-*``."""
+    return dataclasses.field(
+        default_factory=PlannerConfig.learned_reward, metadata={"flag_prefix": "planner-"}
+    )
 
 
 def q_to_probs(q: np.ndarray, temperature: float) -> np.ndarray:

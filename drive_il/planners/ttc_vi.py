@@ -56,6 +56,7 @@ from drive_il.planners.config import (  # noqa: F401  (re-exported)
     PlannerConfig,
     q_to_probs,
 )
+from drive_il.planners.vi import value_iteration
 from drive_il.spaces import IDLE
 
 RewardFn = Callable[[np.ndarray], np.ndarray]
@@ -79,33 +80,6 @@ def last_time_cells(shape: tuple[int, int, int]) -> np.ndarray:
     last = np.broadcast_to(np.arange(shape[2]), shape).reshape(-1) == shape[2] - 1
     last.setflags(write=False)
     return last
-
-
-def value_iteration(
-    rewards: np.ndarray,
-    next_state: np.ndarray,
-    done: np.ndarray,
-    gamma: float,
-    n_sweeps: int,
-    soft: float = 0.0,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Q, V of a deterministic finite MDP.
-
-    ``rewards`` (S, A) is R(s, a), ``next_state`` (S, A) the successor index, ``done`` (S,) marks
-    absorbing successors. ``Q = R + gamma (1 - done[s']) V[s']`` with ``V = max_a Q`` or, for
-    ``soft > 0``, ``V = soft * logsumexp(Q / soft)``.
-    """
-    v = np.zeros(rewards.shape[0])
-    cont = gamma * (1.0 - done[next_state])
-    q = rewards
-    for _ in range(n_sweeps):
-        q = rewards + cont * v[next_state]
-        if soft > 0:
-            m = q.max(axis=1)
-            v = m + soft * np.log(np.exp((q - m[:, None]) / soft).sum(axis=1))
-        else:
-            v = q.max(axis=1)
-    return q, v
 
 
 def _network_memo(network: Any) -> dict[int, Any]:

@@ -73,18 +73,26 @@ def test_kish_ess_and_the_demonstration_mixture():
     assert out[2] == pytest.approx(np.log(2 / 3 * np.exp(-5.0) + 1 / 3))
 
 
-def test_batched_value_iteration_matches_the_planner(rng):
-    from drive_il.planners.ttc_vi import value_iteration
+def test_batched_value_iteration_matches_one_mdp_at_a_time(rng):
+    from drive_il.planners.vi import value_iteration
 
     n, s, a, sweeps = 3, 12, 5, 6
     r = rng.normal(size=(n, s, a))
     nxt = rng.integers(s, size=(n, s, a))
     done = rng.random((n, s)) < 0.3
     for soft in (0.0, 0.7):
-        v = smp.batched_value_iteration(r, nxt, done, 0.9, sweeps, soft)
+        q, v = value_iteration(r, nxt, done, 0.9, sweeps, soft)
         for i in range(n):
-            _, vi = value_iteration(r[i], nxt[i], done[i], 0.9, sweeps, soft=soft)
-            np.testing.assert_allclose(v[i], vi, rtol=1e-12)
+            qi, vi = value_iteration(r[i], nxt[i], done[i], 0.9, sweeps, soft=soft)
+            np.testing.assert_array_equal(v[i], vi)
+            np.testing.assert_array_equal(q[i], qi)
+        # one sweep by hand: Q = R + gamma (1 - done[s']) V[s'] with V = max_a R (hard case)
+        if soft == 0.0:
+            q2, _ = value_iteration(r, nxt, done, 0.9, 2)
+            v1 = r.max(axis=2)
+            i, s_, a_ = 1, 4, 2
+            j = nxt[i, s_, a_]
+            assert q2[i, s_, a_] == pytest.approx(r[i, s_, a_] + 0.9 * (1 - done[i, j]) * v1[i, j])
 
 
 def test_segment_sums_and_log_density():

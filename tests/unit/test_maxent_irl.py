@@ -17,7 +17,8 @@ from drive_il.algos.reward.maxent_grid import GridDemos, build_grid_demos
 from drive_il.algos.reward.model import LearnedReward
 from drive_il.algos.reward.nets import RewardNet
 from drive_il.errors import DriveILError
-from drive_il.planners.ttc_vi import grid_transitions, value_iteration
+from drive_il.planners.ttc_vi import grid_transitions
+from drive_il.planners.vi import value_iteration
 from drive_il.spaces import N_ACTIONS, N_FEATURES, REWARD_FEATURES
 
 SHAPE = (3, 3, 10)

@@ -56,7 +56,7 @@ def _grid(n: int = 3, seed: int = 0):
 def test_batched_q_values_equal_the_planners_value_iteration(q_source):
     """One backward pass over the time layers = T sweeps of value iteration, per state and
     chain; the lookahead values as TTCPlanner.lookahead_q sums them."""
-    from drive_il.planners.ttc_vi import value_iteration
+    from drive_il.planners.vi import value_iteration
 
     grid = _grid()
     planner = PlannerConfig(gamma=0.9, lookahead_steps=3)

@@ -29,17 +29,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from drive_il.algos.base import Demos, Result, check_finite_fields, require
-from drive_il.planners.config import PlannerConfig
+from drive_il.planners.config import PlannerConfig, planner_field
 
 if TYPE_CHECKING:
     from drive_il.algos.reward.model import LearnedReward
     from drive_il.planners.ttc_vi import TTCPlanner
 
 NAME = "imitation-preferences"
-
-
-def _default_planner() -> PlannerConfig:
-    return PlannerConfig(gamma=0.9, lookahead_steps=3, lookahead_radius=50.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,9 +59,7 @@ class ImitationPreferencesConfig:
     """imitation's longer first fit (its default is 200, meant for online RL runs)."""
     gatherer_temperature: float = 1.0
     """The synthetic labeler's Bradley-Terry temperature (imitation's default)."""
-    planner: PlannerConfig = dataclasses.field(
-        default_factory=_default_planner, metadata={"flag_prefix": "planner-"}
-    )
+    planner: PlannerConfig = planner_field()
     """The planner the learned reward drives (T-REX's)."""
 
     @classmethod
@@ -77,7 +71,7 @@ class ImitationPreferencesConfig:
             fragment_length=2,
             epochs=1,
             initial_epoch_multiplier=2.0,
-            planner=PlannerConfig(gamma=0.9, lookahead_steps=1, lookahead_radius=50.0),
+            planner=PlannerConfig.tiny(),
         )
 
     def validate(self) -> None:

@@ -57,14 +57,10 @@ from drive_il.algos.reward.gcl import check_sampler, check_widths, sample_seeds,
 from drive_il.algos.reward.maxent import load_policy as load_policy
 from drive_il.algos.reward.trex import LEVELS
 from drive_il.errors import DriveILError
-from drive_il.planners.config import PlannerConfig
+from drive_il.planners.config import PlannerConfig, planner_field
 
 VARIANTS = ("gail", "airl")
 GENERATORS = ("planner", "ppo")
-
-
-def _default_planner() -> PlannerConfig:
-    return PlannerConfig(gamma=0.9, lookahead_steps=3, lookahead_radius=50.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,9 +105,7 @@ class AdversarialConfig:
     replay_iterations: int = 0
     """Generator rounds the discriminator trains on: the last N (0: all). AIRL's ``log pi`` is
     that of the policy that sampled, so it uses the current round only (``airl``'s default)."""
-    planner: PlannerConfig = dataclasses.field(
-        default_factory=_default_planner, metadata={"flag_prefix": "planner-"}
-    )
+    planner: PlannerConfig = planner_field()
     """The planner the reward drives (greedy for the policy; softmax for sampling)."""
 
     @classmethod
@@ -124,7 +118,7 @@ class AdversarialConfig:
             batch_size=8,
             hidden_sizes=(8,),
             shaping_hidden_sizes=(8,),
-            planner=PlannerConfig(gamma=0.9, lookahead_steps=1, lookahead_radius=50.0),
+            planner=PlannerConfig.tiny(),
         )
 
     def sampler(self) -> PlannerConfig:

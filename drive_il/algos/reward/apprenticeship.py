@@ -55,7 +55,7 @@ import numpy as np
 from drive_il.algos.base import Demos, Result, check_finite_fields, records_curve, require
 from drive_il.algos.reward.model import feature_columns, full_weights
 from drive_il.errors import DriveILError
-from drive_il.planners.config import PlannerConfig
+from drive_il.planners.config import PlannerConfig, planner_field
 from drive_il.seeds import EVAL_SEED_BASE
 from drive_il.spaces import N_FEATURES, REWARD_FEATURES
 
@@ -102,9 +102,7 @@ class ApprenticeshipConfig:
     weight_bound: float = 1.0
     """B in ||w||_2 <= B (max-margin); every planner reward is rescaled to norm B. At planner
     temperature 0 the policy does not depend on B; with a softmax it sets the reward scale."""
-    planner: PlannerConfig = dataclasses.field(
-        default=PlannerConfig(lookahead_radius=50.0), metadata={"flag_prefix": "planner-"}
-    )
+    planner: PlannerConfig = planner_field()
     """The inner planner (the experts' settings)."""
     paired_seeds: bool = True
     """Roll out on the demonstrations' reset seeds (common random numbers) if True."""
@@ -121,7 +119,7 @@ class ApprenticeshipConfig:
         return cls(
             iterations=3,
             episodes=2,
-            planner=PlannerConfig(lookahead_steps=1, lookahead_radius=50.0),
+            planner=PlannerConfig.tiny(),
         )
 
     def validate(self) -> None:

@@ -51,7 +51,6 @@ from drive_il.algos.reward.posterior import (
     SamplerConfig,
     bench_curves,
     bench_tables,
-    default_planner,
     demo_feature_expectations,
     describe,
     posterior_policy,
@@ -61,7 +60,7 @@ from drive_il.algos.reward.posterior import (
     validate_posterior_fields,
 )
 from drive_il.errors import DriveILError
-from drive_il.planners.config import PlannerConfig
+from drive_il.planners.config import PlannerConfig, planner_field
 
 __all__ = ["bench_curves", "bench_tables", "describe", "load_policy", "train"]
 
@@ -118,9 +117,7 @@ class BIRLConfig:
         metadata={"flag_prefix": "mcmc-"},
     )
     """The Metropolis-Hastings sampler."""
-    planner: PlannerConfig = dataclasses.field(
-        default_factory=default_planner, metadata={"flag_prefix": "planner-"}
-    )
+    planner: PlannerConfig = planner_field()
     """The planner of the likelihood and of the policy (the experts' settings)."""
     value_gamma: float = 1.0
     """Discount of the feature expectations that value policies under the posterior (1: the
@@ -134,7 +131,7 @@ class BIRLConfig:
         """Tiny setting for tests."""
         return cls(
             sampler=SamplerConfig(chains=2, samples=120, burn_in=60),
-            planner=PlannerConfig(lookahead_steps=1, lookahead_radius=50.0),
+            planner=PlannerConfig.tiny(),
             random_episodes=1,
         )
 

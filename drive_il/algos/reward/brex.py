@@ -47,7 +47,6 @@ from drive_il.algos.reward.posterior import (
     SamplerConfig,
     bench_curves,
     bench_tables,
-    default_planner,
     demo_feature_expectations,
     describe,
     posterior_policy,
@@ -57,7 +56,7 @@ from drive_il.algos.reward.posterior import (
     validate_posterior_fields,
 )
 from drive_il.errors import DriveILError
-from drive_il.planners.config import PlannerConfig
+from drive_il.planners.config import PlannerConfig, planner_field
 
 __all__ = ["bench_curves", "bench_tables", "describe", "load_policy", "train"]
 
@@ -97,9 +96,7 @@ class BREXConfig:
         metadata={"flag_prefix": "mcmc-"},
     )
     """The Metropolis-Hastings sampler."""
-    planner: PlannerConfig = dataclasses.field(
-        default_factory=default_planner, metadata={"flag_prefix": "planner-"}
-    )
+    planner: PlannerConfig = planner_field()
     """The planner of the policy and of the noisy expert variants' rollouts."""
     value_gamma: float = 1.0
     """Discount of the feature counts (1: undiscounted episode sums, like the return)."""
@@ -113,7 +110,7 @@ class BREXConfig:
             noise=(0.5, 1.0),
             noise_episodes=1,
             sampler=SamplerConfig(chains=2, samples=300, burn_in=100),
-            planner=PlannerConfig(lookahead_steps=1, lookahead_radius=50.0),
+            planner=PlannerConfig.tiny(),
             random_episodes=1,
         )
 

@@ -44,13 +44,9 @@ from typing import Any
 from drive_il.algos.base import Demos, Result, check_finite_fields, records_curve, require
 from drive_il.algos.reward.maxent import load_policy as load_policy
 from drive_il.errors import DriveILError
-from drive_il.planners.config import PlannerConfig
+from drive_il.planners.config import PlannerConfig, planner_field
 
 NAME = "gcl"
-
-
-def _default_planner() -> PlannerConfig:
-    return PlannerConfig(gamma=0.9, lookahead_steps=3, lookahead_radius=50.0)
 
 
 def check_widths(name: str, widths: tuple[int, ...]) -> None:
@@ -115,9 +111,7 @@ class GCLConfig:
     trajectory distribution ``exp R / Z`` than the hard backup, so the weights vary less)."""
     demos_in_samples: bool = True
     """Add the demonstrations to the sample set (Finn et al. 2016, section 4.1)."""
-    planner: PlannerConfig = dataclasses.field(
-        default_factory=_default_planner, metadata={"flag_prefix": "planner-"}
-    )
+    planner: PlannerConfig = planner_field()
     """The planner the reward drives (greedy for the policy; softmax at ``sample_temperature``
     for sampling)."""
 
@@ -128,7 +122,7 @@ class GCLConfig:
             iterations=2,
             samples=2,
             reward_steps=3,
-            planner=PlannerConfig(gamma=0.9, lookahead_steps=1, lookahead_radius=50.0),
+            planner=PlannerConfig.tiny(),
         )
 
     def sampler(self) -> PlannerConfig:

@@ -61,7 +61,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 from drive_il.algos.base import Demos, Result, check_finite_fields, records_curve, require
 from drive_il.errors import DriveILError
-from drive_il.planners.config import PlannerConfig
+from drive_il.planners.config import PlannerConfig, planner_field
 from drive_il.spaces import N_FEATURES
 
 if TYPE_CHECKING:
@@ -75,10 +75,6 @@ if TYPE_CHECKING:
 MODELS: tuple[Literal["deep", "linear"], ...] = ("deep", "linear")
 HISTORY_KEYS = ("log_lik", "accuracy", "loss", "grad_norm", "reward_std", "wall_time_s")
 """Per-epoch figures of :func:`fit` (see :class:`MaxEntFit`)."""
-
-
-def _default_planner() -> PlannerConfig:
-    return PlannerConfig(gamma=0.9, lookahead_steps=3, lookahead_radius=50.0)
 
 
 # -- configuration -------------------------------------------------------------------------------
@@ -117,9 +113,7 @@ class MaxEntConfig:
     max_grad_norm: float = 10.0
     """Gradients are clipped to this global norm (0: no clipping); the norm before clipping is
     the one logged."""
-    planner: PlannerConfig = dataclasses.field(
-        default_factory=_default_planner, metadata={"flag_prefix": "planner-"}
-    )
+    planner: PlannerConfig = planner_field()
     """Planner of the resulting policy (the expert's planner, scoring with the learned reward)."""
     absorbing_entropy: bool = True
     """In training, done successors (a certain collision, the grid's horizon) keep the soft value

@@ -40,7 +40,7 @@ import numpy as np
 
 from drive_il.algos.base import Demos, Result, check_finite_fields, records_curve, require
 from drive_il.errors import DriveILError
-from drive_il.planners.config import PlannerConfig
+from drive_il.planners.config import PlannerConfig, planner_field
 from drive_il.seeds import EVAL_SEED_BASE, ROLLOUT_SEED_BASE
 from drive_il.spaces import FEATURE_INDEX, N_FEATURES
 
@@ -62,10 +62,6 @@ ONCE_FEATURES = ("collision",)
 """Features that fire at most once an episode (their largest expectation is 1)."""
 
 
-def _default_planner() -> PlannerConfig:
-    return PlannerConfig(gamma=0.9, lookahead_steps=3, lookahead_radius=50.0)
-
-
 @dataclasses.dataclass(frozen=True)
 class MWALConfig:
     """MWAL hyperparameters."""
@@ -82,9 +78,7 @@ class MWALConfig:
     horizon: int = 0
     """H in decisions: the policies' rollouts stop after H steps, as the demonstrations do, and
     M_k = sum_{t<H} gamma^t; 0: the longest demonstration's length."""
-    planner: PlannerConfig = dataclasses.field(
-        default_factory=_default_planner, metadata={"flag_prefix": "planner-"}
-    )
+    planner: PlannerConfig = planner_field()
     """The best-response planner (the experts' settings)."""
     seed_base: int = ROLLOUT_SEED_BASE
     """First reset seed of the rollouts (training seed s adds 10000 (s mod 40)); rollout band."""
@@ -98,7 +92,7 @@ class MWALConfig:
         return cls(
             iterations=2,
             episodes=1,
-            planner=PlannerConfig(gamma=0.9, lookahead_steps=1, lookahead_radius=50.0),
+            planner=PlannerConfig.tiny(),
         )
 
     def validate(self) -> None:

@@ -66,8 +66,8 @@ def multi_q_values(env: Any, weights: np.ndarray, cfg: PlannerConfig) -> np.ndar
         candidate_groups,
         grid_transitions,
         lookahead_rollouts,
-        value_iteration,
     )
+    from drive_il.planners.vi import value_iteration
 
     env = getattr(env, "unwrapped", env)
     wt = np.atleast_2d(np.asarray(weights, dtype=float))  # (K, F)

@@ -37,10 +37,6 @@ POLICIES = ("mean", "map")
 PROPOSALS = ("sphere", "adaptive")
 
 
-def default_planner() -> PlannerConfig:
-    return PlannerConfig(gamma=0.9, lookahead_steps=3, lookahead_radius=50.0)
-
-
 # -- the sampler's settings (shared with Bayesian REX) -------------------------------------------
 @dataclasses.dataclass(frozen=True)
 class SamplerConfig:

@@ -34,6 +34,7 @@ import numpy as np
 import torch
 
 from drive_il.planners.config import PlannerConfig, q_to_probs
+from drive_il.planners.vi import value_iteration
 from drive_il.spaces import N_ACTIONS, N_FEATURES
 
 if TYPE_CHECKING:
@@ -47,31 +48,6 @@ MIN_PROB = 1e-12
 
 
 # -- the planner's values at cached states -------------------------------------------------------
-def batched_value_iteration(
-    rewards: np.ndarray,
-    next_state: np.ndarray,
-    done: np.ndarray,
-    gamma: float,
-    n_sweeps: int,
-    soft: float = 0.0,
-) -> np.ndarray:
-    """V (N, S) of N deterministic grid MDPs at once: rewards (N, S, A), next_state (N, S, A),
-    done (N, S); ``Q = R + gamma (1 - done[s']) V[s']``, ``V = max_a Q`` or, for ``soft > 0``,
-    ``soft * logsumexp(Q / soft)`` (as :func:`~drive_il.planners.ttc_vi.value_iteration`)."""
-    n, s, a = rewards.shape
-    flat = next_state.reshape(n, s * a)
-    cont = gamma * (1.0 - np.take_along_axis(done.astype(float), flat, axis=1).reshape(n, s, a))
-    v = np.zeros((n, s))
-    for _ in range(n_sweeps):
-        q = rewards + cont * np.take_along_axis(v, flat, axis=1).reshape(n, s, a)
-        m = q.max(axis=2)
-        if soft > 0:
-            v = m + soft * np.log(np.exp((q - m[..., None]) / soft).sum(axis=2))
-        else:
-            v = m
-    return v
-
-
 def cached_q_values(reward: RewardFn, grid: GridDemos, cfg: PlannerConfig) -> np.ndarray:
     """Q (N, A) of the planner ``cfg`` under ``reward`` at the N cached states of ``grid``
     (built with ``lookahead=cfg``). See the module doc."""
@@ -81,7 +57,7 @@ def cached_q_values(reward: RewardFn, grid: GridDemos, cfg: PlannerConfig) -> np
     n = len(grid)
     phi = grid.phi.numpy().astype(np.float64).reshape(n, -1, N_ACTIONS, N_FEATURES)
     r = np.asarray(reward(phi), dtype=np.float64)
-    v = batched_value_iteration(
+    _, v = value_iteration(
         r,
         grid.next_state.numpy(),
         grid.done.numpy(),

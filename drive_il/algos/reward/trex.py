@@ -39,7 +39,7 @@ import numpy as np
 
 from drive_il.algos.base import Demos, Result, check_finite_fields, require
 from drive_il.errors import DriveILError
-from drive_il.planners.config import PlannerConfig
+from drive_il.planners.config import PlannerConfig, planner_field
 
 if TYPE_CHECKING:
     from drive_il.algos.reward.model import LearnedReward
@@ -47,10 +47,6 @@ if TYPE_CHECKING:
 
 NAME = "trex"
 LEVELS = ("demo-min", "none")
-
-
-def _default_planner() -> PlannerConfig:
-    return PlannerConfig(gamma=0.9, lookahead_steps=3, lookahead_radius=50.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,9 +89,7 @@ class TREXConfig:
     level: Literal["demo-min", "none"] = "demo-min"
     """The reward's constant (see the module doc): ``demo-min`` puts the smallest value over
     the demonstrated steps at 0."""
-    planner: PlannerConfig = dataclasses.field(
-        default_factory=_default_planner, metadata={"flag_prefix": "planner-"}
-    )
+    planner: PlannerConfig = planner_field()
     """The planner the learned reward drives (the experts' settings)."""
 
     @classmethod
@@ -107,7 +101,7 @@ class TREXConfig:
             heldout_pairs=32,
             snippet_length=3,
             epochs=2,
-            planner=PlannerConfig(gamma=0.9, lookahead_steps=1, lookahead_radius=50.0),
+            planner=PlannerConfig.tiny(),
         )
 
     def validate(self) -> None:
