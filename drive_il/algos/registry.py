@@ -57,6 +57,23 @@ class Learner:
     learn from a ladder of suboptimal demonstrators, :mod:`drive_il.ladder`)."""
     logged: bool = False
     """Learns from a logged dataset with rewards: ``drive-il train NAME --logged PATH``."""
+    requires: str | None = None
+    """An optional package it needs (its extra's name); without it, training is a one-line
+    error and the tests skip it."""
+
+    def available(self) -> bool:
+        """Whether :attr:`requires` is importable (always, where nothing is required)."""
+        import importlib.util
+
+        return self.requires is None or importlib.util.find_spec(self.requires) is not None
+
+    def check_available(self) -> None:
+        """A one-line error where :attr:`requires` is not installed."""
+        if not self.available():
+            raise DriveILError(
+                f"{self.name} needs the package {self.requires}: pip install "
+                f"'drive-il[{self.requires}]'"
+            )
 
     def load(self) -> LearnerModule:
         mod: Any = importlib.import_module(self.module)
@@ -256,6 +273,24 @@ LEARNERS: dict[str, Learner] = {
             "offline",
             "discrete batch-constrained Q-learning (Fujimoto et al. 2019)",
             logged=True,
+        ),
+        Learner(
+            "d3rlpy-cql",
+            "drive_il.algos.peers.d3rlpy_peer",
+            "D3rlpyCQLConfig",
+            "peers",
+            "d3rlpy's DiscreteCQL on the same log (pip install 'drive-il[d3rlpy]')",
+            logged=True,
+            requires="d3rlpy",
+        ),
+        Learner(
+            "d3rlpy-bcq",
+            "drive_il.algos.peers.d3rlpy_peer",
+            "D3rlpyBCQConfig",
+            "peers",
+            "d3rlpy's DiscreteBCQ on the same log (pip install 'drive-il[d3rlpy]')",
+            logged=True,
+            requires="d3rlpy",
         ),
         Learner(
             "gcl",

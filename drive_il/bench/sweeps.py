@@ -144,10 +144,11 @@ def sweep_preset(name: str, overrides: dict[str, Any] | None = None) -> SweepPre
     """The sweep preset ``name`` with ``overrides`` (fields of :data:`OVERRIDABLE`) applied and
     checked: known learners, styles and demonstrator, positive budgets and episode counts, seeds
     >= 0. The demonstrator stays among the styles: the normalized score needs it."""
+    from drive_il.algos.registry import LEARNERS
     from drive_il.bench.runs import algorithms
+    from drive_il.experts import DEFAULT_EXPERT, available_experts
 
     algos = algorithms()
-    from drive_il.experts import DEFAULT_EXPERT, available_experts
 
     if name not in SWEEPS:
         raise DriveILError(f"unknown bench preset {name!r}; choose from {', '.join(SWEEPS)}")
@@ -164,6 +165,9 @@ def sweep_preset(name: str, overrides: dict[str, Any] | None = None) -> SweepPre
     if unknown:
         learners = sorted(a for a in algos if a not in REFERENCE_ALGOS)
         raise DriveILError(f"unknown learner(s) {unknown}; choose from {', '.join(learners)}")
+    for a in ov.get("learners", ()):
+        if a in LEARNERS:
+            LEARNERS[a].check_available()
     styles = [s for s in ov.get("styles", ()) if s not in available_experts()]
     if styles:
         raise DriveILError(f"unknown expert style(s) {styles}; choose from {available_experts()}")

@@ -81,7 +81,16 @@ def _class_nodes(module: str) -> dict[str, ast.ClassDef]:
 
 @functools.cache
 def field_docs(cls: type) -> dict[str, str]:
-    """The docstring under each field of a dataclass, read from its module's source."""
+    """The docstring under each field of a dataclass and of the dataclasses it derives from,
+    read from their modules' source."""
+    docs: dict[str, str] = {}
+    for klass in reversed(cls.__mro__):
+        if dataclasses.is_dataclass(klass):
+            docs.update(_own_field_docs(klass))
+    return docs
+
+
+def _own_field_docs(cls: type) -> dict[str, str]:
     body = _class_nodes(cls.__module__).get(cls.__qualname__)
     if body is None:
         return {}

@@ -126,6 +126,7 @@ def source_from_args(args: argparse.Namespace, entry: Any) -> Any:
     from drive_il.data.demos import DatasetSource, ExpertSource
     from drive_il.errors import DriveILError
 
+    entry.check_available()
     if entry.logged:  # rewards: from the header here, every step by the learner on load
         logged = DatasetSource(args.logged, episodes=args.episodes)
         logged.check_rewards(entry.name)

@@ -46,6 +46,8 @@ def test_train_save_load_evaluate(name, demos, example_entry, tmp_path):
     from drive_il.eval import evaluate
 
     entry = registry.get(name)
+    if not entry.available():
+        pytest.skip(f"{name} needs the optional package {entry.requires}")
     cfg = _fast_config(entry)
     cfg.validate()
     res = entry.load().train(cfg, demos, seed=0)
