@@ -207,6 +207,19 @@ def probes() -> list[Probe]:
             "empty",
         ),
         Probe("train bcq no log", ("train", "bcq", "--out", "m.pt"), "--logged"),
+        Probe("train d3rlpy-bcq tau 0", offline("d3rlpy-bcq", "--tau", "0"), "tau"),
+        Probe("train d3rlpy-cql negative weight", offline("d3rlpy-cql", "--alpha", "-1"), "alpha"),
+        Probe(
+            "train d3rlpy-cql steps not a multiple of checkpoints",
+            offline("d3rlpy-cql", "--steps", "55", "--checkpoint-every", "50"),
+            "multiple",
+        ),
+        Probe("train d3rlpy-cql squared loss", offline("d3rlpy-cql", "--no-huber"), "huber"),
+        Probe(
+            "train d3rlpy-bcq log without rewards",
+            ("train", "d3rlpy-bcq", "--logged", "norewards", "--out", "m.pt"),
+            "reward",
+        ),
         # report
         Probe("report of a missing folder", ("report", "no-such-folder"), "not a folder"),
         Probe("report of a folder without runs", ("report", "demos"), "no bench runs"),
