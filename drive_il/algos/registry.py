@@ -176,6 +176,16 @@ LEARNERS: dict[str, Learner] = {
             planner_based=True,
         ),
         Learner(
+            "birl-active",
+            "drive_il.algos.reward.active_birl",
+            "ActiveBIRLConfig",
+            "reward",
+            "active Bayesian IRL (Lopes et al. 2009): the expert labels the learner's states where "
+            "the posterior is least sure of the best action",
+            queries_expert=True,
+            planner_based=True,
+        ),
+        Learner(
             "trex",
             "drive_il.algos.reward.trex",
             "TREXConfig",

@@ -168,6 +168,22 @@ class BoltzmannData:
     def n_states(self) -> int:
         return int(self.root_vl.shape[0])
 
+    def concat(self, other: BoltzmannData) -> BoltzmannData:
+        """These states followed by ``other``'s (one grid layout, one likelihood kind)."""
+        look = self.look_phi is not None
+        if (
+            self.soft != other.soft
+            or look != (other.look_phi is not None)
+            or not np.array_equal(self.next_vl, other.next_vl)
+        ):
+            raise DriveILError("cannot join likelihood data of different grids or Q sources")
+        rows: dict[str, Any] = {
+            f.name: np.concatenate([getattr(self, f.name), getattr(other, f.name)])
+            for f in dataclasses.fields(self)
+            if f.name not in ("next_vl", "soft") and getattr(self, f.name) is not None
+        }
+        return dataclasses.replace(self, **rows)
+
 
 def layered_grid(grid: GridDemos) -> tuple[np.ndarray, np.ndarray]:
     """The successor (speed, lane) cell ``(VL, T, A)`` of every cell, checked to be the same
@@ -292,9 +308,12 @@ def train(
     progress: bool = False,
     workers: int = 1,
     grid: GridDemos | None = None,
+    extra: BoltzmannData | None = None,
 ) -> Result:
     """Bayesian IRL on ``demos`` (re-simulated on ``demos.preset`` to build their grid MDPs, or
-    ``grid``, built beforehand from them with the lookahead of ``cfg.planner``)."""
+    ``grid``, built beforehand from them with the lookahead of ``cfg.planner``); ``extra``:
+    further demonstrated (state, action) pairs in the likelihood (e.g. expert answers to
+    queries, :mod:`~drive_il.algos.reward.active_birl`)."""
     from drive_il.algos.reward.maxent_grid import build_grid_demos
 
     t0 = time.perf_counter()
@@ -309,6 +328,8 @@ def train(
     elif grid.seeds != tuple(int(tr.seed) for tr in demos.trajectories):
         raise DriveILError("the grid MDPs were built from other demonstrations")
     data = boltzmann_data(grid, columns, scales, cfg.planner, cfg.q_source)
+    if extra is not None:
+        data = data.concat(extra)
     build_time = time.perf_counter() - t0
     rng = np.random.default_rng(seed)
     chains = run_sampler(

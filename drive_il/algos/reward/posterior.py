@@ -35,6 +35,8 @@ if TYPE_CHECKING:
 
 POLICIES = ("mean", "map")
 PROPOSALS = ("sphere", "adaptive")
+POSTERIOR_KINDS = ("birl", "birl-active", "brex")
+"""Learners whose saved model holds a reward posterior (``drive-il posterior`` reads them)."""
 
 
 # -- the sampler's settings (shared with Bayesian REX) -------------------------------------------
@@ -430,7 +432,7 @@ def posterior_of_model(path: str) -> tuple[RewardPosterior, str]:
     ckpt = load_checkpoint(path)
     kind = str(ckpt.get("kind"))
     model = ckpt.get("model")
-    if kind not in ("birl", "brex") or not isinstance(model, dict) or "posterior" not in model:
+    if kind not in POSTERIOR_KINDS or not isinstance(model, dict) or "posterior" not in model:
         raise DriveILError(f"{path}: a {kind} model holds no reward posterior (train birl or brex)")
     try:
         return posterior_from_state(model["posterior"]), kind
