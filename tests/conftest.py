@@ -77,6 +77,53 @@ def _trajectory(obs: np.ndarray, **fields: object):
     return Trajectory(obs=np.asarray(obs, dtype=np.float32), **(defaults | fields))  # type: ignore[arg-type]
 
 
+def _synthetic_grid(n: int = 3, seed: int = 0):
+    """Random grid MDPs (3 speeds x 3 lanes x 10 time cells) of ``n`` states with lookahead
+    rollouts: the inputs of Bayesian IRL's likelihood, without the simulator."""
+    import torch
+
+    from drive_il.algos.reward.maxent_grid import GridDemos, LookaheadDemos
+    from drive_il.planners.ttc_vi import grid_transitions
+    from drive_il.spaces import N_ACTIONS, N_FEATURES
+
+    rng = np.random.default_rng(seed)
+    shape = (3, 3, 10)
+    s = int(np.prod(shape))
+    nxt = np.broadcast_to(grid_transitions(shape).reshape(s, N_ACTIONS), (n, s, N_ACTIONS))
+    t_idx = np.arange(s) % shape[2]
+    done = (rng.random((n, s)) < 0.1) | (t_idx == shape[2] - 1)[None]
+    k = 3
+    look = LookaheadDemos(
+        phi=torch.tensor(rng.standard_normal((n, N_ACTIONS, k, N_FEATURES)), dtype=torch.float32),
+        steps=torch.tensor(rng.integers(1, k + 1, (n, N_ACTIONS))),
+        crashed=torch.tensor(rng.random((n, N_ACTIONS)) < 0.3),
+        end=torch.tensor(rng.integers(0, 9, (n, N_ACTIONS)) * shape[2] + 3),
+        rep=torch.arange(N_ACTIONS).repeat(n, 1),
+        radius=50.0,
+    )
+    return GridDemos(
+        phi=torch.tensor(
+            rng.standard_normal((n, *shape, N_ACTIONS, N_FEATURES)), dtype=torch.float32
+        ),
+        next_state=torch.tensor(np.ascontiguousarray(nxt)),
+        done=torch.tensor(done),
+        root=torch.tensor(rng.integers(0, 9, n) * shape[2]),
+        acts=torch.tensor(rng.integers(0, N_ACTIONS, n)),
+        episode=torch.zeros(n, dtype=torch.long),
+        step=torch.arange(n),
+        preset="tiny",
+        seeds=(0,),
+        lookahead=look,
+    )
+
+
+@pytest.fixture(scope="session")
+def synthetic_grid() -> Callable[..., object]:
+    """``synthetic_grid(n=3, seed=0)``: random :class:`~drive_il.algos.reward.maxent_grid.GridDemos`
+    of ``n`` states (see :func:`_synthetic_grid`)."""
+    return _synthetic_grid
+
+
 @pytest.fixture(scope="session")
 def make_trajectory() -> Callable[..., object]:
     """``make_trajectory(obs, **fields)``: a Trajectory of ``len(obs) - 1`` steps, IDLE actions,

@@ -27,6 +27,7 @@ def test_the_reward_family_is_registered_as_planner_based():
         "maxent-linear",
         "birl",
         "brex",
+        "birl-active",
         "trex",
         "drex",
         "preferences",
@@ -66,7 +67,9 @@ def test_train_save_load_act_through_the_registry(name, demos, tmp_path):
     if entry.min_demos == 0 and not entry.queries_expert:  # learns without demonstrations
         assert summary["demos"] == 0 and summary["expert_labels"] == 0
     else:
-        assert summary["demos"] == 2 and summary["expert_labels"] == demos.steps
+        # demonstrated steps plus the expert's answers to queries (active learners)
+        queries = summary.get("expert_queries", 0)
+        assert summary["demos"] == 2 and summary["expert_labels"] == demos.steps + queries
     # the bench's row keeps its own keys (the saved model's path, the evaluation)
     assert not set(summary) & {"model", "policy", "episodes", "return", "crash_rate", "curves"}
     assert res.records and all(isinstance(r, dict) for r in res.records)
@@ -114,6 +117,14 @@ def _console(*args: str) -> subprocess.CompletedProcess:
         ("birl", ("--mcmc-burn-in", "6000"), "must be less than the number of samples"),
         ("birl", ("--mcmc-init-candidates", "2"), "init_candidates must be 0 or >= chains"),
         ("birl", ("--planner-lookahead-steps", "0"), "q_source lookahead needs"),
+        ("birl-active", ("--queries", "0"), "queries must be >= 1"),
+        ("birl-active", ("--queries-per-round", "0"), "queries_per_round must be >= 1"),
+        ("birl-active", ("--queries", "4", "--queries-per-round", "5"), "must not exceed"),
+        ("birl-active", ("--selection", "nope"), "invalid choice: 'nope'"),
+        ("birl-active", ("--pool-episodes", "0"), "pool_episodes must be >= 1"),
+        ("birl-active", ("--score-samples", "1"), "score_samples must be >= 2"),
+        ("birl-active", ("--beta", "0"), "beta must be finite and > 0"),
+        ("birl-active", ("--mcmc-burn-in", "3000"), "must be less than the number of samples"),
         ("brex", ("--beta", "-1"), "beta must be finite and > 0"),
         ("brex", ("--noise", "0.5", "1.5"), "noise levels must lie in (0, 1]"),
         ("brex", ("--feature-source", "trex"), "pending the T-REX learner"),

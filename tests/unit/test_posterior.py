@@ -14,51 +14,13 @@ from drive_il.errors import DriveILError
 from drive_il.planners.config import PlannerConfig
 
 
-def _grid(n: int = 3, seed: int = 0):
-    import torch
-
-    from drive_il.algos.reward.maxent_grid import GridDemos, LookaheadDemos
-    from drive_il.planners.ttc_vi import grid_transitions
-    from drive_il.spaces import N_ACTIONS, N_FEATURES
-
-    rng = np.random.default_rng(seed)
-    shape = (3, 3, 10)
-    s = int(np.prod(shape))
-    nxt = np.broadcast_to(grid_transitions(shape).reshape(s, N_ACTIONS), (n, s, N_ACTIONS))
-    t_idx = np.arange(s) % shape[2]
-    done = (rng.random((n, s)) < 0.1) | (t_idx == shape[2] - 1)[None]
-    k = 3
-    look = LookaheadDemos(
-        phi=torch.tensor(rng.standard_normal((n, N_ACTIONS, k, N_FEATURES)), dtype=torch.float32),
-        steps=torch.tensor(rng.integers(1, k + 1, (n, N_ACTIONS))),
-        crashed=torch.tensor(rng.random((n, N_ACTIONS)) < 0.3),
-        end=torch.tensor(rng.integers(0, 9, (n, N_ACTIONS)) * shape[2] + 3),
-        rep=torch.arange(N_ACTIONS).repeat(n, 1),
-        radius=50.0,
-    )
-    return GridDemos(
-        phi=torch.tensor(
-            rng.standard_normal((n, *shape, N_ACTIONS, N_FEATURES)), dtype=torch.float32
-        ),
-        next_state=torch.tensor(np.ascontiguousarray(nxt)),
-        done=torch.tensor(done),
-        root=torch.tensor(rng.integers(0, 9, n) * shape[2]),
-        acts=torch.tensor(rng.integers(0, N_ACTIONS, n)),
-        episode=torch.zeros(n, dtype=torch.long),
-        step=torch.arange(n),
-        preset="tiny",
-        seeds=(0,),
-        lookahead=look,
-    )
-
-
 @pytest.mark.parametrize("q_source", ["grid", "lookahead"])
-def test_batched_q_values_equal_the_planners_value_iteration(q_source):
+def test_batched_q_values_equal_the_planners_value_iteration(q_source, synthetic_grid):
     """One backward pass over the time layers = T sweeps of value iteration, per state and
     chain; the lookahead values as TTCPlanner.lookahead_q sums them."""
     from drive_il.planners.vi import value_iteration
 
-    grid = _grid()
+    grid = synthetic_grid()
     planner = PlannerConfig(gamma=0.9, lookahead_steps=3)
     cols, sc = subset_scales(birl.STYLE_FEATURES, (("collision", 10.0),))
     data = birl.boltzmann_data(grid, cols, sc, planner, q_source)

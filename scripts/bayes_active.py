@@ -1,0 +1,248 @@
+"""Active queries for Bayesian IRL against random queries at the same budget: normalized score
+of the posterior's policy against the number of expert queries (issue 24, item 5).
+
+For every training seed (its own demonstrations, :func:`drive_il.seeds.demo_seeds`: disjoint
+blocks) and every selection (``uncertainty``, ``random``), ``birl-active`` starts from the same
+demonstrations and spends the same query budget; the policy of every posterior along the way
+(the demonstrations-only one, then one per query round) is rolled out on the same evaluation
+seeds as the expert and the random policy, and scored ``(R - R_random) / (R_expert -
+R_random)``.
+
+    nice python scripts/bayes_active.py --seeds 0 1 --demos 1 --queries 30 \\
+        --queries-per-round 10 --episodes 20 --eval-seed 3400000 --out reports/bayes-active
+
+Writes ``results.json`` (every posterior's evaluation and round figures), ``summary.md``,
+``manifest.json`` and ``normalized_vs_queries.png`` under ``--out``; ``results.json`` is
+rewritten after each run, so an interrupted run keeps what it finished.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from drive_il.algos.reward.active_birl import SELECTIONS, ActiveBIRLConfig, policy_of_weights
+from drive_il.algos.reward.active_birl import train as train_active
+from drive_il.bench.figures import pyplot, save_figure
+from drive_il.bench.report import write_json, write_summary
+from drive_il.data.demos import ExpertSource
+from drive_il.eval import evaluate, normalized_score
+from drive_il.experts import load_expert
+from drive_il.policies import load_policy
+from drive_il.seeds import check_training_seed, eval_seeds
+
+TARGET = 0.9
+"""The issue's bar: reach 0.9 normalized with fewer queries than random states."""
+
+
+def posteriors(res: Any) -> list[tuple[int, list[float]]]:
+    """(expert queries so far, policy weights) of every posterior of a ``birl-active`` run:
+    the demonstrations-only one, then one per round."""
+    out = [(0, list(res.model["initial_weights"]))]
+    out += [(int(r["queries_cumulative"]), list(r["weights"])) for r in res.records]
+    return out
+
+
+def queries_to_reach(points: list[tuple[int, float]], target: float = TARGET) -> int | None:
+    """The fewest queries (x) whose score (y) is at least ``target``, None if never."""
+    hits = [q for q, y in sorted(points) if y >= target]
+    return hits[0] if hits else None
+
+
+def curve_table(rows: list[dict[str, Any]]) -> dict[str, dict[int, list[float]]]:
+    """Normalized scores by selection and query count, over the training seeds."""
+    out: dict[str, dict[int, list[float]]] = {}
+    for r in rows:
+        out.setdefault(r["selection"], {}).setdefault(int(r["queries"]), []).append(
+            float(r["normalized"])
+        )
+    return out
+
+
+def summary_text(
+    rows: list[dict[str, Any]], refs: dict[str, dict[str, float]], args: argparse.Namespace
+) -> str:
+    table = curve_table(rows)
+    qs = sorted({q for d in table.values() for q in d})
+    sels = [s for s in SELECTIONS if s in table]
+    seeds = sorted({r["seed"] for r in rows})
+    lines = [
+        f"# Active queries for Bayesian IRL ({args.expert}, preset {args.preset})",
+        "",
+        f"Training seeds {seeds} ({args.demos} demonstration(s) each, disjoint blocks); "
+        f"{args.queries} expert queries, {args.queries_per_round} a round, pools of "
+        f"{args.pool_episodes} rollouts; evaluation: {args.episodes} episodes from seed "
+        f"{args.eval_seed} for every policy.",
+        "",
+        f"References on these seeds: expert return {refs['expert']['return']:.2f} "
+        f"(crash {refs['expert']['crash_rate']:.0%}), random {refs['random']['return']:.2f}.",
+        "",
+        "Mean normalized score over the training seeds (min - max):",
+        "",
+        "| expert queries | " + " | ".join(sels) + " |",
+        "|---" * (1 + len(sels)) + "|",
+    ]
+    for q in qs:
+        cells = []
+        for s in sels:
+            v = table[s].get(q, [])
+            cells.append(f"{np.mean(v):.3f} ({min(v):.3f} - {max(v):.3f})" if v else "-")
+        lines.append(f"| {q} | " + " | ".join(cells) + " |")
+    lines += ["", f"Queries to reach {TARGET} normalized (per training seed; - never):", ""]
+    lines += ["| training seed | " + " | ".join(sels) + " |", "|---" * (1 + len(sels)) + "|"]
+    for seed in seeds:
+        cells = []
+        for s in sels:
+            pts = [
+                (r["queries"], r["normalized"])
+                for r in rows
+                if (r["seed"], r["selection"]) == (seed, s)
+            ]
+            n = queries_to_reach(pts)
+            cells.append("-" if n is None else str(n))
+        lines.append(f"| {seed} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "Per posterior: training seed, selection, queries, return, crash, normalized, mean "
+        "entropy of the round's chosen states, R-hat max, ESS min:",
+        "",
+        "| seed | selection | queries | return | crash | normalized | entropy chosen | R-hat "
+        "| ESS |",
+        "|---" * 9 + "|",
+    ]
+    for r in rows:
+        h = r.get("uncertainty_chosen")
+        lines.append(
+            f"| {r['seed']} | {r['selection']} | {r['queries']} | {r['return']:.2f} | "
+            f"{r['crash_rate']:.0%} | {r['normalized']:.3f} | "
+            f"{'-' if h is None else f'{h:.3f}'} | {r['rhat_max']:.3f} | {r['ess_min']:.0f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def plot(rows: list[dict[str, Any]], path: Path) -> Path:
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for color, sel in zip(("C0", "C1"), SELECTIONS):
+        mine = [r for r in rows if r["selection"] == sel]
+        for seed in sorted({r["seed"] for r in mine}):
+            pts = sorted((r["queries"], r["normalized"]) for r in mine if r["seed"] == seed)
+            ax.plot(*zip(*pts), color=color, alpha=0.3, lw=1)
+        mean = {q: np.mean(v) for q, v in sorted(curve_table(mine).get(sel, {}).items())}
+        if mean:
+            ax.plot(list(mean), list(mean.values()), color=color, marker="o", label=sel)
+    ax.axhline(TARGET, color="#888888", ls="--", lw=1)
+    ax.set_xlabel("expert queries (beyond the demonstrations)")
+    ax.set_ylabel("normalized score")
+    ax.legend()
+    return save_figure(fig, path)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--expert", default="fast")
+    ap.add_argument("--preset", default="fast")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    ap.add_argument("--demos", type=int, default=1, help="initial demonstrations per seed")
+    ap.add_argument("--queries", type=int, default=30)
+    ap.add_argument("--queries-per-round", type=int, default=10)
+    ap.add_argument("--pool-episodes", type=int, default=2)
+    ap.add_argument("--selections", nargs="+", default=list(SELECTIONS), choices=SELECTIONS)
+    ap.add_argument("--episodes", type=int, default=20, help="evaluation episodes per policy")
+    ap.add_argument("--eval-seed", type=int, default=3_400_000)
+    ap.add_argument("--tiny-config", action="store_true", help="ActiveBIRLConfig.fast() (tests)")
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--out", type=Path, required=True)
+    args = ap.parse_args()
+    for s in args.seeds:
+        check_training_seed(s)
+    eval_seeds(args.episodes, args.eval_seed)
+    base = ActiveBIRLConfig.fast() if args.tiny_config else ActiveBIRLConfig()
+    base = dataclasses.replace(
+        base,
+        queries=args.queries,
+        queries_per_round=args.queries_per_round,
+        pool_episodes=args.pool_episodes,
+    )
+    base.validate()
+    args.out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+
+    def run_eval(policy: Any) -> dict[str, float]:
+        df = evaluate(policy, args.preset, args.episodes, args.eval_seed, workers=args.workers)
+        return {"return": float(df["return"].mean()), "crash_rate": float(df["crashed"].mean())}
+
+    refs = {
+        "expert": run_eval(load_expert(args.expert)),
+        "random": run_eval(load_policy("random")),
+    }
+    cache: dict[tuple[float, ...], dict[str, float]] = {}
+    rows: list[dict[str, Any]] = []
+    runs: list[dict[str, Any]] = []
+    for seed in args.seeds:
+        demos = ExpertSource(args.expert, args.demos, seed=seed, preset=args.preset).collect()
+        for sel in args.selections:
+            cfg = dataclasses.replace(base, selection=sel)
+            res = train_active(cfg, demos, seed=seed, workers=args.workers)
+            by_q = {r["queries_cumulative"]: r for r in res.records}
+            initial = {
+                k[len("initial_") :]: v for k, v in res.stats.items() if k.startswith("initial_")
+            }
+            for q, w in posteriors(res):
+                key = tuple(np.round(w, 12))
+                if key not in cache:
+                    cache[key] = run_eval(policy_of_weights(w, cfg.birl.planner, f"{sel}-q{q}"))
+                ev = cache[key]
+                rec = by_q.get(q, initial)
+                rows.append(
+                    {
+                        "seed": seed,
+                        "selection": sel,
+                        "queries": q,
+                        **ev,
+                        "normalized": float(
+                            normalized_score(
+                                ev["return"], refs["random"]["return"], refs["expert"]["return"]
+                            )
+                        ),
+                        "uncertainty_chosen": rec.get("uncertainty_chosen"),
+                        "agreement": rec.get("agreement"),
+                        "rhat_max": rec["rhat_max"],
+                        "ess_min": rec["ess_min"],
+                        "weights": w,
+                    }
+                )
+            runs.append(
+                {"seed": seed, "selection": sel, "summary": res.summary(), "records": res.records}
+            )
+            write_json(args.out / "results.json", {"references": refs, "rows": rows, "runs": runs})
+            print(
+                f"seed {seed} {sel}: "
+                + ", ".join(
+                    f"{r['queries']}:{r['normalized']:.3f}"
+                    for r in rows
+                    if (r["seed"], r["selection"]) == (seed, sel)
+                ),
+                flush=True,
+            )
+    write_summary(
+        args.out,
+        summary_text(rows, refs, args),
+        {
+            "command": "scripts/bayes_active.py",
+            "args": {k: str(v) for k, v in vars(args).items()},
+            "config": dataclasses.asdict(base),
+            "wall_time_s": time.perf_counter() - t_start,
+        },
+    )
+    plot(rows, args.out / "normalized_vs_queries.png")
+    print((args.out / "summary.md").read_text())
+
+
+if __name__ == "__main__":
+    main()
