@@ -245,11 +245,15 @@ def pool_episodes(
 
     out: list[Trajectory] = []
     states = 0
-    for e in iter_episodes(policy, preset, seeds, obs_type=obs_type):
-        out.append(e.trajectory)
-        states += len(e.trajectory)
-        if len(out) >= want_episodes and states >= need:
-            return out, len(out)
+    it = iter_episodes(policy, preset, seeds, obs_type=obs_type)
+    try:
+        for e in it:
+            out.append(e.trajectory)
+            states += len(e.trajectory)
+            if len(out) >= want_episodes and states >= need:
+                return out, len(out)
+    finally:  # closed on leaving: its environment is released before the next rollout's
+        getattr(it, "close", lambda: None)()
     raise DriveILError(
         f"{len(out)} pool episodes hold {states} states, fewer than the round's {need} queries"
     )
