@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import time
 from pathlib import Path
 from typing import Any
@@ -28,6 +29,8 @@ import numpy as np
 
 from drive_il.algos.reward.active_birl import SELECTIONS, ActiveBIRLConfig, policy_of_weights
 from drive_il.algos.reward.active_birl import train as train_active
+from drive_il.algos.reward.model import subset_scales
+from drive_il.algos.reward.posterior import cosine, sphere_weights
 from drive_il.bench.figures import pyplot, save_figure
 from drive_il.bench.report import write_json, write_summary
 from drive_il.data.demos import ExpertSource
@@ -54,21 +57,54 @@ def queries_to_reach(points: list[tuple[int, float]], target: float = TARGET) ->
     return hits[0] if hits else None
 
 
-def curve_table(rows: list[dict[str, Any]]) -> dict[str, dict[int, list[float]]]:
-    """Normalized scores by selection and query count, over the training seeds."""
+def curve_table(
+    rows: list[dict[str, Any]], key: str = "normalized"
+) -> dict[str, dict[int, list[float]]]:
+    """``key`` (normalized score, cosine, ...) by selection and query count, over the training
+    seeds (rows without it left out)."""
     out: dict[str, dict[int, list[float]]] = {}
     for r in rows:
-        out.setdefault(r["selection"], {}).setdefault(int(r["queries"]), []).append(
-            float(r["normalized"])
-        )
+        if r.get(key) is not None:
+            out.setdefault(r["selection"], {}).setdefault(int(r["queries"]), []).append(
+                float(r[key])
+            )
     return out
+
+
+def residual_uncertainty(records: list[dict[str, Any]]) -> list[float | None]:
+    """Per posterior of a run (initial, then one per round): the mean greedy-action entropy
+    over the next round's pool, which that posterior's policy drove (None for the last)."""
+    return [float(r["uncertainty_pool"]) for r in records] + [None]
+
+
+def expert_cosine(weights: list[float], expert: str, cfg: ActiveBIRLConfig) -> float:
+    """Cosine of a policy's weights with the expert's, both as unit vectors on the sampler's
+    scaled features (as scripts/bayes_styles.py compares them)."""
+    from bayes_styles import expert_weights  # a sibling script
+
+    feats = tuple(cfg.birl.features)
+    _, scales = subset_scales(feats, cfg.birl.feature_scales)
+    mine = sphere_weights(np.asarray(weights, dtype=float), feats, scales)
+    return cosine(mine, sphere_weights(expert_weights(expert, feats), feats, scales))
+
+
+def mean_table(table: dict[str, dict[int, list[float]]], sels: list[str], fmt: str) -> list[str]:
+    """Markdown rows ``| queries | mean (min - max) per selection |``."""
+    qs = sorted({q for d in table.values() for q in d})
+    lines = []
+    for q in qs:
+        cells = []
+        for s in sels:
+            v = table.get(s, {}).get(q, [])
+            cells.append(f"{np.mean(v):{fmt}} ({min(v):{fmt}} - {max(v):{fmt}})" if v else "-")
+        lines.append(f"| {q} | " + " | ".join(cells) + " |")
+    return lines
 
 
 def summary_text(
     rows: list[dict[str, Any]], refs: dict[str, dict[str, float]], args: argparse.Namespace
 ) -> str:
     table = curve_table(rows)
-    qs = sorted({q for d in table.values() for q in d})
     sels = [s for s in SELECTIONS if s in table]
     seeds = sorted({r["seed"] for r in rows})
     lines = [
@@ -87,12 +123,21 @@ def summary_text(
         "| expert queries | " + " | ".join(sels) + " |",
         "|---" * (1 + len(sels)) + "|",
     ]
-    for q in qs:
-        cells = []
-        for s in sels:
-            v = table[s].get(q, [])
-            cells.append(f"{np.mean(v):.3f} ({min(v):.3f} - {max(v):.3f})" if v else "-")
-        lines.append(f"| {q} | " + " | ".join(cells) + " |")
+    lines += mean_table(table, sels, ".3f")
+    head = ["", "| expert queries | " + " | ".join(sels) + " |", "|---" * (1 + len(sels)) + "|"]
+    lines += [
+        "",
+        f"Cosine of the policy's reward with the {args.expert} expert's (unit vectors on the "
+        "sampler's scaled features), mean (min - max):",
+        *head,
+        *mean_table(curve_table(rows, "cosine"), sels, ".3f"),
+        "",
+        "The posterior's remaining uncertainty on the learner's own states: mean entropy (nats)"
+        " of the greedy action over the next round's pool, which that posterior's policy drove"
+        " (none after the last round), mean (min - max):",
+        *head,
+        *mean_table(curve_table(rows, "pool_entropy_next"), sels, ".3f"),
+    ]
     lines += ["", f"Queries to reach {TARGET} normalized (per training seed; - never):", ""]
     lines += ["| training seed | " + " | ".join(sels) + " |", "|---" * (1 + len(sels)) + "|"]
     for seed in seeds:
@@ -108,19 +153,21 @@ def summary_text(
         lines.append(f"| {seed} | " + " | ".join(cells) + " |")
     lines += [
         "",
-        "Per posterior: training seed, selection, queries, return, crash, normalized, mean "
-        "entropy of the round's chosen states, R-hat max, ESS min:",
+        "Per posterior: training seed, selection, queries, return, crash, normalized, cosine with"
+        " the expert, mean entropy of the round's chosen states, share of them where the policy"
+        " that drove the pool acted as the expert would, R-hat max, ESS min:",
         "",
-        "| seed | selection | queries | return | crash | normalized | entropy chosen | R-hat "
-        "| ESS |",
-        "|---" * 9 + "|",
+        "| seed | selection | queries | return | crash | normalized | cosine | entropy chosen "
+        "| agreement | R-hat | ESS |",
+        "|---" * 11 + "|",
     ]
     for r in rows:
-        h = r.get("uncertainty_chosen")
+        h, a = r.get("uncertainty_chosen"), r.get("agreement")
         lines.append(
             f"| {r['seed']} | {r['selection']} | {r['queries']} | {r['return']:.2f} | "
-            f"{r['crash_rate']:.0%} | {r['normalized']:.3f} | "
-            f"{'-' if h is None else f'{h:.3f}'} | {r['rhat_max']:.3f} | {r['ess_min']:.0f} |"
+            f"{r['crash_rate']:.0%} | {r['normalized']:.3f} | {r['cosine']:.3f} | "
+            f"{'-' if h is None else f'{h:.3f}'} | {'-' if a is None else f'{a:.2f}'} | "
+            f"{r['rhat_max']:.3f} | {r['ess_min']:.0f} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -158,6 +205,11 @@ def main() -> None:
     ap.add_argument("--tiny-config", action="store_true", help="ActiveBIRLConfig.fast() (tests)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument(
+        "--summarize",
+        action="store_true",
+        help="rebuild summary.md and the figure from --out's results.json (no runs)",
+    )
     args = ap.parse_args()
     for s in args.seeds:
         check_training_seed(s)
@@ -170,8 +222,12 @@ def main() -> None:
         pool_episodes=args.pool_episodes,
     )
     base.validate()
-    args.out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
+    if args.summarize:
+        d = json.loads((args.out / "results.json").read_text())
+        finish(d["rows"], d["runs"], d["references"], args, base, t_start)
+        return
+    args.out.mkdir(parents=True, exist_ok=True)
 
     def run_eval(policy: Any) -> dict[str, float]:
         df = evaluate(policy, args.preset, args.episodes, args.eval_seed, workers=args.workers)
@@ -230,6 +286,28 @@ def main() -> None:
                 ),
                 flush=True,
             )
+    finish(rows, runs, refs, args, base, t_start)
+
+
+def finish(
+    rows: list[dict[str, Any]],
+    runs: list[dict[str, Any]],
+    refs: dict[str, dict[str, float]],
+    args: argparse.Namespace,
+    base: ActiveBIRLConfig,
+    t_start: float,
+) -> None:
+    """Every posterior's cosine with the expert and remaining uncertainty, then results.json,
+    summary.md, manifest.json and the figure."""
+    for run in runs:
+        mine = [r for r in rows if (r["seed"], r["selection"]) == (run["seed"], run["selection"])]
+        for r, h in zip(
+            sorted(mine, key=lambda r: r["queries"]), residual_uncertainty(run["records"])
+        ):
+            r["pool_entropy_next"] = h
+    for r in rows:
+        r["cosine"] = expert_cosine(r["weights"], args.expert, base)
+    write_json(args.out / "results.json", {"references": refs, "rows": rows, "runs": runs})
     write_summary(
         args.out,
         summary_text(rows, refs, args),
