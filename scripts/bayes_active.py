@@ -34,6 +34,7 @@ from drive_il.algos.reward.posterior import cosine, sphere_weights
 from drive_il.bench.figures import pyplot, save_figure
 from drive_il.bench.report import write_json, write_summary
 from drive_il.data.demos import ExpertSource
+from drive_il.data.io import git_commit
 from drive_il.eval import evaluate, normalized_score
 from drive_il.experts import load_expert
 from drive_il.policies import load_policy
@@ -211,6 +212,7 @@ def main() -> None:
         help="rebuild summary.md and the figure from --out's results.json (no runs)",
     )
     args = ap.parse_args()
+    git_commit()  # cached now: the manifest names the code the run started with
     for s in args.seeds:
         check_training_seed(s)
     eval_seeds(args.episodes, args.eval_seed)
@@ -225,7 +227,9 @@ def main() -> None:
     t_start = time.perf_counter()
     if args.summarize:
         d = json.loads((args.out / "results.json").read_text())
-        finish(d["rows"], d["runs"], d["references"], args, base, t_start)
+        old = args.out / "manifest.json"  # the run's own wall time, not this summary's
+        wall = json.loads(old.read_text()).get("wall_time_s") if old.exists() else None
+        finish(d["rows"], d["runs"], d["references"], args, base, wall)
         return
     args.out.mkdir(parents=True, exist_ok=True)
 
@@ -286,7 +290,7 @@ def main() -> None:
                 ),
                 flush=True,
             )
-    finish(rows, runs, refs, args, base, t_start)
+    finish(rows, runs, refs, args, base, time.perf_counter() - t_start)
 
 
 def finish(
@@ -295,7 +299,7 @@ def finish(
     refs: dict[str, dict[str, float]],
     args: argparse.Namespace,
     base: ActiveBIRLConfig,
-    t_start: float,
+    wall: float | None,
 ) -> None:
     """Every posterior's cosine with the expert and remaining uncertainty, then results.json,
     summary.md, manifest.json and the figure."""
@@ -315,7 +319,7 @@ def finish(
             "command": "scripts/bayes_active.py",
             "args": {k: str(v) for k, v in vars(args).items()},
             "config": dataclasses.asdict(base),
-            "wall_time_s": time.perf_counter() - t_start,
+            "wall_time_s": wall,
         },
     )
     plot(rows, args.out / "normalized_vs_queries.png")
