@@ -102,30 +102,36 @@ def mean_table(table: dict[str, dict[int, list[float]]], sels: list[str], fmt: s
     return lines
 
 
+def _cell(x: float | None, spec: str) -> str:
+    return "-" if x is None else format(x, spec)
+
+
 def summary_text(
-    rows: list[dict[str, Any]], refs: dict[str, dict[str, float]], args: argparse.Namespace
+    rows: list[dict[str, Any]], refs: dict[str, dict[str, float]] | None, args: argparse.Namespace
 ) -> str:
-    table = curve_table(rows)
-    sels = [s for s in SELECTIONS if s in table]
+    sels = [s for s in SELECTIONS if any(r["selection"] == s for r in rows)]
     seeds = sorted({r["seed"] for r in rows})
+    evaluated = sorted({r["seed"] for r in rows if r.get("normalized") is not None})
+    head = ["", "| expert queries | " + " | ".join(sels) + " |", "|---" * (1 + len(sels)) + "|"]
     lines = [
         f"# Active queries for Bayesian IRL ({args.expert}, preset {args.preset})",
         "",
         f"Training seeds {seeds} ({args.demos} demonstration(s) each, disjoint blocks); "
         f"{args.queries} expert queries, {args.queries_per_round} a round, pools of "
-        f"{args.pool_episodes} rollouts; evaluation: {args.episodes} episodes from seed "
-        f"{args.eval_seed} for every policy.",
-        "",
-        f"References on these seeds: expert return {refs['expert']['return']:.2f} "
-        f"(crash {refs['expert']['crash_rate']:.0%}), random {refs['random']['return']:.2f}.",
-        "",
-        "Mean normalized score over the training seeds (min - max):",
-        "",
-        "| expert queries | " + " | ".join(sels) + " |",
-        "|---" * (1 + len(sels)) + "|",
+        f"{args.pool_episodes} rollouts.",
     ]
-    lines += mean_table(table, sels, ".3f")
-    head = ["", "| expert queries | " + " | ".join(sels) + " |", "|---" * (1 + len(sels)) + "|"]
+    if refs is not None and evaluated:
+        lines += [
+            "",
+            f"Evaluated: training seeds {evaluated}, {args.episodes} episodes from seed "
+            f"{args.eval_seed} for every policy. References on these seeds: expert return "
+            f"{refs['expert']['return']:.2f} (crash {refs['expert']['crash_rate']:.0%}), random "
+            f"{refs['random']['return']:.2f}.",
+            "",
+            "Mean normalized score over the evaluated training seeds (min - max):",
+            *head,
+            *mean_table(curve_table(rows), sels, ".3f"),
+        ]
     lines += [
         "",
         f"Cosine of the policy's reward with the {args.expert} expert's (unit vectors on the "
@@ -139,55 +145,63 @@ def summary_text(
         *head,
         *mean_table(curve_table(rows, "pool_entropy_next"), sels, ".3f"),
     ]
-    lines += ["", f"Queries to reach {TARGET} normalized (per training seed; - never):", ""]
-    lines += ["| training seed | " + " | ".join(sels) + " |", "|---" * (1 + len(sels)) + "|"]
-    for seed in seeds:
-        cells = []
-        for s in sels:
-            pts = [
-                (r["queries"], r["normalized"])
-                for r in rows
-                if (r["seed"], r["selection"]) == (seed, s)
-            ]
-            n = queries_to_reach(pts)
-            cells.append("-" if n is None else str(n))
-        lines.append(f"| {seed} | " + " | ".join(cells) + " |")
+    if evaluated:
+        lines += ["", f"Queries to reach {TARGET} normalized (per training seed; - never):", ""]
+        lines += ["| training seed | " + " | ".join(sels) + " |", "|---" * (1 + len(sels)) + "|"]
+        for seed in evaluated:
+            cells = []
+            for s in sels:
+                pts = [
+                    (r["queries"], r["normalized"])
+                    for r in rows
+                    if (r["seed"], r["selection"]) == (seed, s) and r["normalized"] is not None
+                ]
+                n = queries_to_reach(pts)
+                cells.append("-" if n is None else str(n))
+            lines.append(f"| {seed} | " + " | ".join(cells) + " |")
     lines += [
         "",
         "Per posterior: training seed, selection, queries, return, crash, normalized, cosine with"
         " the expert, mean entropy of the round's chosen states, share of them where the policy"
-        " that drove the pool acted as the expert would, R-hat max, ESS min:",
+        " that drove the pool acted as the expert would, remaining entropy on the next pool, "
+        "R-hat max, ESS min:",
         "",
         "| seed | selection | queries | return | crash | normalized | cosine | entropy chosen "
-        "| agreement | R-hat | ESS |",
-        "|---" * 11 + "|",
+        "| agreement | remaining entropy | R-hat | ESS |",
+        "|---" * 12 + "|",
     ]
     for r in rows:
-        h, a = r.get("uncertainty_chosen"), r.get("agreement")
         lines.append(
-            f"| {r['seed']} | {r['selection']} | {r['queries']} | {r['return']:.2f} | "
-            f"{r['crash_rate']:.0%} | {r['normalized']:.3f} | {r['cosine']:.3f} | "
-            f"{'-' if h is None else f'{h:.3f}'} | {'-' if a is None else f'{a:.2f}'} | "
+            f"| {r['seed']} | {r['selection']} | {r['queries']} | {_cell(r['return'], '.2f')} | "
+            f"{_cell(r['crash_rate'], '.0%')} | {_cell(r['normalized'], '.3f')} | "
+            f"{r['cosine']:.3f} | {_cell(r.get('uncertainty_chosen'), '.3f')} | "
+            f"{_cell(r.get('agreement'), '.2f')} | {_cell(r.get('pool_entropy_next'), '.3f')} | "
             f"{r['rhat_max']:.3f} | {r['ess_min']:.0f} |"
         )
     return "\n".join(lines) + "\n"
 
 
 def plot(rows: list[dict[str, Any]], path: Path) -> Path:
+    """Normalized score (evaluated seeds) and remaining uncertainty against expert queries:
+    thin lines per training seed, the mean with markers."""
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for color, sel in zip(("C0", "C1"), SELECTIONS):
-        mine = [r for r in rows if r["selection"] == sel]
-        for seed in sorted({r["seed"] for r in mine}):
-            pts = sorted((r["queries"], r["normalized"]) for r in mine if r["seed"] == seed)
-            ax.plot(*zip(*pts), color=color, alpha=0.3, lw=1)
-        mean = {q: np.mean(v) for q, v in sorted(curve_table(mine).get(sel, {}).items())}
-        if mean:
-            ax.plot(list(mean), list(mean.values()), color=color, marker="o", label=sel)
-    ax.axhline(TARGET, color="#888888", ls="--", lw=1)
-    ax.set_xlabel("expert queries (beyond the demonstrations)")
-    ax.set_ylabel("normalized score")
-    ax.legend()
+    panels = [("normalized", "normalized score"), ("pool_entropy_next", "remaining entropy (nats)")]
+    panels = [(k, y) for k, y in panels if any(r.get(k) is not None for r in rows)]
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4), squeeze=False)
+    for ax, (key, ylabel) in zip(axes[0], panels):
+        for color, sel in zip(("C0", "C1"), SELECTIONS):
+            mine = [r for r in rows if r["selection"] == sel and r.get(key) is not None]
+            for seed in sorted({r["seed"] for r in mine}):
+                pts = sorted((r["queries"], r[key]) for r in mine if r["seed"] == seed)
+                ax.plot(*zip(*pts), color=color, alpha=0.3, lw=1)
+            mean = {q: np.mean(v) for q, v in sorted(curve_table(mine, key).get(sel, {}).items())}
+            if mean:
+                ax.plot(list(mean), list(mean.values()), color=color, marker="o", label=sel)
+        if key == "normalized":
+            ax.axhline(TARGET, color="#888888", ls="--", lw=1)
+        ax.set_xlabel("expert queries (beyond the demonstrations)")
+        ax.set_ylabel(ylabel)
+        ax.legend()
     return save_figure(fig, path)
 
 
@@ -201,7 +215,9 @@ def main() -> None:
     ap.add_argument("--queries-per-round", type=int, default=10)
     ap.add_argument("--pool-episodes", type=int, default=2)
     ap.add_argument("--selections", nargs="+", default=list(SELECTIONS), choices=SELECTIONS)
-    ap.add_argument("--episodes", type=int, default=20, help="evaluation episodes per policy")
+    ap.add_argument(
+        "--episodes", type=int, default=20, help="evaluation episodes per policy (0: none)"
+    )
     ap.add_argument("--eval-seed", type=int, default=3_400_000)
     ap.add_argument("--tiny-config", action="store_true", help="ActiveBIRLConfig.fast() (tests)")
     ap.add_argument("--workers", type=int, default=1)
@@ -211,11 +227,18 @@ def main() -> None:
         action="store_true",
         help="rebuild summary.md and the figure from --out's results.json (no runs)",
     )
+    ap.add_argument(
+        "--inputs",
+        nargs="+",
+        type=Path,
+        help="with --summarize: the results.json files to join (default: --out's)",
+    )
     args = ap.parse_args()
     git_commit()  # cached now: the manifest names the code the run started with
     for s in args.seeds:
         check_training_seed(s)
-    eval_seeds(args.episodes, args.eval_seed)
+    if args.episodes:
+        eval_seeds(args.episodes, args.eval_seed)
     base = ActiveBIRLConfig.fast() if args.tiny_config else ActiveBIRLConfig()
     base = dataclasses.replace(
         base,
@@ -226,10 +249,14 @@ def main() -> None:
     base.validate()
     t_start = time.perf_counter()
     if args.summarize:
-        d = json.loads((args.out / "results.json").read_text())
+        parts = [
+            json.loads(Path(f).read_text()) for f in args.inputs or [args.out / "results.json"]
+        ]
+        refs0 = next((d["references"] for d in parts if d.get("references")), None)
         old = args.out / "manifest.json"  # the run's own wall time, not this summary's
         wall = json.loads(old.read_text()).get("wall_time_s") if old.exists() else None
-        finish(d["rows"], d["runs"], d["references"], args, base, wall)
+        rows0 = [r for d in parts for r in d["rows"]]
+        finish(rows0, [x for d in parts for x in d["runs"]], refs0, args, base, wall)
         return
     args.out.mkdir(parents=True, exist_ok=True)
 
@@ -237,10 +264,12 @@ def main() -> None:
         df = evaluate(policy, args.preset, args.episodes, args.eval_seed, workers=args.workers)
         return {"return": float(df["return"].mean()), "crash_rate": float(df["crashed"].mean())}
 
-    refs = {
-        "expert": run_eval(load_expert(args.expert)),
-        "random": run_eval(load_policy("random")),
-    }
+    refs = None
+    if args.episodes:
+        refs = {
+            "expert": run_eval(load_expert(args.expert)),
+            "random": run_eval(load_policy("random")),
+        }
     cache: dict[tuple[float, ...], dict[str, float]] = {}
     rows: list[dict[str, Any]] = []
     runs: list[dict[str, Any]] = []
@@ -255,9 +284,13 @@ def main() -> None:
             }
             for q, w in posteriors(res):
                 key = tuple(np.round(w, 12))
-                if key not in cache:
+                if key not in cache and refs is not None:
                     cache[key] = run_eval(policy_of_weights(w, cfg.birl.planner, f"{sel}-q{q}"))
-                ev = cache[key]
+                ev = cache.get(key, {"return": None, "crash_rate": None})
+                nrm = None
+                if refs is not None:
+                    lo, hi = refs["random"]["return"], refs["expert"]["return"]
+                    nrm = float(normalized_score(ev["return"], lo, hi))
                 rec = by_q.get(q, initial)
                 rows.append(
                     {
@@ -265,11 +298,7 @@ def main() -> None:
                         "selection": sel,
                         "queries": q,
                         **ev,
-                        "normalized": float(
-                            normalized_score(
-                                ev["return"], refs["random"]["return"], refs["expert"]["return"]
-                            )
-                        ),
+                        "normalized": nrm,
                         "uncertainty_chosen": rec.get("uncertainty_chosen"),
                         "agreement": rec.get("agreement"),
                         "rhat_max": rec["rhat_max"],
@@ -284,7 +313,7 @@ def main() -> None:
             print(
                 f"seed {seed} {sel}: "
                 + ", ".join(
-                    f"{r['queries']}:{r['normalized']:.3f}"
+                    f"{r['queries']}:{_cell(r['normalized'], '.3f')}"
                     for r in rows
                     if (r["seed"], r["selection"]) == (seed, sel)
                 ),
@@ -296,7 +325,7 @@ def main() -> None:
 def finish(
     rows: list[dict[str, Any]],
     runs: list[dict[str, Any]],
-    refs: dict[str, dict[str, float]],
+    refs: dict[str, dict[str, float]] | None,
     args: argparse.Namespace,
     base: ActiveBIRLConfig,
     wall: float | None,
