@@ -249,13 +249,18 @@ def main() -> None:
     base.validate()
     t_start = time.perf_counter()
     if args.summarize:
-        parts = [
-            json.loads(Path(f).read_text()) for f in args.inputs or [args.out / "results.json"]
-        ]
+        target = args.out / "results.json"
+        files = [Path(f) for f in args.inputs or [target]]
+        if args.inputs and any(f.resolve() == target.resolve() for f in files):
+            raise SystemExit("--inputs must not include --out's results.json (it is rewritten)")
+        parts = [json.loads(f.read_text()) for f in files]
         refs0 = next((d["references"] for d in parts if d.get("references")), None)
-        old = args.out / "manifest.json"  # the run's own wall time, not this summary's
-        wall = json.loads(old.read_text()).get("wall_time_s") if old.exists() else None
+        # the runs' own wall times (their manifests), not this summary's
+        manifests = [f.with_name("manifest.json") for f in files]
+        walls = [json.loads(m.read_text()).get("wall_time_s") for m in manifests if m.exists()]
+        wall = sum(walls) if len(walls) == len(files) and None not in walls else None
         rows0 = [r for d in parts for r in d["rows"]]
+        args.out.mkdir(parents=True, exist_ok=True)
         finish(rows0, [x for d in parts for x in d["runs"]], refs0, args, base, wall)
         return
     args.out.mkdir(parents=True, exist_ok=True)
@@ -286,11 +291,11 @@ def main() -> None:
                 key = tuple(np.round(w, 12))
                 if key not in cache and refs is not None:
                     cache[key] = run_eval(policy_of_weights(w, cfg.birl.planner, f"{sel}-q{q}"))
-                ev = cache.get(key, {"return": None, "crash_rate": None})
+                ev: dict[str, Any] = {"return": None, "crash_rate": None, **cache.get(key, {})}
                 nrm = None
                 if refs is not None:
                     lo, hi = refs["random"]["return"], refs["expert"]["return"]
-                    nrm = float(normalized_score(ev["return"], lo, hi))
+                    nrm = float(normalized_score(float(ev["return"]), lo, hi))
                 rec = by_q.get(q, initial)
                 rows.append(
                     {
