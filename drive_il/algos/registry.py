@@ -176,6 +176,15 @@ LEARNERS: dict[str, Learner] = {
             planner_based=True,
         ),
         Learner(
+            "birl-sufficient",
+            "drive_il.algos.reward.sufficiency",
+            "SufficiencyConfig",
+            "reward",
+            "demonstration sufficiency (Trinh, Chen & Brown 2024): Bayesian IRL on one more "
+            "demonstration at a time until the VaR of the normalized EVD is below a threshold",
+            planner_based=True,
+        ),
+        Learner(
             "trex",
             "drive_il.algos.reward.trex",
             "TREXConfig",

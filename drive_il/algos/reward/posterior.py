@@ -34,6 +34,8 @@ if TYPE_CHECKING:
     from drive_il.planners.ttc_vi import TTCPlanner
 
 POLICIES = ("mean", "map")
+POSTERIOR_KINDS = ("birl", "brex", "birl-sufficient")
+"""Saved models that hold a reward posterior (``drive-il posterior`` reads them)."""
 PROPOSALS = ("sphere", "adaptive")
 
 
@@ -325,8 +327,11 @@ def run_sampler(
     rng: np.random.Generator,
     progress: bool,
     desc: str,
+    *,
+    init: np.ndarray | None = None,
 ) -> Chains:
-    """The configured sampler from random unit starts (:func:`initial_states`); with the
+    """The configured sampler from random unit starts (:func:`initial_states`), or from
+    ``init`` (chains x k, e.g. the last states of earlier chains: a warm start); with the
     ``adaptive`` proposal the chains' states are returned as directions."""
     from drive_il.algos.reward.mcmc import metropolis_hastings, unit_rows
 
@@ -344,7 +349,7 @@ def run_sampler(
 
     chains = metropolis_hastings(
         density,
-        initial_states(cfg, k, rng, log_density),
+        initial_states(cfg, k, rng, log_density) if init is None else init,
         iterations=cfg.samples,
         burn_in=cfg.burn_in,
         thin=cfg.thin,
@@ -430,8 +435,10 @@ def posterior_of_model(path: str) -> tuple[RewardPosterior, str]:
     ckpt = load_checkpoint(path)
     kind = str(ckpt.get("kind"))
     model = ckpt.get("model")
-    if kind not in ("birl", "brex") or not isinstance(model, dict) or "posterior" not in model:
-        raise DriveILError(f"{path}: a {kind} model holds no reward posterior (train birl or brex)")
+    if kind not in POSTERIOR_KINDS or not isinstance(model, dict) or "posterior" not in model:
+        raise DriveILError(
+            f"{path}: a {kind} model holds no reward posterior (train one of {POSTERIOR_KINDS})"
+        )
     try:
         return posterior_from_state(model["posterior"]), kind
     except (KeyError, TypeError, ValueError) as e:

@@ -1,0 +1,136 @@
+"""Demonstration sufficiency's pieces without the simulator: the stopping rule on a constructed
+VaR sequence, the likelihood data of demonstrations added one at a time, warm-started chains
+and the config's bad values."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from drive_il.algos.reward import birl, sufficiency
+from drive_il.algos.reward.mcmc import metropolis_hastings
+from drive_il.algos.reward.model import subset_scales
+from drive_il.algos.reward.posterior import SamplerConfig, run_sampler
+from drive_il.errors import DriveILError
+from drive_il.planners.config import PlannerConfig
+
+
+def _assess(vars_: list[float]):
+    calls: list[int] = []
+
+    def assess(n: int) -> dict:
+        calls.append(n)
+        return {"demos": n, "nevd_var": vars_[n - 1]}
+
+    return assess, calls
+
+
+def test_the_loop_stops_at_the_first_var_below_the_threshold():
+    assess, calls = _assess([0.4, 0.2, 0.049, 0.01, 0.0])
+    records, reason = sufficiency.stop_loop(assess, 1, 5, 0.05)
+    assert reason == "threshold" and calls == [1, 2, 3]
+    assert [r["demos"] for r in records] == [1, 2, 3]
+    assert [r["sufficient"] for r in records] == [False, False, True]
+    # exactly at the threshold is not below it; NaN never is
+    assess, calls = _assess([0.05, float("nan"), 0.3])
+    records, reason = sufficiency.stop_loop(assess, 1, 3, 0.05)
+    assert reason == "max_demos" and calls == [1, 2, 3]
+    assert not any(r["sufficient"] for r in records)
+    # the first check comes after initial_demos
+    assess, calls = _assess([0.0, 0.0, 0.3, 0.01])
+    records, reason = sufficiency.stop_loop(assess, 3, 4, 0.05)
+    assert calls == [3, 4] and reason == "threshold" and records[-1]["demos"] == 4
+
+
+def _grid(n: int, seed: int):
+    """test_posterior's synthetic grid MDPs (the tests are not a package)."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(
+        "_posterior_tests", Path(__file__).with_name("test_posterior.py")
+    )
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod._grid(n, seed)
+
+
+def test_stacked_likelihood_data_gives_the_stacked_action_values():
+    planner = PlannerConfig(gamma=0.9, lookahead_steps=3)
+    cols, sc = subset_scales(birl.STYLE_FEATURES, (("collision", 10.0),))
+    parts = [
+        birl.boltzmann_data(_grid(n, seed=s), cols, sc, planner, "lookahead")
+        for n, s in ((2, 0), (3, 1))
+    ]
+    both = sufficiency.concat_data(*parts)
+    assert both.n_states == 5
+    w = np.random.default_rng(2).standard_normal((3, len(cols)))
+    want = np.concatenate([birl.q_values(p, w) for p in parts], axis=1)
+    np.testing.assert_allclose(birl.q_values(both, w), want, rtol=1e-6)
+    ll = birl.boltzmann_log_likelihood(both, 2.0)(w)
+    np.testing.assert_allclose(
+        ll, sum(birl.boltzmann_log_likelihood(p, 2.0)(w) for p in parts), rtol=1e-6
+    )
+    grid_only = birl.boltzmann_data(_grid(2, 0), cols, sc, planner, "grid")
+    with pytest.raises(DriveILError, match="different settings"):
+        sufficiency.concat_data(parts[0], grid_only)
+
+
+def test_warm_started_chains_start_from_the_given_states(rng):
+    """With ``init`` the sampler skips the random starts: the chains begin where told."""
+    target = np.array([0.6, 0.8])
+
+    def log_density(w: np.ndarray) -> np.ndarray:
+        return 50.0 * (w @ target)
+
+    cfg = SamplerConfig(chains=2, samples=3, burn_in=0, step=1e-6, adapt=False)
+    init = np.array([[1.0, 0.0], [0.0, 1.0]])
+    chains = run_sampler(log_density, 2, cfg, rng, False, "t", init=init)
+    np.testing.assert_allclose(chains.samples[:, 0], init, atol=1e-4)
+    # the same call through the sampler itself
+    again = metropolis_hastings(
+        log_density, init, iterations=3, burn_in=0, step=1e-6, rng=np.random.default_rng(0),
+        adapt=False,
+    )  # fmt: skip
+    np.testing.assert_allclose(again.samples[:, 0], init, atol=1e-4)
+
+
+@pytest.mark.parametrize(
+    ("changes", "needle"),
+    [
+        ({"threshold": 0.0}, "threshold must lie in (0, 1)"),
+        ({"threshold": 1.0}, "threshold must lie in (0, 1)"),
+        ({"threshold": float("nan")}, "threshold must be finite"),
+        ({"alpha": 1.0}, "alpha must lie in (0, 1)"),
+        ({"alpha": 0.0}, "alpha must lie in (0, 1)"),
+        ({"delta": 1.5}, "delta must lie in (0, 1)"),
+        ({"max_demos": 0}, "max_demos must be >= 1"),
+        ({"initial_demos": 0}, "initial_demos must lie in 1 .. max_demos"),
+        ({"initial_demos": 21}, "initial_demos must lie in 1 .. max_demos"),
+        ({"rollouts": 0}, "rollouts must be >= 1"),
+        ({"warm_samples": 0}, "warm_samples must be >= 1"),
+        ({"warm_burn_in": 1500}, "warm_burn_in must lie in 0 .. warm_samples - 1"),
+        ({"warm_burn_in": -1}, "warm_burn_in must lie in 0 .. warm_samples - 1"),
+    ],
+)
+def test_bad_config_values_are_one_line_errors(changes, needle):
+    cfg = dataclasses.replace(sufficiency.SufficiencyConfig(), **changes)
+    with pytest.raises(DriveILError, match=None) as e:
+        cfg.validate()
+    assert needle in str(e.value) and "\n" not in str(e.value)
+
+
+def test_default_and_fast_configs_validate_and_the_budget_sizes_the_loop():
+    sufficiency.SufficiencyConfig().validate()
+    fast = sufficiency.SufficiencyConfig.fast()
+    fast.validate()
+    assert fast.birl.policy == "map" and sufficiency.SufficiencyConfig().birl.policy == "map"
+    sized = sufficiency.for_budget(dataclasses.replace(fast, initial_demos=2), 1)
+    assert sized.max_demos == 1 and sized.initial_demos == 1
+    sized.validate()
+    bad = dataclasses.replace(fast, birl=dataclasses.replace(fast.birl, random_episodes=0))
+    with pytest.raises(DriveILError, match="random_episodes must be >= 1"):
+        bad.validate()
