@@ -46,6 +46,7 @@ def test_one_demonstration_per_check_until_max_demos(full_run, demos):
     assert ns == [1, 2, 3]  # monotone: one more demonstration per check
     steps = [r["demo_steps"] for r in res.records]
     assert steps == [sum(len(t) for t in demos.trajectories[:n]) for n in ns]
+    assert [r["rollouts"] for r in res.records] == ns  # paired: one rollout per demonstrated start
     assert all(r["nevd_var"] >= 0.001 and not r["sufficient"] for r in res.records)
     assert res.stats["stop_reason"] == "max_demos" and res.stats["demos_used"] == 3
     assert res.demos == 3 and res.expert_labels == demos.steps
@@ -72,8 +73,10 @@ def test_the_loop_stops_once_the_var_falls_below_the_threshold(full_run, demos):
     for got, want in zip(res.records, full_run.records):
         assert got["nevd_var"] == want["nevd_var"] and got["demos"] == want["demos"]
     # fewer demonstrations given than max_demos: the loop ends when they run out
-    short = sufficiency.train(_cfg(0.001), demos.first(2), seed=SEED)
+    fresh = dataclasses.replace(_cfg(0.001), paired=False, rollouts=2)
+    short = sufficiency.train(fresh, demos.first(2), seed=SEED)
     assert short.stats["stop_reason"] == "demonstrations" and short.demos == 2
+    assert [r["rollouts"] for r in short.records] == [2, 2]
 
 
 def test_the_stopped_model_loads_drives_and_holds_its_posterior(full_run, tmp_path):

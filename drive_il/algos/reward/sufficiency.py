@@ -13,8 +13,10 @@ For ``n = n_0, n_0 + 1, ..`` (at most ``max_demos`` and the demonstrations given
    warm-started from the last states of step ``n - 1``'s chains (a shorter burn-in: one more
    demonstration moves the posterior little);
 3. take the MAP (or posterior-mean) reward's planner ``pi_n`` and estimate its feature
-   expectations ``mu_pi`` by Monte Carlo rollouts on the demonstrations' own reset seeds first
-   (common random numbers), then fresh rollout seeds;
+   expectations ``mu_pi`` by rollouts on the n demonstrations' own reset seeds (``paired``:
+   common random numbers, so a policy that drives like the demonstrator on those starts has
+   EVD 0 under every sample; an in-sample estimate), or by Monte Carlo on fresh rollout
+   seeds;
 4. the normalized expected value difference to the demonstrations under every sample ``w_j``::
 
        nEVD_j = w_j . (mu_D - mu_pi) / w_j . (mu_D - mu_random)
@@ -97,9 +99,14 @@ class SufficiencyConfig:
     """Most demonstrations to add (the loop also ends when the given ones run out)."""
     initial_demos: int = 1
     """Demonstrations added before the first check."""
+    paired: bool = True
+    """Estimate each check's policy's feature expectations on the first n demonstrations' own
+    reset seeds, one rollout each (common random numbers: the difference to the demonstrator
+    on the same starts, free of the starts' sampling noise, but in-sample), instead of on
+    ``rollouts`` fresh rollout seeds (out of sample; the demonstrations' own sampling noise
+    then enters the EVD)."""
     rollouts: int = 10
-    """Monte Carlo rollouts of each step's policy for its feature expectations (the
-    demonstrations' own reset seeds first, then fresh rollout seeds)."""
+    """Monte Carlo rollouts per check on fresh rollout seeds (when not ``paired``)."""
     warm_samples: int = 1500
     """Steps per chain, burn-in included, at every check after the first (warm-started from
     the previous check's last states; the first check uses the sampler's settings)."""
@@ -287,7 +294,10 @@ def run_sufficiency(
             mu_random=mu_r,
         )
         policy = planner_policy(post.weights(b.policy), b.planner, f"{ALGO}-n{n}")
-        seeds = rollout_seeds([tr.seed for tr in sub.trajectories], cfg.rollouts, seed=seed)
+        if cfg.paired:  # the planner and the simulator are deterministic: one rollout a seed
+            seeds = rollout_seeds([tr.seed for tr in sub.trajectories], n, seed=seed)
+        else:
+            seeds = rollout_seeds([], cfg.rollouts, seed=seed, paired=False)
         mu_pi, eps = rollout_mu(
             policy, demos.preset, seeds, b.value_gamma, columns, scales, workers=workers
         )
@@ -302,6 +312,7 @@ def run_sufficiency(
             "nevd_mean": ev["nevd_mean"],
             "evd_var": ev["evd_var"],
             "evd_mean": ev["evd_mean"],
+            "rollouts": len(eps),
             "rollout_return": float(np.mean([e.stats["return"] for e in eps])),
             "rollout_crash_rate": float(np.mean([e.stats["crashed"] for e in eps])),
             "accept_rate": diag["accept_rate"],
