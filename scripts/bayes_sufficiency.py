@@ -195,6 +195,22 @@ def load_run_demos(
     return demos
 
 
+def check_demo_header(seed: int, path: str, n: int, preset: str) -> None:
+    """Before any work: the dataset at ``path`` holds training seed ``seed``'s first ``n``
+    demonstrations on ``preset`` (as far as its header says)."""
+    from drive_il.data.demos import DatasetSource
+    from drive_il.seeds import demo_seeds
+
+    meta = DatasetSource(Path(path), episodes=n).check()
+    seeds = meta.get("seeds")
+    if seeds is not None and [int(x) for x in seeds[:n]] != demo_seeds(seed, n):
+        raise DriveILError(
+            f"{path}: not training seed {seed}'s demonstrations (seeds {seeds[:3]}..)"
+        )
+    if meta.get("preset", preset) != preset:
+        raise DriveILError(f"{path}: demonstrations on {meta.get('preset')!r}, not {preset!r}")
+
+
 def fixed_policy(
     seed: int, demos: Any, budget: int, which: str, path: str | None, models: Path
 ) -> tuple[Any, dict[str, Any]]:
@@ -287,6 +303,8 @@ def main(argv: list[str] | None = None) -> int:
     for p in [*demo_dirs.values(), *fixed_models.values()]:
         if not Path(p).exists():
             raise DriveILError(f"{p} does not exist")
+    for seed, p in demo_dirs.items():
+        check_demo_header(seed, p, args.max_demos, args.preset)
     out = check_output(args.out, overwrite=args.resume, kind="dir")
     (out / "runs").mkdir(parents=True, exist_ok=True)
     (out / "models").mkdir(exist_ok=True)

@@ -134,3 +134,67 @@ def test_default_and_fast_configs_validate_and_the_budget_sizes_the_loop():
     bad = dataclasses.replace(fast, birl=dataclasses.replace(fast.birl, random_episodes=0))
     with pytest.raises(DriveILError, match="random_episodes must be >= 1"):
         bad.validate()
+
+
+@pytest.fixture(scope="module")
+def script(load_script):
+    return load_script("bayes_sufficiency")
+
+
+def _run(seed: int, used: int, short: float, fixed: float | None) -> dict:
+    run = {
+        "seed": seed,
+        "demos_used": used,
+        "stop_reason": "threshold",
+        "records": [{"demos": used, "nevd_var": 0.01}],
+        "stopped": {"shortfall": short, "normalized": 1 - short, "crash_rate": 0.0},
+    }
+    if fixed is not None:
+        run["fixed"] = {"shortfall": fixed, "normalized": 1 - fixed, "crash_rate": 0.05}
+    return run
+
+
+def test_sufficiency_script_summary_counts_runs_within_the_target(script):
+    assert script.shortfall(20.0, 10.0, 30.0) == pytest.approx(0.5)
+    runs = [_run(0, 3, 0.01, 0.0), _run(1, 5, 0.08, 0.02), _run(2, 1, 0.05, 0.06)]
+    s = script.summarize(runs, 20)
+    assert s["demos_used"] == [3, 5, 1] and s["demos_used_mean"] == pytest.approx(3.0)
+    assert s["within_target"] == 2 and s["fixed_within_target"] == 2  # 0.05 counts as within
+    assert s["shortfall_mean"] == pytest.approx(0.14 / 3) and s["fewer_demos_than_fixed"]
+    refs = {"episodes": 5, "first_seed": 3_500_000, "expert_return": 26.0, "random_return": 8.0}
+    cfg = {
+        "threshold": 0.05,
+        "alpha": 0.95,
+        "paired": True,
+        "rollouts": 10,
+        "birl": {"policy": "map"},
+    }
+    text = script.summary_markdown(runs, s, refs, cfg)
+    assert text.count("\n| ") == 4 and "2 of 3" in text  # header + 3 runs
+    assert script.summarize([_run(0, 20, 0.0, None)], 20)["fewer_demos_than_fixed"] is False
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--threshold", "1.5"], "threshold must lie in (0, 1)"),
+        (["--max-demos", "0"], "max_demos must be >= 1"),
+        (["--seeds", "0", "0"], "repeats a seed"),
+        (["--seeds", "99999"], "training seed 99999 is out of range"),
+        (["--eval-seed", "0"], "evaluation"),
+        (["--fixed-budget", "30"], "--fixed-budget must lie in 0 .. --max-demos"),
+        (["--demos", "zero=/x"], "--demos must be SEED=PATH"),
+        (["--fixed-model", "0=/no/such.pt"], "does not exist"),
+        (["--demos", "0=/no/such/dir"], "does not exist"),
+    ],
+)
+def test_sufficiency_script_bad_input_is_one_line_before_any_work(
+    script, argv, needle, tmp_path, capsys
+):
+    from drive_il.cli.common import exit_code
+
+    out = tmp_path / "out"
+    code = exit_code(lambda: script.main([*argv, "--out", str(out)]), "bayes_sufficiency")
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and needle in err[0], err
+    assert not out.exists()
