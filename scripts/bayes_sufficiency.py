@@ -14,8 +14,9 @@ read from ``--demos S=DIR`` (checked to hold exactly those seeds). Per run:
    ``--eval-seed``, as are the expert and the random policy (the same seeds, once for all runs);
    the true normalized shortfall is ``1 - (R_pi - R_random) / (R_expert - R_random)``;
 2. the fixed budget: ``birl`` on the first ``--fixed-budget`` demonstrations (or a saved
-   ``birl`` model, ``--fixed-model S=PATH``, checked to come from those demonstrations), driving
-   with the same reward as the stopped policy (MAP or posterior mean), evaluated the same way.
+   ``birl`` model, ``--fixed-model S=PATH``, checked to come from those demonstrations; none
+   with ``--no-train-fixed`` and no saved model), driving with the same reward as the stopped
+   policy (MAP or posterior mean), evaluated the same way.
 
 Writes ``results.json`` (per run: the VaR curve, demonstrations used, both policies'
 evaluations; the summary), ``summary.md`` and ``manifest.json``
@@ -78,6 +79,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--policy", choices=("map", "mean"), default=d.birl.policy)
     ap.add_argument("--fixed-budget", type=int, default=20, help="0: no fixed-budget runs")
     ap.add_argument("--fixed-model", action="append", metavar="S=PATH", help="saved birl model")
+    ap.add_argument(
+        "--no-train-fixed",
+        action="store_true",
+        help="no fixed-budget run for a seed without --fixed-model (instead of training birl)",
+    )
     ap.add_argument("--eval-episodes", type=int, default=100)
     ap.add_argument("--eval-seed", type=int, default=3_500_000)
     ap.add_argument("--workers", type=int, default=1)
@@ -361,7 +367,7 @@ def main(argv: list[str] | None = None) -> int:
                 evaluate(res.policy, args.preset, args.eval_episodes, args.eval_seed, args.workers)
             ),
         }
-        if args.fixed_budget:
+        if args.fixed_budget and (seed in fixed_models or not args.no_train_fixed):
             pol, info = fixed_policy(
                 seed,
                 demos,

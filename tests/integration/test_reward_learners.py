@@ -121,7 +121,7 @@ def _console(*args: str) -> subprocess.CompletedProcess:
         ("birl-sufficient", ("--max-demos", "0"), "max_demos must be >= 1"),
         ("birl-sufficient", ("--rollouts", "0"), "rollouts must be >= 1"),
         ("birl-sufficient", ("--initial-demos", "30"), "initial_demos must lie in 1 .. max_demos"),
-        ("birl-sufficient", ("--warm-burn-in", "1500"), "warm_burn_in must lie in 0 .."),
+        ("birl-sufficient", ("--warm-burn-in", "2000"), "warm_burn_in must lie in 0 .."),
         ("birl-sufficient", ("--random-episodes", "0"), "random_episodes must be >= 1"),
         ("birl-sufficient", ("--beta", "0"), "beta must be finite and > 0"),
         ("birl-sufficient", ("--mcmc-burn-in", "6000"), "must be less than the number of samples"),

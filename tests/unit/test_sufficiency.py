@@ -79,23 +79,37 @@ def test_stacked_likelihood_data_gives_the_stacked_action_values():
         sufficiency.concat_data(parts[0], grid_only)
 
 
-def test_warm_started_chains_start_from_the_given_states(rng):
-    """With ``init`` the sampler skips the random starts: the chains begin where told."""
-    target = np.array([0.6, 0.8])
+def test_warm_started_chains_continue_where_the_earlier_ones_ended(rng):
+    """A warm start begins at the earlier chains' final states with their adapted steps and,
+    for the adaptive proposal, keeps their learned covariance (no re-estimation)."""
+    target = np.array([0.6, 0.8, 0.0])
 
     def log_density(w: np.ndarray) -> np.ndarray:
-        return 50.0 * (w @ target)
+        return 20.0 * (w @ target)
 
-    cfg = SamplerConfig(chains=2, samples=3, burn_in=0, step=1e-6, adapt=False)
-    init = np.array([[1.0, 0.0], [0.0, 1.0]])
-    chains = run_sampler(log_density, 2, cfg, rng, False, "t", init=init)
-    np.testing.assert_allclose(chains.samples[:, 0], init, atol=1e-4)
-    # the same call through the sampler itself
-    again = metropolis_hastings(
-        log_density, init, iterations=3, burn_in=0, step=1e-6, rng=np.random.default_rng(0),
-        adapt=False,
-    )  # fmt: skip
-    np.testing.assert_allclose(again.samples[:, 0], init, atol=1e-4)
+    cfg = SamplerConfig(chains=2, samples=400, burn_in=200, proposal="adaptive")
+    first = run_sampler(log_density, 3, cfg, rng, False, "t")
+    assert first.chol is not None and first.last_state is not None
+    assert first.last_state.shape == (2, 3)
+    np.testing.assert_allclose(
+        first.samples[:, -1], first.last_state / np.linalg.norm(first.last_state, axis=1)[:, None]
+    )
+    still = dataclasses.replace(cfg, samples=3, burn_in=0, adapt=False)
+    tiny = dataclasses.replace(first, step=np.full(2, 1e-9))
+    again = run_sampler(log_density, 3, still, rng, False, "t", warm=tiny)
+    np.testing.assert_allclose(again.samples[:, 0], first.samples[:, -1], atol=1e-6)
+    warm = run_sampler(log_density, 3, dataclasses.replace(cfg, samples=300, burn_in=100), rng,
+                       False, "t", warm=first)  # fmt: skip
+    np.testing.assert_array_equal(warm.chol, first.chol)  # carried, not re-learned
+    assert np.isfinite(warm.samples).all()
+    with pytest.raises(DriveILError, match="init_chol"):
+        metropolis_hastings(
+            log_density, np.eye(2, 3), iterations=3, burn_in=0, rng=rng, init_chol=np.eye(3)
+        )
+    with pytest.raises(DriveILError, match="init_step"):
+        metropolis_hastings(
+            log_density, np.eye(2, 3), iterations=3, burn_in=0, rng=rng, init_step=np.zeros(2)
+        )
 
 
 @pytest.mark.parametrize(
@@ -112,7 +126,7 @@ def test_warm_started_chains_start_from_the_given_states(rng):
         ({"initial_demos": 21}, "initial_demos must lie in 1 .. max_demos"),
         ({"rollouts": 0}, "rollouts must be >= 1"),
         ({"warm_samples": 0}, "warm_samples must be >= 1"),
-        ({"warm_burn_in": 1500}, "warm_burn_in must lie in 0 .. warm_samples - 1"),
+        ({"warm_burn_in": 2000}, "warm_burn_in must lie in 0 .. warm_samples - 1"),
         ({"warm_burn_in": -1}, "warm_burn_in must lie in 0 .. warm_samples - 1"),
     ],
 )

@@ -75,6 +75,10 @@ class Chains:
     thin: int
     time_s: float
     """Wall time of the sampling."""
+    chol: np.ndarray | None = None
+    """(d, d) covariance factor of the proposal after adaptation (None: isotropic)."""
+    last_state: np.ndarray | None = None
+    """(C, d) the chains' final states in the sampler's own space (a warm start's init)."""
 
     @property
     def n_chains(self) -> int:
@@ -176,10 +180,14 @@ def metropolis_hastings(
     target_accept: float = 0.45,
     progress: bool = False,
     desc: str = "mcmc",
+    init_step: np.ndarray | None = None,
+    init_chol: np.ndarray | None = None,
 ) -> Chains:
     """Run ``C = len(init)`` chains for ``iterations`` steps each (see the module doc); keep
     every ``thin``-th state after ``burn_in``. ``init`` (C, d) is projected on the sphere when
-    ``sphere``; its log-density must be finite."""
+    ``sphere``; its log-density must be finite. ``init_step`` (C,) and ``init_chol`` (d, d;
+    Euclidean walk only) continue an earlier run's adapted proposal (a warm start): the step
+    keeps adapting during burn-in, the covariance factor stays as given unless ``adapt_cov``."""
     check_sampler_args(len(init), iterations, burn_in, thin, step)
     if not 0.0 < target_accept < 1.0:
         raise DriveILError(f"target acceptance must lie in (0, 1), got {target_accept}")
@@ -190,7 +198,11 @@ def metropolis_hastings(
     lp = np.asarray(log_density(w), dtype=float)
     if lp.shape != (n_c,) or not np.isfinite(lp).all():
         raise DriveILError("the initial states' log-density is not finite")
-    steps = np.full(n_c, float(step))
+    steps = np.full(n_c, float(step)) if init_step is None else np.array(init_step, dtype=float)
+    if steps.shape != (n_c,) or not (np.isfinite(steps) & (steps > 0)).all():
+        raise DriveILError(f"init_step must hold {n_c} positive steps")
+    if init_chol is not None and (sphere or np.shape(init_chol) != (d, d)):
+        raise DriveILError(f"init_chol must be a ({d}, {d}) factor of the Euclidean walk")
     n_keep = (iterations - burn_in) // thin
     samples = np.zeros((n_c, n_keep, d))
     lps = np.zeros((n_c, n_keep))
@@ -203,7 +215,7 @@ def metropolis_hastings(
         it = tqdm(it, desc=desc, unit="step", leave=False, mininterval=1.0)
     t0 = time.perf_counter()
     j = 0
-    chol = None
+    chol = None if init_chol is None else np.asarray(init_chol, dtype=float)
     quarter = burn_in // 4
     history = np.zeros((n_c, quarter, d)) if adapt_cov and quarter >= 2 else None
     for i in it:
@@ -240,6 +252,8 @@ def metropolis_hastings(
         burn_in=burn_in,
         thin=thin,
         time_s=time.perf_counter() - t0,
+        chol=chol,
+        last_state=w.copy(),
     )
 
 

@@ -320,6 +320,12 @@ def initial_states(
     return x[np.argsort(-np.where(np.isfinite(lp), lp, -np.inf), kind="stable")[: cfg.chains]]
 
 
+def warm_start(warm: Chains) -> np.ndarray:
+    """Where warm-started chains begin: the earlier chains' final states (their last kept
+    samples for chains that do not record them)."""
+    return warm.samples[:, -1] if warm.last_state is None else warm.last_state
+
+
 def run_sampler(
     log_density: Any,
     k: int,
@@ -328,11 +334,13 @@ def run_sampler(
     progress: bool,
     desc: str,
     *,
-    init: np.ndarray | None = None,
+    warm: Chains | None = None,
 ) -> Chains:
-    """The configured sampler from random unit starts (:func:`initial_states`), or from
-    ``init`` (chains x k, e.g. the last states of earlier chains: a warm start); with the
-    ``adaptive`` proposal the chains' states are returned as directions."""
+    """The configured sampler from random unit starts (:func:`initial_states`), or warm-started
+    from earlier chains ``warm`` (same chains and proposal): their last states, adapted steps
+    and, with the ``adaptive`` proposal, its learned covariance, kept through this run (the
+    step still adapts during burn-in). With the ``adaptive`` proposal the chains' states are
+    returned as directions."""
     from drive_il.algos.reward.mcmc import metropolis_hastings, unit_rows
 
     adaptive = cfg.proposal == "adaptive"
@@ -349,7 +357,7 @@ def run_sampler(
 
     chains = metropolis_hastings(
         density,
-        initial_states(cfg, k, rng, log_density) if init is None else init,
+        initial_states(cfg, k, rng, log_density) if warm is None else warm_start(warm),
         iterations=cfg.samples,
         burn_in=cfg.burn_in,
         thin=cfg.thin,
@@ -357,10 +365,12 @@ def run_sampler(
         rng=rng,
         sphere=not adaptive,
         adapt=cfg.adapt,
-        adapt_cov=adaptive and cfg.adapt,
+        adapt_cov=adaptive and cfg.adapt and (warm is None or warm.chol is None),
         target_accept=cfg.target_accept,
         progress=progress,
         desc=desc,
+        init_step=None if warm is None else warm.step,
+        init_chol=None if warm is None or not adaptive else warm.chol,
     )
     if adaptive:  # directions, and their log-posterior without the radial prior term
         r2 = (chains.samples**2).sum(-1)

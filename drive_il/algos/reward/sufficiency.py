@@ -10,8 +10,8 @@ For ``n = n_0, n_0 + 1, ..`` (at most ``max_demos`` and the demonstrations given
 1. add demonstration ``n`` to the Boltzmann likelihood (its TTC-grid MDPs and lookahead
    rollouts are built once, then appended to those of the earlier ones);
 2. sample the posterior over unit reward weights ``w`` by Metropolis-Hastings, the chains
-   warm-started from the last states of step ``n - 1``'s chains (a shorter burn-in: one more
-   demonstration moves the posterior little);
+   warm-started from check ``n - 1``'s: their final states, adapted steps and learned proposal
+   covariance (a shorter run: one more demonstration moves the posterior little);
 3. take the MAP (or posterior-mean) reward's planner ``pi_n`` and estimate its feature
    expectations ``mu_pi`` by rollouts on the n demonstrations' own reset seeds (``paired``:
    common random numbers, so a policy that drives like the demonstrator on those starts has
@@ -107,10 +107,11 @@ class SufficiencyConfig:
     then enters the EVD)."""
     rollouts: int = 10
     """Monte Carlo rollouts per check on fresh rollout seeds (when not ``paired``)."""
-    warm_samples: int = 1500
+    warm_samples: int = 2000
     """Steps per chain, burn-in included, at every check after the first (warm-started from
-    the previous check's last states; the first check uses the sampler's settings)."""
-    warm_burn_in: int = 300
+    the previous check's final states, adapted steps and learned proposal covariance; the
+    first check uses the sampler's settings)."""
+    warm_burn_in: int = 500
     """Burn-in steps per chain of a warm-started check."""
     birl: BIRLConfig = dataclasses.field(default_factory=lambda: BIRLConfig(policy="map"))
     """Bayesian IRL (likelihood, sampler, planner) at every check."""
@@ -281,7 +282,7 @@ def run_sufficiency(
             rng,
             progress,
             f"{ALGO} n={n}",
-            init=None if prev is None else prev.samples[:, -1],
+            warm=prev,
         )
         sub = demos.first(n)
         post = RewardPosterior(
