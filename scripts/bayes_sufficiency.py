@@ -274,13 +274,16 @@ def plots(out: Path, runs: list[dict[str, Any]], threshold: float, budget: int) 
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     save_figure(fig, pdir / "var_curves.png")
-    fig, ax = plt.subplots(figsize=(6, 3.6))
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.7 * len(runs)), 3.6))
     xs = np.arange(len(runs))
     ax.bar(xs - 0.2, [r["stopped"]["shortfall"] for r in runs], 0.4, label="stopped")
-    if all(r.get("fixed") for r in runs):
-        ax.bar(xs + 0.2, [r["fixed"]["shortfall"] for r in runs], 0.4, label=f"fixed {budget}")
+    fx = [i for i, r in enumerate(runs) if r.get("fixed")]
+    if fx:
+        ys = [runs[i]["fixed"]["shortfall"] for i in fx]
+        ax.bar(xs[fx] + 0.2, ys, 0.4, label=f"fixed budget {budget}")
     ax.axhline(SHORTFALL_TARGET, color="k", lw=0.8, ls="--", label="target")
-    ax.set_xticks(xs, [f"seed {r['seed']}\n{r['demos_used']} demos" for r in runs])
+    ax.set_xticks(xs, [f"s{r['seed']}\n{r['demos_used']}" for r in runs], fontsize=8)
+    ax.set_xlabel("training seed / demonstrations used")
     ax.set_ylabel("true normalized shortfall")
     ax.grid(alpha=0.3, axis="y")
     ax.legend(fontsize=8)
