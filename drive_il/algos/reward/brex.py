@@ -43,11 +43,10 @@ from drive_il.algos.base import Demos, Result, require
 from drive_il.algos.reward.apprenticeship import DEFAULT_FEATURES
 from drive_il.algos.reward.model import subset_scales
 from drive_il.algos.reward.posterior import (
-    RewardPosterior,
     SamplerConfig,
     bench_curves,
     bench_tables,
-    demo_feature_expectations,
+    chains_posterior,
     describe,
     posterior_policy,
     posterior_result,
@@ -267,15 +266,7 @@ def train(
     mu_r, steps = random_feature_expectations(
         demos.preset, cfg.random_episodes, columns, scales, cfg.value_gamma, seed
     )
-    post = RewardPosterior(
-        features=tuple(cfg.features),
-        scales=scales,
-        samples=chains.flat(),
-        log_post=chains.log_post.reshape(-1),
-        mu_demo=demo_feature_expectations(demos, columns, scales, cfg.value_gamma),
-        value_gamma=cfg.value_gamma,
-        mu_random=mu_r,
-    )
+    post = chains_posterior(cfg, chains, demos, columns, scales, mu_r)
     diff = ranked.counts[pairs[:, 0]] - ranked.counts[pairs[:, 1]]
     stats = {
         "trajectories": len(ranked.labels),

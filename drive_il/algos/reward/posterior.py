@@ -235,6 +235,27 @@ def demo_feature_expectations(
     return feature_expectations([tr.features for tr in demos.trajectories], gamma, columns, scales)
 
 
+def chains_posterior(
+    cfg: Any,
+    chains: Chains,
+    demos: Demos,
+    columns: np.ndarray,
+    scales: np.ndarray,
+    mu_random: np.ndarray | None,
+) -> RewardPosterior:
+    """The posterior of sampled ``chains`` on ``cfg.features`` (scaled by ``scales``), with
+    the demonstrations' feature expectations discounted by ``cfg.value_gamma``."""
+    return RewardPosterior(
+        features=tuple(cfg.features),
+        scales=scales,
+        samples=chains.flat(),
+        log_post=chains.log_post.reshape(-1),
+        mu_demo=demo_feature_expectations(demos, columns, scales, cfg.value_gamma),
+        value_gamma=cfg.value_gamma,
+        mu_random=mu_random,
+    )
+
+
 def random_feature_expectations(
     preset: str, episodes: int, columns: np.ndarray, scales: np.ndarray, gamma: float, seed: int
 ) -> tuple[np.ndarray | None, int]:

@@ -62,7 +62,7 @@ from drive_il.algos.reward.birl import (
 from drive_il.algos.reward.posterior import (
     RewardPosterior,
     SamplerConfig,
-    demo_feature_expectations,
+    chains_posterior,
     posterior_from_state,
     posterior_policy,
     posterior_result,
@@ -285,15 +285,7 @@ def run_sufficiency(
             warm=prev,
         )
         sub = demos.first(n)
-        post = RewardPosterior(
-            features=tuple(b.features),
-            scales=scales,
-            samples=chains.flat(),
-            log_post=chains.log_post.reshape(-1),
-            mu_demo=demo_feature_expectations(sub, columns, scales, b.value_gamma),
-            value_gamma=b.value_gamma,
-            mu_random=mu_r,
-        )
+        post = chains_posterior(b, chains, sub, columns, scales, mu_r)
         policy = planner_policy(post.weights(b.policy), b.planner, f"{ALGO}-n{n}")
         if cfg.paired:  # the planner and the simulator are deterministic: one rollout a seed
             seeds = rollout_seeds([tr.seed for tr in sub.trajectories], n, seed=seed)
