@@ -35,7 +35,7 @@ if TYPE_CHECKING:
 
 POLICIES = ("mean", "map")
 PROPOSALS = ("sphere", "adaptive")
-POSTERIOR_KINDS = ("birl", "birl-active", "brex")
+POSTERIOR_KINDS = ("birl", "birl-active", "birl-sufficient", "brex")
 """Learners whose saved model holds a reward posterior (``drive-il posterior`` reads them)."""
 
 
@@ -235,6 +235,27 @@ def demo_feature_expectations(
     return feature_expectations([tr.features for tr in demos.trajectories], gamma, columns, scales)
 
 
+def chains_posterior(
+    cfg: Any,
+    chains: Chains,
+    demos: Demos,
+    columns: np.ndarray,
+    scales: np.ndarray,
+    mu_random: np.ndarray | None,
+) -> RewardPosterior:
+    """The posterior of sampled ``chains`` on ``cfg.features`` (scaled by ``scales``), with
+    the demonstrations' feature expectations discounted by ``cfg.value_gamma``."""
+    return RewardPosterior(
+        features=tuple(cfg.features),
+        scales=scales,
+        samples=chains.flat(),
+        log_post=chains.log_post.reshape(-1),
+        mu_demo=demo_feature_expectations(demos, columns, scales, cfg.value_gamma),
+        value_gamma=cfg.value_gamma,
+        mu_random=mu_random,
+    )
+
+
 def random_feature_expectations(
     preset: str, episodes: int, columns: np.ndarray, scales: np.ndarray, gamma: float, seed: int
 ) -> tuple[np.ndarray | None, int]:
@@ -320,6 +341,12 @@ def initial_states(
     return x[np.argsort(-np.where(np.isfinite(lp), lp, -np.inf), kind="stable")[: cfg.chains]]
 
 
+def warm_start(warm: Chains) -> np.ndarray:
+    """Where warm-started chains begin: the earlier chains' final states (their last kept
+    samples for chains that do not record them)."""
+    return warm.samples[:, -1] if warm.last_state is None else warm.last_state
+
+
 def run_sampler(
     log_density: Any,
     k: int,
@@ -327,9 +354,14 @@ def run_sampler(
     rng: np.random.Generator,
     progress: bool,
     desc: str,
+    *,
+    warm: Chains | None = None,
 ) -> Chains:
-    """The configured sampler from random unit starts (:func:`initial_states`); with the
-    ``adaptive`` proposal the chains' states are returned as directions."""
+    """The configured sampler from random unit starts (:func:`initial_states`), or warm-started
+    from earlier chains ``warm`` (same chains and proposal): their last states, adapted steps
+    and, with the ``adaptive`` proposal, its learned covariance, kept through this run (the
+    step still adapts during burn-in). With the ``adaptive`` proposal the chains' states are
+    returned as directions."""
     from drive_il.algos.reward.mcmc import metropolis_hastings, unit_rows
 
     adaptive = cfg.proposal == "adaptive"
@@ -346,7 +378,7 @@ def run_sampler(
 
     chains = metropolis_hastings(
         density,
-        initial_states(cfg, k, rng, log_density),
+        initial_states(cfg, k, rng, log_density) if warm is None else warm_start(warm),
         iterations=cfg.samples,
         burn_in=cfg.burn_in,
         thin=cfg.thin,
@@ -354,10 +386,12 @@ def run_sampler(
         rng=rng,
         sphere=not adaptive,
         adapt=cfg.adapt,
-        adapt_cov=adaptive and cfg.adapt,
+        adapt_cov=adaptive and cfg.adapt and (warm is None or warm.chol is None),
         target_accept=cfg.target_accept,
         progress=progress,
         desc=desc,
+        init_step=None if warm is None else warm.step,
+        init_chol=None if warm is None or not adaptive else warm.chol,
     )
     if adaptive:  # directions, and their log-posterior without the radial prior term
         r2 = (chains.samples**2).sum(-1)
@@ -433,7 +467,9 @@ def posterior_of_model(path: str) -> tuple[RewardPosterior, str]:
     kind = str(ckpt.get("kind"))
     model = ckpt.get("model")
     if kind not in POSTERIOR_KINDS or not isinstance(model, dict) or "posterior" not in model:
-        raise DriveILError(f"{path}: a {kind} model holds no reward posterior (train birl or brex)")
+        raise DriveILError(
+            f"{path}: a {kind} model holds no reward posterior (train one of {POSTERIOR_KINDS})"
+        )
     try:
         return posterior_from_state(model["posterior"]), kind
     except (KeyError, TypeError, ValueError) as e:
