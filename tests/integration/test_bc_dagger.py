@@ -409,7 +409,8 @@ def test_dagger_same_records_with_two_workers(expert) -> None:
 CONTRACT_LEARNERS = [
     name
     for name, e in registry.LEARNERS.items()
-    if e.family in ("cloning", "peers") and not e.planner_based  # those: test_reward_learners
+    # planner-based: test_reward_learners; logged (d3rlpy): test_learners, test_d3rlpy_peer
+    if e.family in ("cloning", "peers") and not e.planner_based and not e.logged
 ]
 
 

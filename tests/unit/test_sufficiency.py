@@ -44,28 +44,14 @@ def test_the_loop_stops_at_the_first_var_below_the_threshold():
     assert calls == [3, 4] and reason == "threshold" and records[-1]["demos"] == 4
 
 
-def _grid(n: int, seed: int):
-    """test_posterior's synthetic grid MDPs (the tests are not a package)."""
-    import importlib.util
-    from pathlib import Path
-
-    spec = importlib.util.spec_from_file_location(
-        "_posterior_tests", Path(__file__).with_name("test_posterior.py")
-    )
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod._grid(n, seed)
-
-
-def test_stacked_likelihood_data_gives_the_stacked_action_values():
+def test_stacked_likelihood_data_gives_the_stacked_action_values(synthetic_grid):
     planner = PlannerConfig(gamma=0.9, lookahead_steps=3)
     cols, sc = subset_scales(birl.STYLE_FEATURES, (("collision", 10.0),))
     parts = [
-        birl.boltzmann_data(_grid(n, seed=s), cols, sc, planner, "lookahead")
+        birl.boltzmann_data(synthetic_grid(n, seed=s), cols, sc, planner, "lookahead")
         for n, s in ((2, 0), (3, 1))
     ]
-    both = sufficiency.concat_data(*parts)
+    both = parts[0].concat(parts[1])
     assert both.n_states == 5
     w = np.random.default_rng(2).standard_normal((3, len(cols)))
     want = np.concatenate([birl.q_values(p, w) for p in parts], axis=1)
@@ -74,9 +60,9 @@ def test_stacked_likelihood_data_gives_the_stacked_action_values():
     np.testing.assert_allclose(
         ll, sum(birl.boltzmann_log_likelihood(p, 2.0)(w) for p in parts), rtol=1e-6
     )
-    grid_only = birl.boltzmann_data(_grid(2, 0), cols, sc, planner, "grid")
-    with pytest.raises(DriveILError, match="different settings"):
-        sufficiency.concat_data(parts[0], grid_only)
+    grid_only = birl.boltzmann_data(synthetic_grid(2, 0), cols, sc, planner, "grid")
+    with pytest.raises(DriveILError, match="cannot join likelihood data"):
+        parts[0].concat(grid_only)
 
 
 def test_warm_started_chains_continue_where_the_earlier_ones_ended(rng):

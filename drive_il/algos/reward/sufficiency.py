@@ -55,7 +55,6 @@ from drive_il.algos.base import (
 )
 from drive_il.algos.reward.birl import (
     BIRLConfig,
-    BoltzmannData,
     boltzmann_data,
     boltzmann_log_likelihood,
 )
@@ -187,20 +186,6 @@ def stop_loop(
     return records, "max_demos"
 
 
-def concat_data(a: BoltzmannData, b: BoltzmannData) -> BoltzmannData:
-    """The likelihood data of two sets of demonstrated states (one grid shape), stacked."""
-    if a.next_vl.shape != b.next_vl.shape or not (a.next_vl == b.next_vl).all():
-        raise DriveILError("demonstrations with different grid MDPs (one preset only)")
-    if (a.look_phi is None) != (b.look_phi is None) or a.soft != b.soft:
-        raise DriveILError("demonstrations' likelihood data built with different settings")
-    fields = ("phi", "cont", "root_vl", "classes", "look_phi", "look_disc", "look_vl", "look_t")
-    stacked: dict[str, Any] = {
-        f: None if getattr(a, f) is None else np.concatenate([getattr(a, f), getattr(b, f)])
-        for f in fields
-    }
-    return dataclasses.replace(a, **stacked)
-
-
 @dataclasses.dataclass(frozen=True, eq=False)
 class Sufficiency:
     """What :func:`run_sufficiency` ends with: the per-check records, why it stopped, the
@@ -267,7 +252,7 @@ def run_sufficiency(
             if grid.seeds != (int(tr.seed),):
                 raise DriveILError(f"grid MDPs {i} were built from another demonstration")
         part = boltzmann_data(grid, columns, scales, b.planner, b.q_source)
-        state["data"] = part if state["data"] is None else concat_data(state["data"], part)
+        state["data"] = part if state["data"] is None else state["data"].concat(part)
         state["build"] += time.perf_counter() - t0
 
     def assess(n: int) -> dict[str, Any]:
