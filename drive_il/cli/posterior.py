@@ -1,6 +1,6 @@
 """``drive-il posterior MODEL --policy POLICY ...``: policies valued under a saved reward
-posterior (``birl`` or ``brex``): each policy is rolled out once on evaluation seeds, its feature
-expectations give its value under every posterior sample (see
+posterior (``birl``, ``birl-active``, ``birl-sufficient`` or ``brex``): each policy is rolled
+out once on evaluation seeds, its feature expectations give its value under every posterior sample (see
 :mod:`drive_il.algos.reward.posterior`): the posterior mean, the high-confidence lower bound on
 the ``alpha``-quantile, the EVD to the demonstrations with its ``1 - alpha`` VaR, and a reward-
 hacking flag; the policies are ranked by the lower bound."""
@@ -18,10 +18,15 @@ def add_parser(sub: Any) -> None:
 
     p = sub.add_parser(
         "posterior",
-        help="value policies under a saved reward posterior (birl, brex)",
+        help="value policies under a saved reward posterior (birl, birl-active, birl-sufficient, "
+        "brex)",
         description=__doc__.split("\n\n")[0].replace("``", "") if __doc__ else None,
     )
-    p.add_argument("model", metavar="MODEL", help="a model saved by drive-il train birl | brex")
+    p.add_argument(
+        "model",
+        metavar="MODEL",
+        help="a model saved by drive-il train birl | birl-active | birl-sufficient | brex",
+    )
     p.add_argument(
         "--policy",
         action="append",
