@@ -1,9 +1,9 @@
 """``drive-il posterior MODEL --policy POLICY ...``: policies valued under a saved reward
 posterior (``birl``, ``birl-active``, ``birl-sufficient`` or ``brex``): each policy is rolled
-out once on evaluation seeds, its feature expectations give its value under every posterior sample (see
-:mod:`drive_il.algos.reward.posterior`): the posterior mean, the high-confidence lower bound on
-the ``alpha``-quantile, the EVD to the demonstrations with its ``1 - alpha`` VaR, and a reward-
-hacking flag; the policies are ranked by the lower bound."""
+out once on evaluation seeds, its feature expectations give its value under every posterior
+sample (see :mod:`drive_il.algos.reward.posterior`): the posterior mean, the high-confidence
+lower bound on the ``alpha``-quantile, the EVD to the demonstrations with its ``1 - alpha``
+VaR, and a reward-hacking flag; the policies are ranked by the lower bound."""
 
 from __future__ import annotations
 
