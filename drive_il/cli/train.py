@@ -126,7 +126,6 @@ def source_from_args(args: argparse.Namespace, entry: Any) -> Any:
     from drive_il.data.demos import DatasetSource, ExpertSource
     from drive_il.errors import DriveILError
 
-    entry.check_available()
     if entry.logged:  # rewards: from the header here, every step by the learner on load
         logged = DatasetSource(args.logged, episodes=args.episodes)
         logged.check_rewards(entry.name)
@@ -187,6 +186,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from drive_il.seeds import check_training_seed
 
     entry = get(args.learner)
+    entry.check_available()
     cfg = options.config_from_args(entry.default_config(), args)
     cfg.validate()
     check_training_seed(args.seed)
