@@ -187,19 +187,8 @@ def grid_rows(grid: GridDemos, idx: np.ndarray, acts: np.ndarray) -> GridDemos:
     """The grid MDPs of the states ``idx`` of ``grid`` with demonstrated actions ``acts``."""
     import torch
 
-    t = torch.as_tensor(np.asarray(idx, dtype=np.int64))
-    look = grid.lookahead.select(t) if grid.lookahead is not None else None
-    return dataclasses.replace(
-        grid,
-        phi=grid.phi[t],
-        next_state=grid.next_state[t],
-        done=grid.done[t],
-        root=grid.root[t],
-        acts=torch.as_tensor(np.asarray(acts, dtype=np.int64)),
-        episode=grid.episode[t],
-        step=grid.step[t],
-        lookahead=look,
-    )
+    rows = grid.select(torch.as_tensor(np.asarray(idx, dtype=np.int64)))
+    return dataclasses.replace(rows, acts=torch.as_tensor(np.asarray(acts, dtype=np.int64)))
 
 
 def ask_expert(

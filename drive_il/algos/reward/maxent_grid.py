@@ -80,6 +80,20 @@ class GridDemos:
     lookahead: LookaheadDemos | None = None
     """The planner's lookahead rollouts of every action from every state (optional)."""
 
+    def select(self, idx: torch.Tensor) -> GridDemos:
+        """The states ``idx`` (with their lookahead rollouts)."""
+        return dataclasses.replace(
+            self,
+            phi=self.phi[idx],
+            next_state=self.next_state[idx],
+            done=self.done[idx],
+            root=self.root[idx],
+            acts=self.acts[idx],
+            episode=self.episode[idx],
+            step=self.step[idx],
+            lookahead=self.lookahead.select(idx) if self.lookahead is not None else None,
+        )
+
     def __post_init__(self) -> None:
         n = int(self.acts.shape[0])
         if (
