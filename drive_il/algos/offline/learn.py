@@ -21,7 +21,14 @@ def train_q(
 
     cfg.validate()
     tr = logged_transitions(demos, algo)
-    fit = qnet.fit_q(q, tr, method, seed=seed, progress=progress)
+    return q_result(
+        algo, cfg, demos, len(tr), qnet.fit_q(q, tr, method, seed=seed, progress=progress)
+    )
+
+
+def q_result(algo: str, cfg: Any, demos: Demos, transitions: int, fit: Any) -> Result:
+    """The result of a Q-learner's ``fit`` (its ``policy``, ``model`` with every checkpoint,
+    one record per checkpoint and ``wall_time_s``), ours or a peer's."""
     return Result(
         algo=algo,
         policy=fit.policy,
@@ -30,7 +37,7 @@ def train_q(
         train_time_s=fit.wall_time_s,
         demos=len(demos),
         demo_steps=demos.steps,
-        stats={"transitions": len(tr), **q_stats(fit.records, len(fit.records))},
+        stats={"transitions": transitions, **q_stats(fit.records, len(fit.records))},
         records=fit.records,
     )
 

@@ -31,9 +31,10 @@ from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any, ClassVar, Self
 
 from drive_il.algos.base import Demos, Result, check_finite_fields, in_range, require
-from drive_il.algos.offline.common import RECORDS_COLUMNS, QConfig, q_stats
+from drive_il.algos.offline.common import RECORDS_COLUMNS, QConfig
 from drive_il.algos.offline.learn import load_q_policy as load_policy
 from drive_il.algos.offline.learn import q_curves as bench_curves
+from drive_il.algos.offline.learn import q_result
 from drive_il.errors import DriveILError
 
 if TYPE_CHECKING:
@@ -80,6 +81,11 @@ class _D3rlpyConfig:
     def check_own(self) -> None:
         """The learner's own fields."""
 
+    @property
+    def learner(self) -> str:
+        """Its registry name, ``d3rlpy-<algo>``."""
+        return f"d3rlpy-{self.algo}"
+
 
 @dataclasses.dataclass(frozen=True)
 class D3rlpyCQLConfig(_D3rlpyConfig):
@@ -117,21 +123,9 @@ def train(
     from drive_il.algos.offline.data import logged_transitions
 
     cfg.validate()
-    name = f"d3rlpy-{cfg.algo}"
-    tr = logged_transitions(demos, name)
-    t0 = time.perf_counter()
+    tr = logged_transitions(demos, cfg.learner)
     fit = fit_d3rlpy(cfg, demos, tr, seed=seed, progress=progress)
-    return Result(
-        algo=name,
-        policy=fit.policy,
-        config=cfg,
-        model=fit.model,
-        train_time_s=time.perf_counter() - t0,
-        demos=len(demos),
-        demo_steps=demos.steps,
-        stats={"transitions": len(tr), **q_stats(fit.records, len(fit.records))},
-        records=fit.records,
-    )
+    return q_result(cfg.learner, cfg, demos, len(tr), fit)
 
 
 def _import_d3rlpy(name: str) -> Any:
@@ -252,11 +246,13 @@ def to_mlp(head: Any, scaler: Any, input_dim: int, sizes: tuple[int, ...]) -> An
 @dataclasses.dataclass
 class D3rlpyFit:
     """The converted policy, the model payload with every checkpoint, one record per
-    checkpoint, and d3rlpy's own trained learner (``algo``: not saved)."""
+    checkpoint, the training time (d3rlpy loaded) and d3rlpy's own trained learner (``algo``:
+    not saved)."""
 
     policy: Any
     model: dict[str, Any]
     records: list[dict[str, Any]]
+    wall_time_s: float
     algo: Any
 
 
@@ -266,7 +262,7 @@ def fit_d3rlpy(
     """Train d3rlpy's learner on the log ``demos`` (``tr``: its checked transitions) under
     ``seed`` and convert it (see the module docstring)."""
     with _global_rng(seed):
-        return _fit(_import_d3rlpy(f"d3rlpy-{cfg.algo}"), cfg, demos, tr, progress=progress)
+        return _fit(_import_d3rlpy(cfg.learner), cfg, demos, tr, progress=progress)
 
 
 def _fit(d3: Any, cfg: D3rlpyConfig, demos: Demos, tr: Transitions, *, progress: bool
@@ -276,7 +272,8 @@ def _fit(d3: Any, cfg: D3rlpyConfig, demos: Demos, tr: Transitions, *, progress:
 
     from drive_il.algos.offline.qnet import QPolicy, _Probe, _weights
 
-    name = f"d3rlpy-{cfg.algo}"
+    t0 = time.perf_counter()
+    name = cfg.learner
     sizes = tuple(int(h) for h in cfg.q.hidden_sizes)
     input_dim = int(np.prod(tr.obs.shape[1:]))
     tau = cfg.tau if isinstance(cfg, D3rlpyBCQConfig) else None
@@ -319,4 +316,5 @@ def _fit(d3: Any, cfg: D3rlpyConfig, demos: Demos, tr: Transitions, *, progress:
     q, g = nets()
     policy = QPolicy(q, obs_type=tr.obs_type, obs_shape=tuple(tr.obs.shape[1:]),
                      hidden_sizes=sizes, behavior=g, tau=tau, name=name)  # fmt: skip
-    return D3rlpyFit(policy, {**policy.payload(), "checkpoints": checkpoints}, records, algo)
+    model = {**policy.payload(), "checkpoints": checkpoints}
+    return D3rlpyFit(policy, model, records, time.perf_counter() - t0, algo)
