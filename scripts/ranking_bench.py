@@ -156,6 +156,7 @@ def main() -> None:
             "normalized": float(normalized_score(rets.mean(), r_rand, r_exp)),
             "crash_rate": float(np.mean([e.trajectory.crashed for e in eps])),
             "wall_time_s": time.perf_counter() - t0,
+            "train_time_s": float(res.train_time_s),
             **{k: v for k, v in res.stats.items() if isinstance(v, (int, float, str))},
         }
         if "reward" in res.model:
