@@ -309,6 +309,7 @@ def _ranking_probes() -> list[Probe]:
         ("flip share 0.7", ("--flip-share", "0.7"), "flip_share"),
         ("flip share NaN", ("--flip-share", "nan"), "flip"),
         ("ensemble 0", ("--ensemble", "0"), "ensemble"),
+        ("unknown labels", ("--labels", "votes"), "labels"),
         ("demonstrations of equal return", (), "same return"),
     ]
     out = [Probe(f"train trex {name}", (*trex, *extra), needle) for name, extra, needle in rows]
@@ -317,6 +318,11 @@ def _ranking_probes() -> list[Probe]:
             "train drex noise level 1.5",
             ("train", "drex", "--demos", "demos", "--noise-levels", "1.5", "--out", "m.pt"),
             "noise levels",
+        ),
+        Probe(
+            "train drex labels from returns",
+            ("train", "drex", "--demos", "demos", "--trex-labels", "returns", "--out", "m.pt"),
+            "labels",
         ),
         Probe(
             "train mwal signs without collision",
@@ -335,6 +341,7 @@ def _ranking_probes() -> list[Probe]:
                 ("label noise 0.6", ("--label-noise", "0.6"), "label_noise"),
                 ("fewer queries than rounds", ("--queries", "2", "--rounds", "3"), "queries"),
                 ("unknown selection", ("--selection", "best"), "selection"),
+                ("unknown after-crash", ("--after-crash", "skip"), "after-crash"),
             )
         ),
         *(

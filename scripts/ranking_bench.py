@@ -103,6 +103,28 @@ def _plot(path: Path, demo: tuple, held: tuple, pol: tuple, title: str) -> None:
     save_figure(fig, path, dpi=110)
 
 
+def _rounds(res: Any, seeds: list[int], r_rand: float, r_exp: float) -> list[dict[str, Any]]:
+    """Each round's reward driving the final policy's planner: score against queries asked."""
+    from drive_il.algos.reward.model import reward_from_state
+    from drive_il.algos.reward.planner_policy import planner_policy
+    from drive_il.eval import normalized_score
+
+    out = []
+    for rec, state in zip(res.records, res.model["round_rewards"], strict=True):
+        pol = planner_policy(reward_from_state(state), res.config.trex.planner, res.algo)
+        eps = _episodes(pol, seeds)
+        ret = float(np.mean([e.trajectory.ret for e in eps]))
+        out.append(
+            {
+                "queries": rec["queries"],
+                "episodes": len(seeds),
+                "normalized": float(normalized_score(ret, r_rand, r_exp)),
+                "crash_rate": float(np.mean([e.trajectory.crashed for e in eps])),
+            }
+        )
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--learner", required=True)
@@ -113,6 +135,12 @@ def main() -> None:
     ap.add_argument("--eval-episodes", type=int, default=100)
     ap.add_argument("--heldout-seed", type=int, default=600_000)
     ap.add_argument("--heldout-episodes", type=int, default=36)
+    ap.add_argument(
+        "--round-episodes",
+        type=int,
+        default=0,
+        help="also score each round's reward (preferences) on the first N evaluation seeds",
+    )
     ap.add_argument("--opt", action="append", default=[], help="config field=value")
     ap.add_argument("--out", required=True)
     ap.add_argument("--cache", default="/tmp/ranking-bench-cache", help="held-out trajectories")
@@ -176,6 +204,8 @@ def main() -> None:
                 f"{a.learner} seed {seed}: policy {row['normalized']:.2f} normalized, "
                 f"best demo {row['best_demo_normalized']:.2f}",
             )
+        if a.round_episodes and "round_rewards" in res.model:
+            row["rounds"] = _rounds(res, seeds_eval[: a.round_episodes], r_rand, r_exp)
         rows.append(row)
         print(json.dumps(row), flush=True)
     summary = {

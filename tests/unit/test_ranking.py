@@ -72,6 +72,19 @@ def test_snippets_respect_the_progress_prior_and_lengths():
         check_snippet_length(31, [5, 12, 30])
 
 
+def test_snippet_labels_answer_from_the_snippets_own_returns():
+    """labels="returns": the labeler sees each snippet's summed reward, not the ranking."""
+    from drive_il.algos.reward.trex import snippet_labels
+
+    feats = [np.zeros((10, 2)), np.zeros((10, 2))]
+    rewards = [np.r_[np.zeros(5), np.full(5, 9.0)], np.ones(10)]  # 0 is ranked worse overall...
+    sp = sample_snippets(feats, np.array([[0, 1]]), 2000, 4, np.random.default_rng(0),
+                         progress_prior=False)  # fmt: skip
+    y = snippet_labels(sp, rewards, np.random.default_rng(1))
+    late = sp.starts[:, 0] >= 5  # ...but its late snippets are worth 36 against 4
+    assert y[late].mean() < 0.01 and y[sp.starts[:, 0] + 4 <= 5].mean() > 0.97
+
+
 def test_mean_reward_is_the_members_mean_and_round_trips():
     rng = np.random.default_rng(0)
     mean, std = rng.normal(size=14), rng.uniform(0.5, 2, size=14)

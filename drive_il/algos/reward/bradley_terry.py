@@ -65,7 +65,7 @@ def fit_member(
     net.phi_std.copy_(torch.as_tensor(std))
     w = torch.as_tensor(pairs.worse, dtype=torch.float32)
     b = torch.as_tensor(pairs.better, dtype=torch.float32)
-    m = torch.as_tensor(pairs.mask, dtype=torch.float32)
+    mw, mb = (torch.as_tensor(m, dtype=torch.float32) for m in pairs.masks())
     y = torch.ones(len(pairs)) if labels is None else torch.as_tensor(labels, dtype=torch.float32)
     opt = torch.optim.Adam(net.parameters(), lr=s.lr, weight_decay=s.weight_decay)
     gen = torch.Generator().manual_seed(seed)
@@ -74,12 +74,13 @@ def fit_member(
         perm = torch.randperm(n, generator=gen)
         for i in range(0, n, s.batch_size):
             idx = perm[i : i + s.batch_size]
-            rw = net(w[idx]) * m[idx]
-            rb = net(b[idx]) * m[idx]
+            rw = net(w[idx]) * mw[idx]
+            rb = net(b[idx]) * mb[idx]
             logit = s.beta * (rb.sum(-1) - rw.sum(-1))
             loss = torch.nn.functional.binary_cross_entropy_with_logits(logit, y[idx])
             if s.reward_l2 > 0:
-                loss = loss + s.reward_l2 * (rw**2 + rb**2).sum() / (2 * m[idx].sum())
+                steps = mw[idx].sum() + mb[idx].sum()
+                loss = loss + s.reward_l2 * (rw**2 + rb**2).sum() / steps
             if not bool(torch.isfinite(loss)):
                 raise DriveILError(
                     f"Bradley-Terry fit: non-finite loss in epoch {epoch + 1}; lower lr"
@@ -89,12 +90,13 @@ def fit_member(
             opt.step()
     net.eval()
     with torch.no_grad():
-        acc = float(((_returns(net, b, m) - _returns(net, w, m)) > 0).float().mean())
+        acc = float(((_returns(net, b, mb) - _returns(net, w, mw)) > 0).float().mean())
     return learned_reward(net), acc
 
 
 def pair_accuracy(reward: LearnedReward, pairs: SnippetPairs) -> float:
     """Share of pairs whose better snippet the reward scores strictly higher."""
-    rw = (reward(pairs.worse) * pairs.mask).sum(-1)
-    rb = (reward(pairs.better) * pairs.mask).sum(-1)
+    mw, mb = pairs.masks()
+    rw = (reward(pairs.worse) * mw).sum(-1)
+    rb = (reward(pairs.better) * mb).sum(-1)
     return float(np.mean(rb > rw))

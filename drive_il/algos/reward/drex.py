@@ -102,6 +102,10 @@ class DREXConfig:
             "(the rollout band)",
         )
         require(not self.trex.ranking, "D-REX ranks by noise: leave trex.ranking empty")
+        require(
+            self.trex.labels == "ranking",
+            "D-REX ranks by noise, without rewards: trex.labels must be 'ranking'",
+        )
         self.bc.validate()
         self.trex.validate()
 

@@ -16,10 +16,22 @@ The reward ensemble is refitted on every answer so far with the Bradley-Terry lo
 re-plans with it. ``selection="disagreement"`` asks the pairs on which the ensemble members'
 ``P(A > B)`` vary most (the paper's active selection); ``"random"`` asks random pairs.
 
-Fragments have one length: an episode shorter than ``fragment_length`` gives none (a crash
-after fewer steps is still seen inside the fragments of longer episodes, at their end); no
-fragment is padded, so neither the labeler's return nor the model's sums steps that did not
-happen. The reward is levelled as T-REX's (``trex.level``) over the steps of every fragment.
+A crash ends an episode in an absorbing state that the environment pays nothing for, and the
+planner values the end of an episode at 0. With ``after_crash="absorbing"`` (the default) the
+fragments say so: a crashed episode is tiled from its first step, and its last window runs past
+the crash, its missing steps worth 0 to the labeler (the environment's reward after the end) and
+to the model (masked out of its sum). A fragment that crashes after 3 of 8 steps then loses 5
+steps of reward against one that drives on, which is what a crash costs; and since fragments of
+a pair may hold different numbers of real steps, the fit also identifies the reward's level
+against the end. An episode that ends at the time limit is tiled from its end and never padded
+(it would have gone on). With ``after_crash="none"`` every episode is tiled from its end and an
+episode shorter than ``fragment_length`` gives no fragment, so that a crash costs a fragment
+only its crash step's reward.
+
+With ``after_crash="none"`` the reward is levelled as T-REX's (``trex.level``) over the steps
+of every fragment, since equal-length comparisons leave its level free. With absorbing crashes
+the comparisons fix the level against the end, and the fitted reward is kept as it is (offset
+0): a step may be worth less than the end, and the crash step itself should be.
 
 Light to import: torch and the simulator load when training or a policy runs.
 """
@@ -46,6 +58,7 @@ if TYPE_CHECKING:
 
 NAME = "preferences"
 SELECTIONS = ("disagreement", "random")
+AFTER_CRASH = ("absorbing", "none")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,6 +81,9 @@ class PreferencesConfig:
     """The labeler's beta: P(A > B) = sigmoid(beta (R(A) - R(B))); > 0."""
     label_noise: float = 0.0
     """Share of the labeler's answers flipped, in [0, 0.5]."""
+    after_crash: Literal["absorbing", "none"] = "absorbing"
+    """``absorbing``: a fragment may run past a crash, its missing steps worth 0 (module doc);
+    ``none``: fragments hold real steps only and an episode shorter than a fragment gives none."""
     rollout_temperature: float = 0.3
     """The planner's softmax temperature while collecting fragments (> 0: varied behaviour);
     the learned policy itself acts as ``trex.planner`` says (greedy by default)."""
@@ -110,6 +126,10 @@ class PreferencesConfig:
             self.selection in SELECTIONS,
             f"unknown selection {self.selection!r}; choose from {SELECTIONS}",
         )
+        require(
+            self.after_crash in AFTER_CRASH,
+            f"unknown after_crash {self.after_crash!r}; choose from {AFTER_CRASH}",
+        )
         require(self.rationality > 0, f"rationality must be > 0, got {self.rationality}")
         require(
             0.0 <= self.label_noise <= 0.5,
@@ -130,29 +150,54 @@ class PreferencesConfig:
 # -- fragments and the labeler -------------------------------------------------------------------
 @dataclasses.dataclass
 class Fragments:
-    """Fragments of equal length: features ``(N, L, k)``, true returns ``(N,)``, and the round
-    each came from."""
+    """Fragments of ``L`` steps: features ``(N, L, k)``, ``mask`` ``(N, L)`` true on the steps
+    that happened (false past a crash), true returns ``(N,)``, and the round each came from."""
 
     features: np.ndarray
     returns: np.ndarray
     round: np.ndarray
+    mask: np.ndarray
+
+    @property
+    def real_steps(self) -> np.ndarray:
+        """``(n, k)``: the features of every step that happened."""
+        return self.features[self.mask]
+
+    def model_returns(self, reward: LearnedReward) -> np.ndarray:
+        """``(N,)``: the reward summed over each fragment's real steps."""
+        return (reward(self.features) * self.mask).sum(-1)
 
     def __len__(self) -> int:
         return len(self.returns)
 
 
-def cut_fragments(trajs: Sequence[Trajectory], length: int, round_: int) -> Fragments:
-    """Non-overlapping windows of ``length`` steps aligned to each episode's end."""
-    feats, rets = [], []
-    for tr in trajs:
-        for start in range(len(tr) - length, -1, -length):
-            feats.append(np.asarray(tr.features[start : start + length], dtype=np.float64))
-            rets.append(float(np.sum(tr.rews[start : start + length])))
+def _starts(tr: Trajectory, length: int, absorbing: bool) -> range:
+    if absorbing and tr.terminated:  # a crash (or leaving the road): nothing follows
+        return range(0, len(tr), length)  # the last window runs past the end
+    return range(len(tr) - length, -1, -length)
+
+
+def cut_fragments(
+    trajs: Sequence[Trajectory], length: int, round_: int, *, absorbing: bool = False
+) -> Fragments:
+    """Non-overlapping windows of ``length`` steps: aligned to each episode's end, or, for a
+    crashed episode with ``absorbing``, tiled from its start with the last window padded past
+    the crash (zero features, masked out, no reward)."""
     k = trajs[0].features.shape[-1] if trajs else 0
+    feats, masks, rets = [], [], []
+    for tr in trajs:
+        for start in _starts(tr, length, absorbing):
+            f = np.zeros((length, k))
+            real = np.asarray(tr.features[start : start + length], dtype=np.float64)
+            f[: len(real)] = real
+            feats.append(f)
+            masks.append(np.arange(length) < len(real))
+            rets.append(float(np.sum(tr.rews[start : start + length])))
     return Fragments(
         np.asarray(feats).reshape(len(feats), length, k),
         np.asarray(rets, dtype=np.float64),
         np.full(len(rets), round_),
+        np.asarray(masks, dtype=bool).reshape(len(feats), length),
     )
 
 
@@ -161,6 +206,7 @@ def join(a: Fragments, b: Fragments) -> Fragments:
         np.concatenate([a.features, b.features]),
         np.concatenate([a.returns, b.returns]),
         np.concatenate([a.round, b.round]),
+        np.concatenate([a.mask, b.mask]),
     )
 
 
@@ -181,7 +227,7 @@ def member_preferences(
     """``(M, P)``: each member's ``P(A > B)`` on the fragment pairs ``(P, 2)``."""
     out = []
     for r in members:
-        ret = r(frags.features).sum(-1)
+        ret = frags.model_returns(r)
         out.append(1.0 / (1.0 + np.exp(-(ret[pairs[:, 0]] - ret[pairs[:, 1]]))))
     return np.asarray(out)
 
@@ -210,13 +256,13 @@ def as_pairs(frags: Fragments, pairs: np.ndarray) -> SnippetPairs:
     """Asked pairs as Bradley-Terry training pairs (A as ``better``; the answer is its label)."""
     from drive_il.algos.reward.ranking import SnippetPairs
 
-    length = frags.features.shape[1]
     return SnippetPairs(
         worse=frags.features[pairs[:, 1]],
         better=frags.features[pairs[:, 0]],
-        mask=np.ones((len(pairs), length)),
+        mask=frags.mask[pairs[:, 1]],
         traj=pairs.copy(),
         starts=np.zeros_like(pairs),
+        better_mask=frags.mask[pairs[:, 0]],
     )
 
 
@@ -228,7 +274,7 @@ def fit(
     from drive_il.algos.reward.model import mean_reward
     from drive_il.algos.reward.trex import fit_settings
 
-    flat = frags.features.reshape(-1, frags.features.shape[-1])
+    flat = frags.real_steps
     mean, std = bt.standardization([flat])
     settings = fit_settings(cfg.trex)
     train = as_pairs(frags, pairs)
@@ -236,7 +282,8 @@ def fit(
         bt.fit_member(train, mean, std, settings, seed=seed * 1000 + m, labels=answers)[0]
         for m in range(cfg.trex.ensemble)
     ]
-    offset = -float(mean_reward(members)(flat).min()) if cfg.trex.level == "demo-min" else 0.0
+    levelled = cfg.trex.level == "demo-min" and cfg.after_crash == "none"
+    offset = -float(mean_reward(members)(flat).min()) if levelled else 0.0
     return members, mean_reward(members, offset), offset
 
 
@@ -266,6 +313,7 @@ def train(
     asked = np.zeros((0, 2), dtype=np.int64)
     answers = np.zeros(0)
     records: list[dict[str, Any]] = []
+    rewards: list[dict[str, Any]] = []  # each round's reward, for the score against queries
     env_steps = 0
     for r in range(cfg.rounds):
         # Round 1: the zero reward, under which the softmax explorer drives at random.
@@ -276,7 +324,12 @@ def train(
         batch = seeds[r * cfg.episodes_per_round : (r + 1) * cfg.episodes_per_round]
         eps = collect(explorer, demos.preset, batch, obs_type=demos.obs_type, workers=workers)
         env_steps += sum(len(e.trajectory) for e in eps)
-        new = cut_fragments([e.trajectory for e in eps], cfg.fragment_length, r)
+        new = cut_fragments(
+            [e.trajectory for e in eps],
+            cfg.fragment_length,
+            r,
+            absorbing=cfg.after_crash == "absorbing",
+        )
         frags = new if frags is None else join(frags, new)
         if len(frags) < 2:
             raise DriveILError(
@@ -289,7 +342,8 @@ def train(
             [answers, label(frags.returns[pairs[:, 0]], frags.returns[pairs[:, 1]], cfg, rng)]
         )
         members, reward, offset = fit(cfg, frags, asked, answers, seed=seed)
-        pred = reward(frags.features).sum(-1)
+        rewards.append(reward_state(reward))
+        pred = frags.model_returns(reward)
         records.append(
             {
                 "round": r + 1,
@@ -316,6 +370,7 @@ def train(
             "reward": reward_state(reward),
             "members": [reward_state(m) for m in members],
             "offset": offset,
+            "round_rewards": rewards,
             "planner": plain(dataclasses.asdict(cfg.trex.planner)),
         },
         train_time_s=time.perf_counter() - t0,

@@ -101,8 +101,10 @@ def flip_pairs(pairs: np.ndarray, share: float, rng: np.random.Generator) -> np.
 @dataclasses.dataclass(frozen=True)
 class SnippetPairs:
     """``P`` snippet pairs padded to length ``L``: ``worse``/``better`` (P, L, k) features,
-    ``mask`` (P, L) true on real steps (both snippets of a pair have the same length), and the
-    trajectory pair and starts each came from."""
+    ``mask`` (P, L) true on real steps (T-REX's snippets of a pair have the same length), and the
+    trajectory pair and starts each came from. ``better_mask``, where given, is the better
+    snippet's own mask (fragments of different lengths, as preference learning's past a crash);
+    ``mask`` is then the worse one's."""
 
     worse: np.ndarray
     better: np.ndarray
@@ -111,9 +113,14 @@ class SnippetPairs:
     """(P, 2): (worse, better) trajectory indices."""
     starts: np.ndarray
     """(P, 2): the two snippets' first steps."""
+    better_mask: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.mask)
+
+    def masks(self) -> tuple[np.ndarray, np.ndarray]:
+        """The worse and the better snippet's masks."""
+        return self.mask, self.mask if self.better_mask is None else self.better_mask
 
 
 def check_snippet_length(length: int, lengths: Sequence[int]) -> None:

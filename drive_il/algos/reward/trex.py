@@ -16,6 +16,13 @@ initialization and its own pairs, gives the reward ``mean_m r_m`` (one
 ranking-noise experiment); held-out snippet pairs, drawn from the true ranking, measure the
 accuracy.
 
+**Labels.** ``labels="ranking"`` (T-REX) labels every snippet pair by its trajectories' order.
+``labels="returns"`` asks a synthetic labeler about the snippets themselves, as preference
+learning's labeler and imitation's ``SyntheticGatherer`` do: the pair's answer is drawn with
+``P(j > i) = sigmoid(R_env(s_j) - R_env(s_i))``, the environment's reward summed over each
+snippet. It needs the per-step rewards, which a ranking does not carry: it is the comparison
+setting of the ``imitation-preferences`` peer, not T-REX's.
+
 **Level.** Equal-length snippets identify the reward up to a constant, but the planner values a
 finished episode (a crash) at 0, so the constant decides whether living pays. With
 ``level="demo-min"`` the reward is shifted so that its smallest value over the demonstrated
@@ -47,6 +54,7 @@ if TYPE_CHECKING:
 
 NAME = "trex"
 LEVELS = ("demo-min", "none")
+LABELS = ("ranking", "returns")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,6 +97,9 @@ class TREXConfig:
     level: Literal["demo-min", "none"] = "demo-min"
     """The reward's constant (see the module doc): ``demo-min`` puts the smallest value over
     the demonstrated steps at 0."""
+    labels: Literal["ranking", "returns"] = "ranking"
+    """What decides a snippet pair (see the module doc): the trajectories' ranking (T-REX), or
+    a synthetic labeler on the snippets' true returns (the preference peers' setting)."""
     planner: PlannerConfig = planner_field()
     """The planner the learned reward drives (the experts' settings)."""
 
@@ -124,6 +135,7 @@ class TREXConfig:
         require(self.epochs >= 1, f"epochs must be >= 1, got {self.epochs}")
         require(self.batch_size >= 1, f"batch_size must be >= 1, got {self.batch_size}")
         require(self.level in LEVELS, f"unknown level {self.level!r}; choose from {LEVELS}")
+        require(self.labels in LABELS, f"unknown labels {self.labels!r}; choose from {LABELS}")
         if self.ranking:
             from drive_il.algos.reward.ranking import parse_ranking
 
@@ -162,15 +174,33 @@ def fit_settings(cfg: TREXConfig) -> Any:
     )
 
 
+def snippet_labels(
+    snips: Any, rewards: Sequence[np.ndarray], rng: np.random.Generator
+) -> np.ndarray:
+    """``(P,)`` answers of the synthetic labeler (1: ``better`` preferred) to snippet pairs,
+    from the environment's reward summed over each snippet's steps (``labels="returns"``)."""
+    n = snips.mask.sum(1)
+    ret = np.array(
+        [
+            [float(np.sum(rewards[t][s : s + m])) for t, s in zip(tr, st, strict=True)]
+            for tr, st, m in zip(snips.traj, snips.starts, n, strict=True)
+        ]
+    ).reshape(len(n), 2)
+    p = 1.0 / (1.0 + np.exp(-(ret[:, 1] - ret[:, 0])))
+    return (rng.random(len(p)) < p).astype(np.float64)
+
+
 def fit_ranking(
     cfg: TREXConfig,
     features: Sequence[np.ndarray],
     true_pairs: np.ndarray,
     *,
     seed: int,
+    rewards: Sequence[np.ndarray] | None = None,
 ) -> RankingFit:
     """Fit the T-REX ensemble to the ranked pairs ``true_pairs`` ((P, 2): (worse, better)
-    trajectory indices) of trajectories with per-step ``features`` (see the module doc)."""
+    trajectory indices) of trajectories with per-step ``features`` (see the module doc);
+    ``rewards``, the per-step environment rewards, where ``cfg.labels == "returns"``."""
     from drive_il.algos.reward import bradley_terry as bt
     from drive_il.algos.reward.model import mean_reward
     from drive_il.algos.reward.ranking import check_snippet_length, flip_pairs, sample_snippets
@@ -192,7 +222,14 @@ def fit_ranking(
             np.random.default_rng([seed, 1, m]),
             progress_prior=cfg.progress_prior,
         )
-        member, acc = bt.fit_member(snips, mean, std, settings, seed=seed * 1000 + m)
+        answers = None
+        if cfg.labels == "returns":
+            if rewards is None:
+                raise DriveILError("labels='returns' needs the trajectories' per-step rewards")
+            answers = snippet_labels(snips, rewards, np.random.default_rng([seed, 3, m]))
+        member, acc = bt.fit_member(
+            snips, mean, std, settings, seed=seed * 1000 + m, labels=answers
+        )
         members.append(member)
         accs.append(acc)
     held = sample_snippets(
@@ -301,7 +338,9 @@ def train(
     trajs = demos.trajectories
     returns = [float(tr.ret) for tr in trajs]
     pairs = ranked_pairs(cfg, returns)
-    fit = fit_ranking(cfg, [tr.features for tr in trajs], pairs, seed=seed)
+    fit = fit_ranking(
+        cfg, [tr.features for tr in trajs], pairs, seed=seed, rewards=[tr.rews for tr in trajs]
+    )
     stats = {**fit_stats(fit, returns, pairs), "flip_share": cfg.flip_share}
     records = demo_records(fit, returns)
     if progress:
