@@ -8,6 +8,10 @@ seeds (environment return; also under the demonstrator's own reward from experts
         --policy expert:fast --policy expert:fast+eps=0.25 ... --expert fast \\
         --episodes 20 --seed 3300000 --out reports/bayes/coverage
 
+``--reference rollouts`` measures the EVD against the expert's and the random policy's rollouts
+on the same evaluation seeds instead of the posterior's own demonstrations and random
+reference, so that the bound and the true normalized value share their reference.
+
 Writes ``pairs.csv`` (one row per model x policy), ``policies.csv`` (per policy: true return,
 crash rate, feature expectations) and ``coverage.md`` under ``--out``; prints the summary.
 """
@@ -15,6 +19,7 @@ crash rate, feature expectations) and ``coverage.md`` under ``--out``; prints th
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +49,12 @@ def main() -> None:
     ap.add_argument("--preset", default="fast")
     ap.add_argument("--alpha", type=float, default=0.05)
     ap.add_argument("--delta", type=float, default=0.05)
+    ap.add_argument(
+        "--reference",
+        choices=("demos", "rollouts"),
+        default="demos",
+        help="EVD against the posterior's demonstrations, or the expert's evaluation rollouts",
+    )
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
     models = dict(m.split("=", 1) for m in args.model)
@@ -72,11 +83,25 @@ def main() -> None:
     for col in ("return", "expert_reward"):
         lo, hi = pol.loc["random", col], pol.loc[ref[0], col]
         pol[f"true_{col}"] = (pol[col] - lo) / (hi - lo)
+    if args.reference == "rollouts":
+        mu_of = {s: pol.loc[s, [f"mu_{n}" for n in REWARD_FEATURES]].to_numpy(float) for s in ref}
+        posts = {
+            name: (
+                dataclasses.replace(
+                    post,
+                    mu_demo=post.subset_mu(mu_of[ref[0]]),
+                    mu_random=post.subset_mu(mu_of["random"]),
+                ),
+                kind,
+            )
+            for name, (post, kind) in posts.items()
+        }
+    skip = {"random", ref[0]} if args.reference == "rollouts" else {"random"}
     rows = []
     for name, (post, kind) in posts.items():
         for s in specs:
-            if s == "random":
-                continue  # normalized to 0 by definition; kept out of the pairs
+            if s in skip:
+                continue  # a reference: normalized to 0 (or 1) by definition
             r = policy_under_posterior(post, episodes[s], args.alpha, args.delta)
             rows.append(
                 {
@@ -104,7 +129,8 @@ def main() -> None:
     }
     lines = [
         f"{len(pairs)} (policy, model) pairs, {pairs['policy'].nunique()} policies, "
-        f"{len(models)} posteriors; {args.episodes} episodes per policy from seed {args.seed}.",
+        f"{len(models)} posteriors; {args.episodes} episodes per policy from seed {args.seed}; "
+        f"EVD reference: {args.reference}.",
         "",
         f"- bound <= true normalized return: {pairs['holds'].mean():.1%} "
         f"({int(pairs['holds'].sum())}/{len(pairs)})",
@@ -120,7 +146,7 @@ def main() -> None:
         "|---" * (4 + len(models)) + "|",
     ]
     for s in specs:
-        if s == "random":
+        if s in skip:
             continue
         b = pairs[pairs["policy"] == s].set_index("model")["bound"]
         lines.append(

@@ -65,10 +65,11 @@ AFTER_CRASH = ("absorbing", "none")
 class PreferencesConfig:
     """Preference-learning hyperparameters."""
 
-    queries: int = 200
+    queries: int = 500
     """Synthetic preference queries in all (the budget), split evenly over the rounds."""
-    rounds: int = 5
-    """Rounds of roll out, query, refit, re-plan."""
+    rounds: int = 10
+    """Rounds of roll out, query, refit, re-plan (validation seeds: 10 rounds of 50 queries
+    drove better than 5 of 100, ``reports/ranking``)."""
     episodes_per_round: int = 6
     """Episodes the current policy drives each round."""
     fragment_length: int = 8
