@@ -8,6 +8,8 @@ seeds (environment return; also under the demonstrator's own reward from experts
         --policy expert:fast --policy expert:fast+eps=0.25 ... --expert fast \\
         --episodes 20 --seed 3300000 --out reports/bayes/coverage
 
+``--policies CSV`` reads the policies' returns and feature expectations from an earlier run's
+``policies.csv`` instead of rolling them out again (the posteriors are evaluated anew).
 ``--reference rollouts`` measures the EVD against the expert's and the random policy's rollouts
 on the same evaluation seeds instead of the posterior's own demonstrations and random
 reference, so that the bound and the true normalized value share their reference.
@@ -26,7 +28,7 @@ import numpy as np
 import pandas as pd
 
 from drive_il.algos.reward.planner_policy import feature_expectations
-from drive_il.algos.reward.posterior import policy_under_posterior, posterior_of_model
+from drive_il.algos.reward.posterior import posterior_of_model
 from drive_il.data.rollout import collect
 from drive_il.experts import load_spec
 from drive_il.policies import check_policy_spec, load_policy
@@ -37,6 +39,27 @@ from drive_il.spaces import REWARD_FEATURES
 def spearman(x: np.ndarray, y: np.ndarray) -> float:
     rx, ry = pd.Series(x).rank().to_numpy(), pd.Series(y).rank().to_numpy()
     return float(np.corrcoef(rx, ry)[0, 1])
+
+
+def rollout_policies(specs: list[str], args: argparse.Namespace) -> pd.DataFrame:
+    """Each policy's rollouts on the evaluation seeds: return, crash rate, the expert's own
+    reward and the undiscounted feature expectations."""
+    seeds = eval_seeds(args.episodes, args.seed)
+    w_expert = np.asarray(load_spec(args.expert).reward.weights, dtype=float)
+    prow = []
+    for s in specs:
+        eps = collect(load_policy(s), args.preset, seeds, progress=True, desc=s)
+        mu = feature_expectations([e.trajectory.features for e in eps], 1.0)
+        prow.append(
+            {
+                "policy": s,
+                "return": float(np.mean([e.stats["return"] for e in eps])),
+                "crash_rate": float(np.mean([e.stats["crashed"] for e in eps])),
+                "expert_reward": float(w_expert @ mu),
+                **{f"mu_{n}": float(v) for n, v in zip(REWARD_FEATURES, mu)},
+            }
+        )
+    return pd.DataFrame(prow).set_index("policy")
 
 
 def main() -> None:
@@ -55,6 +78,7 @@ def main() -> None:
         default="demos",
         help="EVD against the posterior's demonstrations, or the expert's evaluation rollouts",
     )
+    ap.add_argument("--policies", type=Path, help="an earlier run's policies.csv (no rollouts)")
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
     models = dict(m.split("=", 1) for m in args.model)
@@ -63,23 +87,13 @@ def main() -> None:
     for s in specs:
         check_policy_spec(s)
     posts = {name: posterior_of_model(path) for name, path in models.items()}
-    seeds = eval_seeds(args.episodes, args.seed)
-    w_expert = np.asarray(load_spec(args.expert).reward.weights, dtype=float)
-    episodes, prow = {}, []
-    for s in specs:
-        eps = collect(load_policy(s), args.preset, seeds, progress=True, desc=s)
-        episodes[s] = eps
-        mu = feature_expectations([e.trajectory.features for e in eps], 1.0)
-        prow.append(
-            {
-                "policy": s,
-                "return": float(np.mean([e.stats["return"] for e in eps])),
-                "crash_rate": float(np.mean([e.stats["crashed"] for e in eps])),
-                "expert_reward": float(w_expert @ mu),
-                **{f"mu_{n}": float(v) for n, v in zip(REWARD_FEATURES, mu)},
-            }
-        )
-    pol = pd.DataFrame(prow).set_index("policy")
+    if any(p.value_gamma != 1.0 for p, _ in posts.values()):
+        raise SystemExit("drive-il: error: the bounds here need value_gamma = 1 posteriors")
+    pol = (
+        pd.read_csv(args.policies).set_index("policy").loc[specs]
+        if args.policies
+        else rollout_policies(specs, args)
+    )
     for col in ("return", "expert_reward"):
         lo, hi = pol.loc["random", col], pol.loc[ref[0], col]
         pol[f"true_{col}"] = (pol[col] - lo) / (hi - lo)
@@ -102,7 +116,9 @@ def main() -> None:
         for s in specs:
             if s in skip:
                 continue  # a reference: normalized to 0 (or 1) by definition
-            r = policy_under_posterior(post, episodes[s], args.alpha, args.delta)
+            mu = pol.loc[s, [f"mu_{n}" for n in REWARD_FEATURES]].to_numpy(float)
+            r = post.evaluate(post.subset_mu(mu), args.alpha, args.delta)
+            r["normalized_lower"] = 1.0 - r["nevd_var"]
             rows.append(
                 {
                     "model": name,
