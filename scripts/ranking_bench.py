@@ -103,14 +103,24 @@ def _plot(path: Path, demo: tuple, held: tuple, pol: tuple, title: str) -> None:
     save_figure(fig, path, dpi=110)
 
 
-def _rounds(res: Any, seeds: list[int], r_rand: float, r_exp: float) -> list[dict[str, Any]]:
-    """Each round's reward driving the final policy's planner: score against queries asked."""
+def _rounds(
+    res: Any, seeds: list[int], r_rand: float, r_exp: float, every: int, final: dict[str, Any]
+) -> list[dict[str, Any]]:
+    """Every ``every``-th round's reward driving the final policy's planner: score against the
+    queries asked. The last round's reward is the final policy's: its row is ``final``'s (all
+    the evaluation episodes) instead of a second rollout."""
     from drive_il.algos.reward.model import reward_from_state
     from drive_il.algos.reward.planner_policy import planner_policy
     from drive_il.eval import normalized_score
 
     out = []
-    for rec, state in zip(res.records, res.model["round_rewards"], strict=True):
+    n = len(res.records)
+    for i, (rec, state) in enumerate(zip(res.records, res.model["round_rewards"], strict=True)):
+        if i == n - 1:
+            out.append({"queries": rec["queries"], **final})
+            continue
+        if (i + 1) % every:
+            continue
         pol = planner_policy(reward_from_state(state), res.config.trex.planner, res.algo)
         eps = _episodes(pol, seeds)
         ret = float(np.mean([e.trajectory.ret for e in eps]))
@@ -141,6 +151,7 @@ def main() -> None:
         default=0,
         help="also score each round's reward (preferences) on the first N evaluation seeds",
     )
+    ap.add_argument("--round-every", type=int, default=1, help="score every K-th round")
     ap.add_argument("--opt", action="append", default=[], help="config field=value")
     ap.add_argument("--out", required=True)
     ap.add_argument("--cache", default="/tmp/ranking-bench-cache", help="held-out trajectories")
@@ -205,7 +216,10 @@ def main() -> None:
                 f"best demo {row['best_demo_normalized']:.2f}",
             )
         if a.round_episodes and "round_rewards" in res.model:
-            row["rounds"] = _rounds(res, seeds_eval[: a.round_episodes], r_rand, r_exp)
+            final = {k: row[k] for k in ("normalized", "crash_rate")} | {"episodes": len(eps)}
+            row["rounds"] = _rounds(
+                res, seeds_eval[: a.round_episodes], r_rand, r_exp, a.round_every, final
+            )
         rows.append(row)
         print(json.dumps(row), flush=True)
     summary = {
