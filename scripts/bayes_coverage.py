@@ -35,6 +35,9 @@ from drive_il.policies import check_policy_spec, load_policy
 from drive_il.seeds import eval_seeds
 from drive_il.spaces import REWARD_FEATURES
 
+MU_COLUMNS = [f"mu_{n}" for n in REWARD_FEATURES]
+"""policies.csv's feature-expectation columns, in REWARD_FEATURES order."""
+
 
 def spearman(x: np.ndarray, y: np.ndarray) -> float:
     rx, ry = pd.Series(x).rank().to_numpy(), pd.Series(y).rank().to_numpy()
@@ -56,7 +59,7 @@ def rollout_policies(specs: list[str], args: argparse.Namespace) -> pd.DataFrame
                 "return": float(np.mean([e.stats["return"] for e in eps])),
                 "crash_rate": float(np.mean([e.stats["crashed"] for e in eps])),
                 "expert_reward": float(w_expert @ mu),
-                **{f"mu_{n}": float(v) for n, v in zip(REWARD_FEATURES, mu)},
+                **{c: float(v) for c, v in zip(MU_COLUMNS, mu, strict=True)},
             }
         )
     return pd.DataFrame(prow).set_index("policy")
@@ -98,7 +101,7 @@ def main() -> None:
         lo, hi = pol.loc["random", col], pol.loc[ref[0], col]
         pol[f"true_{col}"] = (pol[col] - lo) / (hi - lo)
     if args.reference == "rollouts":
-        mu_of = {s: pol.loc[s, [f"mu_{n}" for n in REWARD_FEATURES]].to_numpy(float) for s in ref}
+        mu_of = {s: pol.loc[s, MU_COLUMNS].to_numpy(float) for s in ref}
         posts = {
             name: (
                 dataclasses.replace(
@@ -116,7 +119,7 @@ def main() -> None:
         for s in specs:
             if s in skip:
                 continue  # a reference: normalized to 0 (or 1) by definition
-            mu = pol.loc[s, [f"mu_{n}" for n in REWARD_FEATURES]].to_numpy(float)
+            mu = pol.loc[s, MU_COLUMNS].to_numpy(float)
             r = post.evaluate(post.subset_mu(mu), args.alpha, args.delta)
             r["normalized_lower"] = 1.0 - r["nevd_var"]
             rows.append(

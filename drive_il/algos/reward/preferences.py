@@ -215,11 +215,13 @@ def label(
     returns_a: np.ndarray, returns_b: np.ndarray, cfg: PreferencesConfig, rng: np.random.Generator
 ) -> np.ndarray:
     """The synthetic labeler's answers (1: A preferred): Bradley-Terry with rationality beta,
-    then a ``label_noise`` share flipped."""
-    p = 1.0 / (1.0 + np.exp(-cfg.rationality * (returns_a - returns_b)))
-    y = (rng.random(len(p)) < p).astype(np.float64)
-    flip = rng.random(len(p)) < cfg.label_noise
-    return np.where(flip, 1.0 - y, y)
+    then a ``label_noise`` share flipped
+    (:func:`~drive_il.algos.reward.ranking.synthetic_answers`)."""
+    from drive_il.algos.reward.ranking import synthetic_answers
+
+    return synthetic_answers(
+        returns_a, returns_b, rng, rationality=cfg.rationality, noise=cfg.label_noise
+    )
 
 
 def member_preferences(
@@ -368,7 +370,7 @@ def train(
         policy=planner_policy(reward, cfg.trex.planner, NAME),
         config=cfg,
         model={
-            "reward": reward_state(reward),
+            "reward": rewards[-1],  # the last round's reward is the policy's
             "members": [reward_state(m) for m in members],
             "offset": offset,
             "round_rewards": rewards,

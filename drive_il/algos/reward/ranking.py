@@ -25,6 +25,23 @@ import numpy as np
 from drive_il.errors import DriveILError
 
 
+def synthetic_answers(
+    returns_a: np.ndarray,
+    returns_b: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    rationality: float = 1.0,
+    noise: float = 0.0,
+) -> np.ndarray:
+    """A synthetic labeler's answers (1: A preferred), drawn with the Bradley-Terry probability
+    ``P(A > B) = sigmoid(rationality (R_A - R_B))``, then a ``noise`` share flipped (the
+    labeler of preference learning and of T-REX's ``labels="returns"``)."""
+    p = 1.0 / (1.0 + np.exp(-rationality * (returns_a - returns_b)))
+    y = (rng.random(len(p)) < p).astype(np.float64)
+    flip = rng.random(len(p)) < noise
+    return np.where(flip, 1.0 - y, y)
+
+
 def pairs_from_returns(returns: Sequence[float]) -> np.ndarray:
     """All ``(i, j)`` with ``returns[i] < returns[j]`` (ties give no pair): (P, 2) ints."""
     r = np.asarray(returns, dtype=float)

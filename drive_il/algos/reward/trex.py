@@ -179,6 +179,8 @@ def snippet_labels(
 ) -> np.ndarray:
     """``(P,)`` answers of the synthetic labeler (1: ``better`` preferred) to snippet pairs,
     from the environment's reward summed over each snippet's steps (``labels="returns"``)."""
+    from drive_il.algos.reward.ranking import synthetic_answers
+
     n = snips.mask.sum(1)
     ret = np.array(
         [
@@ -186,8 +188,7 @@ def snippet_labels(
             for tr, st, m in zip(snips.traj, snips.starts, n, strict=True)
         ]
     ).reshape(len(n), 2)
-    p = 1.0 / (1.0 + np.exp(-(ret[:, 1] - ret[:, 0])))
-    return (rng.random(len(p)) < p).astype(np.float64)
+    return synthetic_answers(ret[:, 1], ret[:, 0], rng)
 
 
 def fit_ranking(
