@@ -8,10 +8,12 @@ Every learner of :data:`LEARNERS` is trained on each (log, training seed) of ``-
 policy rolled out on the evaluation seeds ``--eval-seed ..``; the expert and the random policy
 are rolled out once on the same seeds (the normalized score's ends). ``--split-loggers NAME``
 adds the logs of each logger of the mixed log ``NAME`` (the episodes it drove), named after
-the logger's expert (``clean`` for ``expert:fast``). For the Q-learners, each evaluation
-episode also records the network's value of its own greedy policy at the start state,
-``max_a Q(s0, a)``, and the episode's discounted return (the Monte Carlo value). Results are
-written after every run (a partial file is a valid one).
+the logger's expert (``clean`` for ``expert:fast``; ``mixed#2`` gives ``clean#2``). A plan
+item ``LOG/N:SEED`` trains on the log's first ``N`` episodes (the dataset-size curve); ``#k``
+names one of several independent logs of the same kind, which the figures pool. For the
+Q-learners, each evaluation episode also records the network's value of its own greedy policy
+at the start state, ``max_a Q(s0, a)``, and the episode's discounted return (the Monte Carlo
+value). Results are written after every run (a partial file is a valid one).
 """
 
 from __future__ import annotations
@@ -45,7 +47,8 @@ def load_logs(specs: list[str], split: list[str]) -> dict[str, Any]:
                 keep = tuple(
                     tr for tr, ex in zip(demos.trajectories, extras) if int(ex["logger"]) == i
                 )
-                sub = SPLIT_NAMES.get(policy, policy)
+                _, hash_, index = name.partition("#")
+                sub = SPLIT_NAMES.get(policy, policy) + hash_ + index
                 logs[sub] = dataclasses.replace(demos, trajectories=keep)
     return logs
 
@@ -54,6 +57,13 @@ def _loggers(path: str) -> list[str]:
     from drive_il.data.io import read_metadata
 
     return [lg["policy"] for lg in read_metadata(path)["loggers"]]
+
+
+def plan_item(item: str) -> tuple[str, int | None, int]:
+    """``LOG[/N]:SEED`` as (log name, first-N episodes or None for all, training seed)."""
+    head, _, seed_text = item.partition(":")
+    log, _, size_text = head.partition("/")
+    return log, (int(size_text) if size_text else None), int(seed_text)
 
 
 def config_for(name: str, steps: int) -> Any:
@@ -160,21 +170,27 @@ def main() -> None:
             refs[name] = {**summary(rows), "eval_time_s": time.perf_counter() - t0}
             save()
             print(name, refs[name], flush=True)
-    done = {(r["log"], r["seed"], r["learner"]) for r in res["runs"]}
+    done = {(r["log"], r.get("size"), r["seed"], r["learner"]) for r in res["runs"]}
     for item in args.plan.split(","):
-        log, _, seed_text = item.partition(":")
-        seed = int(seed_text)
+        log, size, seed = plan_item(item)
+        data = logs[log]
+        if size is not None:
+            data = dataclasses.replace(data, trajectories=data.trajectories[:size])
         for name in args.learners.split(","):
-            if (log, seed, name) in done:
+            if (log, size, seed, name) in done:
                 continue
             entry = get(name)
             cfg = config_for(name, args.steps)
             t0 = time.perf_counter()
-            fit = entry.load().train(cfg, logs[log], seed=seed)
+            fit = entry.load().train(cfg, data, seed=seed)
             t1 = time.perf_counter()
             rows = rollout(fit.policy, seeds, gamma)
             run = {
                 "log": log,
+                "size": size,
+                "train_episodes": len(data),
+                "transitions": data.steps,
+                "data_return": float(np.mean([t.ret for t in data.trajectories])),
                 "seed": seed,
                 "learner": name,
                 "train_time_s": fit.train_time_s,

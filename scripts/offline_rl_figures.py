@@ -1,11 +1,12 @@
 """Tables and plots of ``scripts/offline_rl.py``'s results (reports/offline-rl).
 
-    python scripts/offline_rl_figures.py reports/offline-rl/results.json
+    python scripts/offline_rl_figures.py reports/offline-rl/results.json [MORE.json ...]
 
 Prints Markdown tables (normalized score per log and learner with the log's own average,
 Q-value overestimation of the Q-learners, training times) and writes ``score.png`` and
-``overestimation.png`` beside the results. Normalized score: ``(R - R_random) / (R_expert -
-R_random)`` with both references rolled out on the same evaluation seeds.
+``overestimation.png`` beside the first results file. Several files (runs made in parallel
+processes on the same evaluation seeds) are read as one. Normalized score: ``(R - R_random) /
+(R_expert - R_random)`` with both references rolled out on the same evaluation seeds.
 """
 
 from __future__ import annotations
@@ -25,11 +26,38 @@ def norm(r: float, refs: dict[str, Any]) -> float:
     return (r - lo) / (hi - lo)
 
 
+def kind(run: dict[str, Any]) -> str:
+    """The row a run belongs to: its log's kind (``mixed#3`` pools with ``mixed#0``), with the
+    number of episodes when the run used the log's first N (``mixed (200)``)."""
+    name = run["log"].partition("#")[0]
+    return name if run.get("size") is None else f"{name} ({run['size']})"
+
+
 def groups(res: dict[str, Any]) -> dict[tuple[str, str], list[dict[str, Any]]]:
     out: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for run in res["runs"]:
-        out.setdefault((run["log"], run["learner"]), []).append(run)
+        out.setdefault((kind(run), run["learner"]), []).append(run)
     return out
+
+
+def kinds(res: dict[str, Any]) -> list[str]:
+    """Row labels in the order their first run appears."""
+    return list(dict.fromkeys(kind(r) for r in res["runs"]))
+
+
+def data_of(res: dict[str, Any], runs: list[dict[str, Any]]) -> tuple[float, float, int]:
+    """Episodes a run trained on, their mean return and transitions, averaged over the distinct
+    logs of ``runs`` (older results carry only the whole log's summary)."""
+    per_log: dict[str, tuple[float, float, float]] = {}
+    for r in runs:
+        info = res["logs"][r["log"]]
+        per_log[r["log"]] = (
+            r.get("train_episodes", info["episodes"]),
+            r.get("data_return", info["mean_return"]),
+            r.get("transitions", info["steps"]),
+        )
+    eps, ret, steps = (float(np.mean(x)) for x in zip(*per_log.values()))
+    return eps, ret, int(round(steps))
 
 
 def mean_sd(xs: list[float]) -> str:
@@ -40,13 +68,14 @@ def mean_sd(xs: list[float]) -> str:
 
 def score_table(res: dict[str, Any]) -> str:
     refs, g = res["references"], groups(res)
-    logs = [lg for lg in res["logs"] if any(k[0] == lg for k in g)]
     lines = [
-        "| log (episodes, mean return, normalized) | " + " | ".join(ORDER) + " |",
+        "| log (logs, episodes each, mean return, normalized) | " + " | ".join(ORDER) + " |",
         "|---|" + "---|" * len(ORDER),
     ]
-    for lg in logs:
-        info = res["logs"][lg]
+    for lg in kinds(res):
+        runs_of = [r for k, rs in g.items() if k[0] == lg for r in rs]
+        eps, ret, _ = data_of(res, runs_of)
+        n_logs = len({r["log"] for r in runs_of})
         cells = []
         for name in ORDER:
             runs = g.get((lg, name), [])
@@ -56,10 +85,7 @@ def score_table(res: dict[str, Any]) -> str:
             s = [norm(r["return"], refs) for r in runs]
             crash = np.mean([r["crash_rate"] for r in runs])
             cells.append(f"{mean_sd(s)} ({len(runs)} s, crash {100 * crash:.0f} %)")
-        head = (
-            f"{lg} ({info['episodes']}, {info['mean_return']:.2f}, "
-            f"{norm(info['mean_return'], refs):.2f})"
-        )
+        head = f"{lg} ({n_logs}, {eps:.0f}, {ret:.2f}, {norm(ret, refs):.2f})"
         lines.append(f"| {head} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -92,7 +118,7 @@ def time_table(res: dict[str, Any]) -> str:
     for (lg, name), runs in sorted(g.items()):
         t = [r["train_time_s"] for r in runs]
         e = [r["eval_time_s"] for r in runs]
-        steps = res["logs"][lg]["steps"]
+        steps = data_of(res, runs)[2]
         lines.append(f"| {lg} | {name} | {steps} | {mean_sd(t)} | {mean_sd(e)} |")
     return "\n".join(lines)
 
@@ -103,7 +129,7 @@ def plots(res: dict[str, Any], folder: Path) -> None:
     plt = pyplot()
 
     refs, g = res["references"], groups(res)
-    logs = [lg for lg in res["logs"] if any(k[0] == lg for k in g)]
+    logs = kinds(res)
     fig, ax = plt.subplots(figsize=(9, 4))
     width = 0.8 / len(ORDER)
     for i, name in enumerate(ORDER):
@@ -117,7 +143,7 @@ def plots(res: dict[str, Any], folder: Path) -> None:
                 es.append(np.std(s, ddof=1) if len(s) > 1 else 0.0)
         ax.bar(xs, ys, width, yerr=es, label=name, capsize=2)
     for j, lg in enumerate(logs):
-        y = norm(res["logs"][lg]["mean_return"], refs)
+        y = norm(data_of(res, [r for k, rs in g.items() if k[0] == lg for r in rs])[1], refs)
         label = "log's own average" if j == 0 else None
         ax.hlines(y, j - 0.45, j + 0.45, colors="k", linestyles="--", label=label)
     ax.set_xticks(range(len(logs)), logs)
@@ -136,9 +162,23 @@ def plots(res: dict[str, Any], folder: Path) -> None:
     save_figure(fig, folder / "overestimation.png", dpi=120)
 
 
+def merged(paths: list[Path]) -> dict[str, Any]:
+    """One results dict from several files: their runs and logs together; the references (the
+    normalized score's ends) must be the same rollouts in every file."""
+    parts = [json.loads(p.read_text()) for p in paths]
+    res = dict(parts[0], runs=[r for part in parts for r in part["runs"]])
+    res["logs"] = {k: v for part in parts for k, v in part["logs"].items()}
+    for p, part in zip(paths[1:], parts[1:]):
+        for name in ("random", "expert"):
+            if part["references"][name]["return"] != res["references"][name]["return"]:
+                raise SystemExit(f"{p}: its {name} reference differs from {paths[0]}'s")
+    return res
+
+
 def main() -> None:
-    path = Path(sys.argv[1])
-    res = json.loads(path.read_text())
+    paths = [Path(a) for a in sys.argv[1:]]
+    res = merged(paths)
+    path = paths[0]
     refs = res["references"]
     print(
         f"expert return {refs['expert']['return']:.2f} (crash {refs['expert']['crash_rate']:.2f}),"
