@@ -50,6 +50,25 @@ def validate_probs(p: np.ndarray, where: str) -> np.ndarray:
     return p
 
 
+def step_with_features(env: Any, action: int) -> tuple[Any, float, bool, bool, dict, np.ndarray]:
+    """``env.step(action)`` and the step's features phi(s, a): :func:`~drive_il.features.
+    reward_features` of the simulator state the action reached, its lane change measured against
+    the target lane before the step. Every recorded step's features come from here (rollouts,
+    replays, the PPO generator's steps). Returns ``(obs, reward, terminated, truncated, info,
+    phi)``."""
+    u = env.unwrapped
+    prev_lane = int(u.vehicle.target_lane_index[2])
+    obs, r, terminated, truncated, info = env.step(action)
+    return (
+        obs,
+        float(r),
+        bool(terminated),
+        bool(truncated),
+        info,
+        reward_features(u, action, prev_lane),
+    )
+
+
 def run_episode(
     policy: Policy,
     env: Any,
@@ -83,9 +102,7 @@ def run_episode(
             )
         p = validate_probs(policy.action_probs(obs, env), f"{policy.name} at seed {seed}")
         a = int(p.argmax()) if p.max() >= 1.0 - 1e-12 else int(rng.choice(N_ACTIONS, p=p))
-        prev_lane = int(u.vehicle.target_lane_index[2])
-        obs, r, terminated, truncated, info = env.step(a)
-        phi = reward_features(u, a, prev_lane)
+        obs, r, terminated, truncated, info, phi = step_with_features(env, a)
         obs_l.append(obs)
         acts.append(a)
         rews.append(float(r))
@@ -151,8 +168,6 @@ def replay(
     the stored ones, and that the episode ends exactly where the stored one ends. A difference
     raises :class:`ReplayError` naming the trajectory (``where``) and the step.
     """
-    from drive_il.features import reward_features
-
     name = where or f"trajectory (seed {traj.seed})"
 
     def fail(msg: str) -> ReplayError:
@@ -168,7 +183,6 @@ def replay(
             raise fail(f"diverged at step {t} (max |observation difference| {diff:.3g})")
 
     obs, _ = env.reset(seed=int(traj.seed))
-    u = env.unwrapped
     done = False
     n = len(traj)
     for t, a in enumerate(np.asarray(traj.acts, dtype=int)):
@@ -177,15 +191,16 @@ def replay(
         if check_obs:
             same_obs(obs, t)
         yield t, obs
-        prev_lane = int(u.vehicle.target_lane_index[2])
-        obs, r, terminated, truncated, _ = env.step(int(a))
+        f = None
+        if check_features:
+            obs, r, terminated, truncated, _, f = step_with_features(env, int(a))
+        else:
+            obs, r, terminated, truncated, _ = env.step(int(a))
         done = bool(terminated or truncated)
         if check_rewards and not abs(float(r) - float(traj.rews[t])) <= rew_atol:
             raise fail(f"reward {float(r):.6g} at step {t}, stored {float(traj.rews[t]):.6g}")
-        if check_features:
-            f = reward_features(u, int(a), prev_lane)
-            if not np.allclose(f, traj.features[t], atol=feat_atol, equal_nan=True):
-                raise fail(f"features diverged at step {t}")
+        if f is not None and not np.allclose(f, traj.features[t], atol=feat_atol, equal_nan=True):
+            raise fail(f"features diverged at step {t}")
     if check_obs:
         same_obs(obs, n)
     if done != bool(traj.terminated or traj.truncated):
