@@ -1,7 +1,10 @@
 """What the imitation library's learners share here: the SB3 policy they train, as a drive-il
 :class:`~drive_il.types.Policy` (:class:`ImitationPolicy`), imitation's BC trainer built on it,
-a logger that writes nothing, the vectorized env, and helpers (torch; imported when a peer
-trains or a peer's model loads; imitation and stable-baselines3 only inside functions).
+a logger that writes nothing, the vectorized envs, the SB3 PPO generator
+(:func:`generator_venv`, :func:`ppo_learner`, :func:`seeded_globals`; imitation's GAIL and AIRL
+and our own GAIL and AIRL with ``generator="ppo"`` build it here), and helpers (torch; imported
+when a peer trains or a peer's model loads; imitation and stable-baselines3 only inside
+functions).
 
 An :class:`ImitationPolicy`'s ``action_probs`` come from the SB3 ``ActorCriticPolicy``'s own
 distribution, ``policy.get_distribution(obs).distribution.probs``; observations are flattened
@@ -9,8 +12,10 @@ in C order, as for our behavioral cloning. Its saved model holds the SB3 policy'
 plus its architecture; :func:`policy_from_model` rebuilds the SB3 policy.
 
 Determinism: imitation shuffles minibatches and SB3 samples learner actions with torch's global
-generator; the peers therefore train inside ``torch.random.fork_rng`` seeded by the caller,
-which leaves the caller's global state untouched.
+generator, and SB3 seeds numpy's and Python's global generators too (PPO draws its minibatches
+from numpy's); the learners therefore train inside ``torch.random.fork_rng`` seeded by the
+caller (:func:`seeded_globals` for the PPO generator, which also restores numpy's and Python's
+state), which leaves the caller's torch state untouched.
 """
 
 from __future__ import annotations
@@ -89,10 +94,12 @@ class ImitationPolicy(ProbsPolicy):
 
     @classmethod
     def snapshot(cls, sb3_policy: Any, **kw: Any) -> ImitationPolicy:
-        """A copy of the current weights (the trainer keeps updating ``sb3_policy``)."""
-        fresh = build_sb3_policy(
-            box(int(np.prod(kw["obs_shape"]))), kw["hidden_sizes"], kw["activation"]
-        )
+        """A copy of the current weights (the trainer keeps updating ``sb3_policy``); the copy's
+        throw-away initialization leaves torch's global generator untouched."""
+        with torch.random.fork_rng(devices=[]):
+            fresh = build_sb3_policy(
+                box(int(np.prod(kw["obs_shape"]))), kw["hidden_sizes"], kw["activation"]
+            )
         fresh.load_state_dict(sb3_policy.state_dict())
         fresh.set_training_mode(False)
         return cls(fresh, **kw)
@@ -226,6 +233,87 @@ def make_venv(preset: str, obs_type: str) -> tuple[Any, Any]:
         env = FlattenObservation(env)
     venv = DummyVecEnv([lambda: env])
     return venv, venv.envs[0]
+
+
+# -- the PPO generator ---------------------------------------------------------------------------
+@contextlib.contextmanager
+def seeded_globals(seed: int) -> Iterator[None]:
+    """Torch's, numpy's and Python's global generators seeded with ``seed`` inside the block and
+    restored when it ends (SB3's ``set_random_seed`` seeds all three, and PPO draws its
+    minibatches from numpy's)."""
+    import random
+
+    np_state = np.random.get_state()  # noqa: NPY002  (the global generator SB3 draws from)
+    py_state = random.getstate()
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        np.random.seed(seed)  # noqa: NPY002
+        random.seed(seed)
+        try:
+            yield
+        finally:
+            np.random.set_state(np_state)  # noqa: NPY002
+            random.setstate(py_state)
+
+
+def generator_venv(
+    preset: str, obs_type: str, n_envs: int, first_seed: int, wrap: Any = None
+) -> Any:
+    """The generator's ``DummyVecEnv`` of ``n_envs`` environments (stepped in turn, one process;
+    each wrapped by ``wrap(env)`` when given): env ``i`` is reset with seed ``first_seed + i`` at
+    its first reset and continues its own random stream afterwards. Episodes end where the
+    environment ends them (a crash or the time limit): SB3 bootstraps a time-limit end from its
+    value function and not a termination."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from drive_il.envs import make_env
+
+    def one() -> Any:
+        env = make_env(preset, obs_type=obs_type)
+        return env if wrap is None else wrap(env)
+
+    venv = DummyVecEnv([one] * n_envs)
+    venv.seed(int(first_seed))
+    return venv
+
+
+def ppo_learner(
+    venv: Any,
+    *,
+    n_steps: int,
+    batch_size: int,
+    lr: float,
+    ent_coef: float,
+    hidden_sizes: Sequence[int],
+    activation: str,
+    seed: int,
+    n_epochs: int = 10,
+    gamma: float = 0.99,
+) -> Any:
+    """SB3's PPO (clipped surrogate, GAE; SB3's defaults elsewhere) on ``venv`` whose actor and
+    critic are MLPs of ``hidden_sizes`` and ``activation`` (:func:`build_sb3_policy`'s
+    architecture, so :class:`ImitationPolicy` wraps its policy). Call under
+    :func:`seeded_globals` (or a seeded ``fork_rng``): it seeds the global generators with
+    ``seed``."""
+    from stable_baselines3 import PPO
+
+    return PPO(
+        "MlpPolicy",
+        venv,
+        n_steps=int(n_steps),
+        batch_size=int(batch_size),
+        n_epochs=int(n_epochs),
+        learning_rate=float(lr),
+        ent_coef=float(ent_coef),
+        gamma=float(gamma),
+        policy_kwargs={
+            "net_arch": [int(h) for h in hidden_sizes],
+            "activation_fn": ACTIVATIONS[activation],
+        },
+        seed=int(seed),
+        device="cpu",
+        verbose=0,
+    )
 
 
 def flat_trajectories(demos: Sequence[Trajectory]) -> list[Trajectory]:

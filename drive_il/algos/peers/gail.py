@@ -106,27 +106,25 @@ def train_peer(
     import sys
     import tempfile
 
-    import torch
     from imitation.algorithms.adversarial.airl import AIRL
     from imitation.algorithms.adversarial.gail import GAIL
     from imitation.rewards.reward_nets import BasicRewardNet, BasicShapedRewardNet
     from imitation.util.networks import RunningNorm
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import DummyVecEnv
 
     from drive_il.algos.base import config_dict
     from drive_il.algos.cloning.arrays import OBS_SHAPES, demos_to_arrays
     from drive_il.algos.cloning.labels import training_seeds
     from drive_il.algos.peers.common import (
-        ACTIVATIONS,
         ImitationPolicy,
         demos_result,
         flat_trajectories,
+        generator_venv,
+        ppo_learner,
         quiet,
         quiet_logger,
+        seeded_globals,
     )
     from drive_il.data import to_imitation
-    from drive_il.envs import make_env
 
     cfg.validate()
     demos.require(1, name)
@@ -145,26 +143,19 @@ def train_peer(
     t0 = time.perf_counter()
     with (
         tempfile.TemporaryDirectory(prefix="drive-il-gail-") as scratch,
-        torch.random.fork_rng(devices=[]),
+        seeded_globals(first),
         quiet(),
     ):
-        torch.manual_seed(first)
-        venv = DummyVecEnv([lambda: make_env(preset, obs_type=obs_type)] * cfg.n_envs)
-        venv.seed(first)
-        learner = PPO(
-            "MlpPolicy",
+        venv = generator_venv(preset, obs_type, cfg.n_envs, first)
+        learner = ppo_learner(
             venv,
             n_steps=cfg.ppo_n_steps,
             batch_size=cfg.ppo_batch_size,
-            learning_rate=cfg.ppo_lr,
+            lr=cfg.ppo_lr,
             ent_coef=cfg.ppo_ent_coef,
-            policy_kwargs={
-                "net_arch": [int(h) for h in cfg.hidden_sizes],
-                "activation_fn": ACTIVATIONS[cfg.activation],
-            },
+            hidden_sizes=cfg.hidden_sizes,
+            activation=cfg.activation,
             seed=first,
-            device="cpu",
-            verbose=0,
         )
         if name == "imitation-airl":
             trainer_cls: Any = AIRL
