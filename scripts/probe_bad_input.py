@@ -178,6 +178,43 @@ def probes() -> list[Probe]:
             ("train", "airl", "--demos", "demos", "--out", "m.pt", "--variant", "gail"),
             "unrecognized arguments",
         ),
+        # GAIL / AIRL: the generator, its budget, and a discriminator batch of demonstrations
+        Probe(
+            "train gail unknown generator",
+            ("train", "gail", "--demos", "demos", "--out", "m.pt", "--generator", "mcts"),
+            "unknown generator 'mcts'",
+        ),
+        Probe(
+            "train airl env-step budget 0",
+            ("train", "airl", "--demos", "demos", "--out", "m.pt", "--env-step-budget", "0"),
+            "env_step_budget must be >= 1",
+        ),
+        Probe(
+            "train gail ppo budget below one rollout",
+            (
+                "train",
+                "gail",
+                "--demos",
+                "demos",
+                "--out",
+                "m.pt",
+                "--generator",
+                "ppo",
+                "--env-step-budget",
+                "1000",
+            ),
+            "one PPO rollout",
+        ),  # fmt: skip
+        Probe(
+            "train gail demonstrations below one batch",
+            ("train", "gail", "--demos", "demos", "--out", "m.pt"),
+            "at least batch_size=128 demonstrated transitions",
+        ),
+        Probe(
+            "train airl ppo demonstrations below one batch",
+            ("train", "airl", "--demos", "demos", "--out", "m.pt", "--generator", "ppo"),
+            "at least batch_size=128 demonstrated transitions",
+        ),
         Probe(
             "train maxent-linear as deep",
             ("train", "maxent-linear", "--demos", "demos", "--out", "m.pt", "--model", "deep"),

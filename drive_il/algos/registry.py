@@ -45,7 +45,8 @@ class Learner:
     """Asks the expert for labels while training (needs ``--expert``)."""
     planner_based: bool = False
     """Its policy is the planner driven by a learned reward (each decision searches the
-    simulator; evaluation costs a planner decision per step)."""
+    simulator; evaluation costs a planner decision per step), with its default config (``gail``
+    and ``airl`` with ``generator="ppo"`` give the PPO actor instead)."""
     defaults: tuple[tuple[str, Any], ...] = ()
     """Config values this entry sets (e.g. ``maxent-linear``: ``model='linear'``)."""
     fixed: tuple[str, ...] = ()
@@ -325,8 +326,8 @@ LEARNERS: dict[str, Learner] = {
             "drive_il.algos.reward.adversarial",
             "AdversarialConfig",
             "reward",
-            "GAIL (Ho & Ermon 2016) with the planner driven by the discriminator's reward as "
-            "generator",
+            "GAIL (Ho & Ermon 2016): the planner driven by the discriminator's reward as "
+            "generator, or PPO on the observation (--generator ppo)",
             planner_based=True,
             defaults=(("variant", "gail"),),
             fixed=("variant",),
@@ -337,7 +338,7 @@ LEARNERS: dict[str, Learner] = {
             "AdversarialConfig",
             "reward",
             "AIRL (Fu et al. 2018): D = exp f / (exp f + pi), the planner driven by the recovered "
-            "reward g",
+            "reward g, or PPO on f - log pi (--generator ppo)",
             planner_based=True,
             defaults=(("variant", "airl"), ("replay_iterations", 1)),
             fixed=("variant",),

@@ -1,5 +1,6 @@
 """Guided cost learning's importance-sampled partition function, GAIL's and AIRL's discriminator
-forms, the cached planner values, and the configs' bad input (milliseconds)."""
+forms, the PPO generator's reward on scripted steps, the cached planner values, and the configs'
+bad input (milliseconds)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from drive_il.algos.reward import sampling as smp
 from drive_il.algos.reward.adversarial import (
     AdversarialConfig,
     Transitions,
+    check_demos,
     disc_logits,
 )
 from drive_il.algos.reward.adversarial import train as train_adversarial
@@ -158,9 +160,23 @@ def test_gail_reward_is_log_d_minus_log_one_minus_d(rng):
     "changes, message",
     [
         ({"generator": "nosuch"}, "unknown generator 'nosuch'"),
-        ({"generator": "ppo"}, "generator 'ppo' is not built yet"),
         ({"env_step_budget": 0}, "env_step_budget must be >= 1"),
         ({"env_step_budget": -5}, "env_step_budget must be >= 1"),
+        ({"generator": "ppo", "env_step_budget": 0}, "env_step_budget must be >= 1"),
+        ({"generator": "ppo", "env_step_budget": 1023}, "cover one PPO rollout .* = 1024"),
+        ({"ppo_n_envs": 0}, "ppo_n_envs must be >= 1"),
+        ({"ppo_n_envs": 10_001}, "ppo_n_envs must be <= 10000"),
+        ({"ppo_n_steps": 0}, "ppo_n_steps must be >= 1"),
+        ({"ppo_epochs": 0}, "ppo_epochs must be >= 1"),
+        ({"ppo_batch_size": 1}, "ppo_batch_size must lie in 2 .. "),
+        ({"ppo_batch_size": 2048}, "ppo_batch_size must lie in 2 .. "),
+        ({"ppo_lr": 0.0}, "ppo_lr must be > 0"),
+        ({"ppo_ent_coef": -0.1}, "ppo_ent_coef must be >= 0"),
+        ({"ppo_gamma": 0.0}, "ppo_gamma must lie in"),
+        ({"ppo_gamma": 1.5}, "ppo_gamma must lie in"),
+        ({"ppo_hidden_sizes": ()}, "ppo_hidden_sizes must be positive"),
+        ({"ppo_activation": "gelu"}, "unknown ppo_activation 'gelu'"),
+        ({"ppo_snapshot_every": -1}, "ppo_snapshot_every must be >= 0"),
         ({"variant": "wgail"}, "unknown variant"),
         ({"batch_size": 0}, "batch_size must be >= 1"),
         ({"sample_temperature": 0.0}, "sample_temperature must be > 0"),
@@ -195,15 +211,125 @@ def test_defaults_validate():
     GCLConfig.fast().validate()
     AdversarialConfig().validate()
     AdversarialConfig.fast().validate()
+    ppo = dataclasses.replace(AdversarialConfig(), generator="ppo")
+    ppo.validate()
+    assert ppo.rollout_steps() == 1024 and ppo.discount() == 0.99
+    assert AdversarialConfig().discount() == AdversarialConfig().planner.gamma
+    fast = dataclasses.replace(AdversarialConfig.fast(), generator="ppo", env_step_budget=64)
+    fast.validate()
+    assert fast.rollout_steps() == 32
     assert GCLConfig().sampler().temperature == GCLConfig().sample_temperature
 
 
 @pytest.mark.parametrize("variant", ["gail", "airl"])
-def test_a_demo_set_smaller_than_one_discriminator_batch_is_refused(variant, make_trajectory):
-    """Refused before anything is simulated (the trajectories here could not be replayed)."""
+@pytest.mark.parametrize("generator", ["planner", "ppo"])
+def test_a_demo_set_smaller_than_one_discriminator_batch_is_refused(
+    variant, generator, make_trajectory
+):
+    """Refused before anything is simulated (the trajectories here could not be replayed), by
+    the hook the command line runs before training and by ``train``."""
     trajs = (make_trajectory(np.zeros((6, 125))), make_trajectory(np.zeros((4, 125))))
-    cfg = dataclasses.replace(AdversarialConfig(), variant=variant, batch_size=16)
+    cfg = dataclasses.replace(
+        AdversarialConfig(), variant=variant, batch_size=16, generator=generator
+    )
+    with pytest.raises(DriveILError, match="at least batch_size=16 demonstrated transitions"):
+        check_demos(cfg, Demos(trajs))
     with pytest.raises(DriveILError, match="at least batch_size=16 demonstrated transitions"):
         train_adversarial(cfg, Demos(trajs), seed=0)
     with pytest.raises(DriveILError, match="needs at least 1 non-empty"):
         train_adversarial(cfg, Demos(), seed=0)
+    check_demos(dataclasses.replace(cfg, batch_size=8), Demos(trajs))  # 8 steps: one batch
+
+
+def test_the_ppo_generator_needs_the_features_observation(make_trajectory):
+    trajs = (make_trajectory(np.zeros((20, 3, 3, 10)), obs_type="ttc"),)
+    cfg = dataclasses.replace(AdversarialConfig(), generator="ppo", batch_size=8)
+    with pytest.raises(DriveILError, match="PPO generator acts on the 'features' observation"):
+        check_demos(cfg, Demos(trajs, obs_type="ttc"))
+    check_demos(dataclasses.replace(cfg, generator="planner"), Demos(trajs, obs_type="ttc"))
+
+
+# -- the PPO generator's reward ------------------------------------------------------------------
+class _ScriptedVecEnv:
+    """Two environments whose steps are scripted: ``(obs, rewards, dones, infos)`` per step."""
+
+    def __init__(self, first_obs, script):
+        import gymnasium as gym
+        from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+        class Scripted(VecEnv):
+            def reset(self):
+                return first_obs
+
+            def step_async(self, actions):
+                self.actions = actions
+
+            def step_wait(self):
+                return script.pop(0)
+
+            def close(self): ...
+            def get_attr(self, *a, **k):
+                return [None] * self.num_envs
+
+            def set_attr(self, *a, **k): ...
+            def env_method(self, *a, **k): ...
+            def env_is_wrapped(self, *a, **k):
+                return [False] * self.num_envs
+
+        box = gym.spaces.Box(-np.inf, np.inf, shape=(6,), dtype=np.float32)
+        self.venv = Scripted(2, box, gym.spaces.Discrete(5))
+
+
+def test_the_ppo_generators_reward_is_the_discriminators_logit_plus_the_level(rng):
+    """AIRL's generator reward ``g + c + gamma (1 - done) h(s') - h(s) - log pi`` on scripted
+    steps: a crash ends its episode (done, ``s'`` the terminal observation), a time limit does
+    not (``s'`` still the terminal observation, its potential counted); the ended episodes'
+    returns, lengths and crashes are recorded."""
+    from drive_il.algos.peers.common import box, build_sb3_policy
+    from drive_il.algos.reward.discriminator import Discriminator
+    from drive_il.algos.reward.ppo_generator import DiscriminatorReward, log_probs
+    from drive_il.spaces import N_FEATURES
+
+    g, h = _nets()
+    cfg = dataclasses.replace(AdversarialConfig(), variant="airl", generator="ppo")
+    expert = _batch(rng, 9)
+    disc = Discriminator(cfg, g, h, None, None, expert)
+    torch.manual_seed(0)
+    policy = build_sb3_policy(box(6), (8,), "relu")
+    o0, o1, o2, term_obs = (rng.normal(size=(2, 6)).astype(np.float32) for _ in range(4))
+    phi = [rng.random((2, N_FEATURES)) for _ in range(2)]
+    phi[0][1, 0] = 1.0  # env 1 crashes in step 1 (phi's collision term)
+    phi[1][0, 0] = 0.0  # env 0 reaches the time limit in step 2
+    script = [
+        (o1, np.array([0.5, 0.2]), np.array([False, True]),
+         [{"phi": phi[0][0]}, {"phi": phi[0][1], "terminal_observation": term_obs[1],
+                               "TimeLimit.truncated": False}]),
+        (o2, np.array([0.7, 0.1]), np.array([True, False]),
+         [{"phi": phi[1][0], "terminal_observation": term_obs[0], "TimeLimit.truncated": True},
+          {"phi": phi[1][1]}]),
+    ]  # fmt: skip
+    venv = DiscriminatorReward(_ScriptedVecEnv(o0, script).venv)
+    venv.start_round(disc, policy)
+    assert venv.offset == pytest.approx(-float(g(expert.phi).min()), rel=1e-5)
+    obs = venv.reset()
+    acts = [np.array([3, 0]), np.array([1, 4])]
+    nexts = [np.stack([o1[0], term_obs[1]]), np.stack([term_obs[0], o2[1]])]
+    dones = [np.array([0.0, 1.0]), np.array([0.0, 0.0])]
+    for t in range(2):
+        venv.step_async(acts[t])
+        new_obs, r, _, _ = venv.step_wait()
+        x = venv.steps[t]
+        np.testing.assert_array_equal(x.done.numpy(), dones[t])
+        np.testing.assert_allclose(x.next_obs.numpy(), nexts[t])
+        with torch.no_grad():
+            f = g(x.phi) + 0.99 * (1 - x.done) * h(x.next_obs) - h(torch.as_tensor(obs))
+            lp = log_probs(policy, obs, acts[t])
+        np.testing.assert_allclose(x.log_pi.numpy(), lp.numpy())
+        np.testing.assert_allclose(r, (f - lp).numpy() + venv.offset, rtol=1e-5, atol=1e-5)
+        obs = new_obs
+    # env 1 ended (crash) after its first step, env 0 (time limit) after its second
+    assert venv.episodes == [(pytest.approx(0.2), 1, True), (pytest.approx(1.2), 2, False)]
+    # GAIL: the reward is d(phi) + c, whatever the action's probability
+    disc = Discriminator(dataclasses.replace(cfg, variant="gail"), g, None, None, None, expert)
+    with torch.no_grad():
+        np.testing.assert_allclose(disc.logits(venv.steps[0]).numpy(), g(venv.steps[0].phi).numpy())

@@ -1,13 +1,18 @@
-"""Adversarial imitation with the planner as generator: GAIL (Ho & Ermon, NeurIPS 2016) and AIRL
-(Fu, Luo & Levine, ICLR 2018).
+"""Adversarial imitation: GAIL (Ho & Ermon, NeurIPS 2016) and AIRL (Fu, Luo & Levine, ICLR 2018),
+with the planner or PPO as generator.
 
 A discriminator ``D`` tells the demonstrator's transitions (label 1) from the generator's
 (label 0) by logistic regression on ``logit D``; the generator is improved against it; the two
-alternate. Here the **generator is the expert's planner driven by the discriminator's reward**
-(a model-based generator: each round re-plans with the current reward instead of taking a policy
-gradient step), sampling with a softmax at ``sample_temperature`` over its action values
-(optionally with a soft grid backup), whose action probabilities are exact
-(:mod:`~drive_il.algos.reward.sampling`).
+alternate. Two generators (``generator``):
+
+* ``planner`` (a model-based generator): the **expert's planner driven by the discriminator's
+  reward**, each round re-planning with the current reward instead of taking a policy gradient
+  step, sampling with a softmax at ``sample_temperature`` over its action values (optionally
+  with a soft grid backup), whose action probabilities are exact
+  (:mod:`~drive_il.algos.reward.sampling`);
+* ``ppo`` (the papers' model-free form): a policy ``pi(a | s)`` over the ``features``
+  observation trained by PPO (Schulman et al. 2017; stable-baselines3) on the discriminator's
+  reward, its actor-critic the imitation peers' (:mod:`~drive_il.algos.reward.ppo_generator`).
 
 **GAIL.** ``D(s, a) = sigmoid(d(phi(s, a)))`` over the per-step features; the generator's reward
 is ``log D - log(1 - D) = d(phi)``.
@@ -15,33 +20,43 @@ is ``log D - log(1 - D) = d(phi)``.
 **AIRL.** ``D(s, a, s') = exp f / (exp f + pi(a | s))`` with
 ``f(s, a, s') = g(phi(s, a)) + gamma (1 - done) h(s') - h(s)``, so ``logit D = f - log pi``;
 ``g`` is the reward over the per-step features, ``h`` a shaping potential over the policy
-observation. The generator's objective ``E[log D - log(1 - D)] = E[f - log pi]`` is the
-entropy-regularized return of ``f``, whose optimal policy the potential-based shaping
-``gamma h(s') - h(s)`` does not change, so the planner is driven by ``g`` alone, as is the
-final policy (the recovered reward, without the shaping term, is what transfers to other
-dynamics). ``pi(a | s)`` at the generator's states is the probability it sampled with; at the
-demonstrated states it comes from cached planner inputs
-(:func:`~drive_il.algos.reward.sampling.cached_probs`).
+observation. The generator's reward ``log D - log(1 - D) = f - log pi`` makes its objective
+``E[sum_t gamma^t (f_t - log pi(a_t | s_t))]`` the entropy-regularized return of ``f``, whose
+optimal policy the potential-based shaping ``gamma h(s') - h(s)`` does not change (Ng, Harada &
+Russell 1999). The planner generator is therefore driven by ``g`` alone, as is its final policy
+(the recovered reward, without the shaping term, is what transfers to other dynamics); ``pi(a |
+s)`` at its states is the probability it sampled with, at the demonstrated states it comes from
+cached planner inputs (:func:`~drive_il.algos.reward.sampling.cached_probs`). The PPO
+generator is trained on ``f - log pi`` itself, ``pi`` its own action probability: at its states
+the one it sampled with, at the demonstrated states that of the same policy (the round's,
+before its update).
 
-Each round: ``samples`` generator episodes, then ``disc_steps`` Adam steps on balanced
-minibatches (``batch_size`` demonstrated and as many generator transitions, from the last
+**Features.** A generator step's ``phi(s, a)`` is computed from the simulator after the step as
+every rollout computes it (:func:`~drive_il.data.rollout.step_with_features`), so demonstrated
+and generated transitions share one feature map.
+
+Each round: generator transitions (planner: ``samples`` episodes; PPO: one rollout of
+``ppo_n_steps`` steps in each of ``ppo_n_envs`` environments, rewarded by the discriminator as it
+stands, followed by PPO's update), then ``disc_steps`` Adam steps on balanced minibatches
+(``batch_size`` demonstrated and as many generator transitions, from the last
 ``replay_iterations`` rounds). The discriminator's accuracy on all demonstrated transitions and
-the round's new generator transitions is recorded before and after its update. Training stops
-after ``iterations`` rounds or once the generator has taken ``env_step_budget`` environment
-steps.
+the round's new generator transitions is recorded before and after its update, with the
+generator's environment steps so far. The planner generator stops after ``iterations`` rounds
+or once it has taken ``env_step_budget`` environment steps; the PPO generator runs
+``env_step_budget // (ppo_n_envs * ppo_n_steps)`` rounds, never more steps than the budget.
 
-**Level.** The planner values the end of an episode (a crash) at 0, so the reward's constant
-decides whether living pays; AIRL leaves it free (a constant in ``g`` is absorbed by ``h``) and
-GAIL's ``log D - log(1 - D)`` is 0 on average only where the generator already matches the
+**Level.** Where the end of an episode (a crash) is worth 0, the reward's constant decides
+whether living pays; AIRL leaves it free (a constant in ``g`` is absorbed by ``h``) and GAIL's
+``log D - log(1 - D)`` is 0 on average only where the generator already matches the
 demonstrator, and negative wherever it does not, which makes an early crash the cheaper
-continuation. With ``level="demo-min"`` the reward driving the planner (while sampling and in
-the final policy) is shifted so that its smallest value over the demonstrated steps is 0, as
-T-REX does (:mod:`~drive_il.algos.reward.trex`); ``"none"`` keeps the fitted constant.
+continuation. With ``level="demo-min"`` the reward driving the generator (the planner while
+sampling and in the final policy, or PPO's reward) is shifted so that the smallest value of
+``d`` (GAIL) or ``g`` (AIRL) over the demonstrated steps is 0, as T-REX does
+(:mod:`~drive_il.algos.reward.trex`); ``"none"`` keeps the fitted constant.
 
-``generator="ppo"`` (the papers' model-free generator) is reserved: the imitation library's
-GAIL (``imitation-gail``) is the model-free form here.
-
-**Policy.** The planner (greedy) scoring with the final reward: ``d`` (GAIL) or ``g`` (AIRL).
+**Policy.** Planner generator: the planner (greedy) scoring with the final reward, ``d`` (GAIL)
+or ``g`` (AIRL). PPO generator: PPO's actor on the observation alone (its action distribution,
+no simulator access); the final discriminator reward is saved beside it (``disc_reward``).
 
 Light to import: torch and the simulator load when training or a policy runs.
 """
@@ -52,12 +67,23 @@ import dataclasses
 import time
 from typing import Any, Literal
 
-from drive_il.algos.base import Demos, Result, check_finite_fields, records_curve, require
+from drive_il.algos.base import (
+    Demos,
+    Result,
+    check_finite_fields,
+    in_range,
+    records_curve,
+    require,
+)
+from drive_il.algos.peers.bc import Activation, check_activation
+from drive_il.algos.peers.bc import check_widths as check_layers
+from drive_il.algos.reward.discriminator import Transitions as Transitions
+from drive_il.algos.reward.discriminator import announce, discriminator, replay_pool, transitions
+from drive_il.algos.reward.discriminator import disc_logits as disc_logits
 from drive_il.algos.reward.gcl import check_sampler, check_widths, sample_seeds, sampler_config
-from drive_il.algos.reward.maxent import load_policy as load_policy
 from drive_il.algos.reward.trex import LEVELS
-from drive_il.errors import DriveILError
 from drive_il.planners.config import PlannerConfig, planner_field
+from drive_il.seeds import DEMO_SEED_STRIDE
 
 VARIANTS = ("gail", "airl")
 GENERATORS = ("planner", "ppo")
@@ -65,19 +91,22 @@ GENERATORS = ("planner", "ppo")
 
 @dataclasses.dataclass(frozen=True)
 class AdversarialConfig:
-    """GAIL / AIRL hyperparameters (planner generator)."""
+    """GAIL / AIRL hyperparameters (planner or PPO generator)."""
 
     variant: Literal["gail", "airl"] = "gail"
     """``gail``: ``D = sigmoid(d(phi))``; ``airl``: ``D = exp f / (exp f + pi)``."""
     generator: str = "planner"
     """The generator: ``planner`` (the planner driven by the discriminator's reward) or ``ppo``
-    (reserved: not built yet)."""
+    (PPO on the ``features`` observation trained on the discriminator's reward; the ``ppo_*``
+    fields)."""
     iterations: int = 8
-    """Rounds of generator sampling and discriminator updates."""
+    """Planner generator: rounds of generator sampling and discriminator updates (the PPO
+    generator's rounds come from ``env_step_budget``)."""
     samples: int = 6
-    """Generator episodes per round."""
+    """Planner generator: episodes per round."""
     env_step_budget: int = 100_000
-    """Generator environment steps at most: training stops after the round that reaches it."""
+    """Generator environment steps at most. Planner: training stops after the round that reaches
+    it. PPO: ``env_step_budget // (ppo_n_envs * ppo_n_steps)`` rounds (at least one rollout)."""
     disc_steps: int = 50
     """Discriminator Adam steps per round."""
     batch_size: int = 128
@@ -107,10 +136,36 @@ class AdversarialConfig:
     that of the policy that sampled, so it uses the current round only (``airl``'s default)."""
     planner: PlannerConfig = planner_field()
     """The planner the reward drives (greedy for the policy; softmax for sampling)."""
+    ppo_n_envs: int = 4
+    """PPO generator: environments of its ``DummyVecEnv`` (stepped in turn, one process)."""
+    ppo_n_steps: int = 256
+    """PPO generator: rollout steps per environment and round (a round is ``ppo_n_envs *
+    ppo_n_steps`` environment steps, one PPO update and one discriminator update)."""
+    ppo_batch_size: int = 64
+    """PPO generator: PPO minibatch size."""
+    ppo_epochs: int = 10
+    """PPO generator: PPO's passes over each rollout."""
+    ppo_lr: float = 3e-4
+    """PPO generator: Adam learning rate of the actor-critic."""
+    ppo_ent_coef: float = 0.0
+    """PPO generator: PPO's entropy bonus, the weight ``lambda`` of GAIL's causal entropy
+    ``lambda H(pi)`` (AIRL's reward ``f - log pi`` carries its entropy term already)."""
+    ppo_gamma: float = 0.99
+    """PPO generator: discount of PPO's returns and of AIRL's shaping ``gamma h(s') - h(s)``
+    (the planner generator's is ``planner.gamma``)."""
+    ppo_hidden_sizes: tuple[int, ...] = (256, 256)
+    """PPO generator: widths of the actor's and the critic's hidden layers (our BC's)."""
+    ppo_activation: Activation = "relu"
+    """PPO generator: hidden activation, relu or tanh."""
+    ppo_snapshot_every: int = 0
+    """PPO generator: keep the actor-critic's weights after every N-th round (and the last) in
+    the model file (``round_policies``, to score the policy against environment steps; 0:
+    none)."""
 
     @classmethod
     def fast(cls) -> AdversarialConfig:
-        """Tiny setting for tests."""
+        """Tiny setting for tests (the PPO generator: 2 rounds of 2 x 16 steps with
+        ``env_step_budget=64``)."""
         return cls(
             iterations=2,
             samples=2,
@@ -119,7 +174,20 @@ class AdversarialConfig:
             hidden_sizes=(8,),
             shaping_hidden_sizes=(8,),
             planner=PlannerConfig.tiny(),
+            ppo_n_envs=2,
+            ppo_n_steps=16,
+            ppo_batch_size=16,
+            ppo_epochs=2,
+            ppo_hidden_sizes=(16,),
         )
+
+    def discount(self) -> float:
+        """AIRL's shaping discount: the generator's (``planner.gamma`` or ``ppo_gamma``)."""
+        return float(self.ppo_gamma if self.generator == "ppo" else self.planner.gamma)
+
+    def rollout_steps(self) -> int:
+        """Environment steps of one PPO generator round."""
+        return int(self.ppo_n_envs) * int(self.ppo_n_steps)
 
     def sampler(self) -> PlannerConfig:
         """The generator planner."""
@@ -131,11 +199,6 @@ class AdversarialConfig:
         require(
             self.generator in GENERATORS,
             f"unknown generator {self.generator!r}; choose from {', '.join(GENERATORS)}",
-        )
-        require(
-            self.generator == "planner",
-            "generator 'ppo' is not built yet: use --generator planner (the model-free form is "
-            "imitation-gail)",
         )
         require(
             self.env_step_budget >= 1,
@@ -155,138 +218,103 @@ class AdversarialConfig:
             self.replay_iterations >= 0,
             f"replay_iterations must be >= 0, got {self.replay_iterations}",
         )
+        self.check_ppo()
+
+    def check_ppo(self) -> None:
+        """The PPO generator's fields (checked whatever the generator)."""
+        for name in ("ppo_n_envs", "ppo_n_steps", "ppo_epochs"):
+            value = getattr(self, name)
+            require(value >= 1, f"{name} must be >= 1, got {value}")
+        require(
+            self.ppo_n_envs <= DEMO_SEED_STRIDE,
+            f"ppo_n_envs must be <= {DEMO_SEED_STRIDE}, got {self.ppo_n_envs}",
+        )
+        rollout = self.rollout_steps()
+        require(
+            2 <= self.ppo_batch_size <= max(rollout, 2),
+            f"ppo_batch_size must lie in 2 .. ppo_n_envs * ppo_n_steps = {rollout} (one "
+            f"rollout), got {self.ppo_batch_size}",
+        )
+        require(self.ppo_lr > 0, f"ppo_lr must be > 0, got {self.ppo_lr}")
+        require(self.ppo_ent_coef >= 0, f"ppo_ent_coef must be >= 0, got {self.ppo_ent_coef}")
+        in_range("ppo_gamma", self.ppo_gamma, 0.0, 1.0, lo_open=True)
+        check_layers("ppo_hidden_sizes", self.ppo_hidden_sizes)
+        check_activation("ppo_activation", self.ppo_activation)
+        require(
+            self.ppo_snapshot_every >= 0,
+            f"ppo_snapshot_every must be >= 0, got {self.ppo_snapshot_every}",
+        )
+        if self.generator == "ppo":
+            require(
+                self.env_step_budget >= rollout,
+                f"env_step_budget must cover one PPO rollout of ppo_n_envs * ppo_n_steps = "
+                f"{rollout} environment steps, got {self.env_step_budget}",
+            )
 
 
-@dataclasses.dataclass
-class Transitions:
-    """Per-step arrays of a set of trajectories: ``phi`` (n, k), ``obs`` / ``next_obs`` (n, d),
-    ``done`` (n,) (the episode terminated after the step), ``log_pi`` (n,) the generator's log
-    probability of the action (AIRL)."""
-
-    phi: Any
-    obs: Any
-    next_obs: Any
-    done: Any
-    log_pi: Any
-
-    def __len__(self) -> int:
-        return int(self.phi.shape[0])
-
-    def take(self, idx: Any) -> Transitions:
-        return Transitions(*(getattr(self, f.name)[idx] for f in dataclasses.fields(self)))
-
-
-def transitions(trajs: Any, log_pi: Any = None) -> Transitions:
-    """The transitions of ``trajs`` as float32 tensors (``log_pi``: the generator's, else
-    from each trajectory's own ``behavior_probs``)."""
-    import numpy as np
-    import torch
-
-    from drive_il.algos.reward.sampling import log_density
-
-    trajs = [tr for tr in trajs if len(tr)]
-    phi = np.concatenate([tr.features for tr in trajs])
-    obs = np.concatenate([np.asarray(tr.obs[:-1]).reshape(len(tr), -1) for tr in trajs])
-    nxt = np.concatenate([np.asarray(tr.obs[1:]).reshape(len(tr), -1) for tr in trajs])
-    done = np.concatenate(
-        [np.r_[np.zeros(len(tr) - 1), float(bool(tr.terminated))] for tr in trajs]
-    )
-    if log_pi is None:
-        log_pi = np.concatenate([log_density(tr.behavior_probs, tr.acts) for tr in trajs])
-
-    def t(x: Any) -> Any:
-        return torch.as_tensor(np.asarray(x), dtype=torch.float32)
-
-    return Transitions(t(phi), t(obs), t(nxt), t(done), t(log_pi))
-
-
-def disc_logits(variant: str, d: Any, h: Any, x: Transitions, gamma: float) -> Any:
-    """``logit D``: GAIL ``d(phi)``; AIRL ``g(phi) + gamma (1 - done) h(s') - h(s) - log pi``."""
-    if variant == "gail":
-        return d(x.phi)
-    f = d(x.phi) + gamma * (1.0 - x.done) * h(x.next_obs) - h(x.obs)
-    return f - x.log_pi
-
-
-def accuracy(
-    variant: str, d: Any, h: Any, expert: Transitions, gen: Transitions, g: float
-) -> float:
-    """Balanced accuracy of ``D > 1/2`` on the demonstrated and generated transitions."""
-    import torch
-
-    with torch.no_grad():
-        e = float((disc_logits(variant, d, h, expert, g) > 0).float().mean())
-        q = float((disc_logits(variant, d, h, gen, g) < 0).float().mean())
-    return 0.5 * (e + q)
-
-
-def train(
-    cfg: AdversarialConfig, demos: Demos, *, seed: int, progress: bool = False, workers: int = 1
-) -> Result:
-    """GAIL or AIRL (``cfg.variant``) with the planner generator on ``demos``."""
-    import numpy as np
-    import torch
-    import torch.nn.functional as F
-
-    from drive_il.algos.reward import sampling as smp
-    from drive_il.algos.reward.model import LearnedReward, mean_reward, reward_state
-    from drive_il.algos.reward.nets import learned_reward, reward_net
-    from drive_il.algos.reward.planner_policy import planner_policy
-    from drive_il.checkpoints import plain
-
-    cfg.validate()
+def check_demos(cfg: AdversarialConfig, demos: Demos) -> None:
+    """The checks that need the demonstrations (the command line runs them before training, and
+    :func:`train` again): a non-empty demonstration, the ``features`` observation where AIRL's
+    potential or the PPO generator reads it, and at least one discriminator batch of
+    demonstrated transitions."""
     name = cfg.variant
     demos.require(1, name)
-    airl = cfg.variant == "airl"
-    if airl:
+    if cfg.variant == "airl":
         require(
             demos.obs_type == "features",
             f"airl's shaping term reads the 'features' observation, not {demos.obs_type!r}",
+        )
+    if cfg.generator == "ppo":
+        require(
+            demos.obs_type == "features",
+            f"the PPO generator acts on the 'features' observation, not {demos.obs_type!r}",
         )
     require(
         demos.steps >= cfg.batch_size,
         f"{name} needs at least batch_size={cfg.batch_size} demonstrated transitions (one "
         f"discriminator batch), got {demos.steps}",
     )
+
+
+def train(
+    cfg: AdversarialConfig, demos: Demos, *, seed: int, progress: bool = False, workers: int = 1
+) -> Result:
+    """GAIL or AIRL (``cfg.variant``) with the planner or the PPO generator (``cfg.generator``)
+    on ``demos``."""
+    cfg.validate()
+    check_demos(cfg, demos)
+    if cfg.generator == "ppo":
+        from drive_il.algos.reward.ppo_generator import train_ppo
+
+        return train_ppo(cfg, demos, seed=seed, progress=progress)
+    return train_planner(cfg, demos, seed=seed, progress=progress)
+
+
+def train_planner(cfg: AdversarialConfig, demos: Demos, *, seed: int, progress: bool) -> Result:
+    """GAIL or AIRL with the planner generator (see the module doc)."""
+    import numpy as np
+    import torch
+
+    from drive_il.algos.reward import sampling as smp
+    from drive_il.algos.reward.model import reward_state
+    from drive_il.algos.reward.planner_policy import planner_policy
+    from drive_il.checkpoints import plain
+
+    name = cfg.variant
+    airl = cfg.variant == "airl"
     t0 = time.perf_counter()
     trajs = [tr for tr in demos.trajectories if len(tr)]
     sampler = cfg.sampler()
-    gamma = cfg.planner.gamma
     grid = smp.demo_grid(trajs, demos.preset, sampler, progress=progress) if airl else None
     demo_acts = np.concatenate([tr.acts for tr in trajs])
-    expert = transitions(trajs, np.zeros(len(demo_acts)))
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(seed)
-        d = reward_net(tuple(int(x) for x in cfg.hidden_sizes), cfg.reward_bound)
-        h = None
-        params = list(d.parameters())
-        if airl:
-            width = int(expert.obs.shape[1])
-            h = reward_net(tuple(int(x) for x in cfg.shaping_hidden_sizes), 0.0, n_features=width)
-            params += list(h.parameters())
-    mean, std = smp.standardization([expert.phi.numpy()])
-    d.phi_mean.copy_(mean)
-    d.phi_std.copy_(std)
-    if h is not None:
-        om, osd = smp.standardization([expert.obs.numpy()])
-        h.phi_mean.copy_(om)
-        h.phi_std.copy_(osd)
-    opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
-    gen_rng = torch.Generator().manual_seed(seed)
-
-    def planner_reward() -> LearnedReward:
-        r = learned_reward(d)
-        if cfg.level == "none":
-            return r
-        return mean_reward([r], -float(r(expert.phi.double().numpy()).min()))
-
+    disc = discriminator(cfg, trajs, seed)
     seeds = sample_seeds(seed, cfg.iterations, cfg.samples)
     buffer: list[Transitions] = []
     records: list[dict[str, Any]] = []
     gen_steps = 0
     stop = "iterations"
     for it in range(cfg.iterations):
-        reward = planner_reward()
+        reward = disc.reward()
         eps = smp.sample_episodes(
             reward, sampler, demos.preset, seeds[it], name=f"{name}-generator", progress=progress
         )
@@ -295,34 +323,11 @@ def train(
         gen = transitions(samp)
         if grid is not None:  # AIRL
             p = smp.cached_probs(reward, grid, sampler)
-            expert.log_pi = torch.as_tensor(smp.log_density(p, demo_acts), dtype=torch.float32)
+            disc.expert.log_pi = torch.as_tensor(smp.log_density(p, demo_acts), dtype=torch.float32)
         buffer.append(gen)
-        keep = buffer[-cfg.replay_iterations :] if cfg.replay_iterations else buffer
-        pool = Transitions(
-            *(torch.cat([getattr(b, f.name) for b in keep]) for f in dataclasses.fields(gen))
-        )
-        acc_before = accuracy(name, d, h, expert, gen, gamma)
-        for _ in range(cfg.disc_steps):
-            ie = torch.randint(len(expert), (cfg.batch_size,), generator=gen_rng)
-            ig = torch.randint(len(pool), (cfg.batch_size,), generator=gen_rng)
-            le = disc_logits(name, d, h, expert.take(ie), gamma)
-            lg = disc_logits(name, d, h, pool.take(ig), gamma)
-            loss = F.binary_cross_entropy_with_logits(
-                le, torch.ones_like(le)
-            ) + F.binary_cross_entropy_with_logits(lg, torch.zeros_like(lg))
-            if not bool(torch.isfinite(loss)):
-                raise DriveILError(
-                    f"{name}: non-finite discriminator loss at round {it + 1}; lower lr "
-                    "(training stopped, nothing was saved)"
-                )
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
         rec = {
             "iteration": it + 1,
-            "disc_accuracy": acc_before,
-            "disc_accuracy_after": accuracy(name, d, h, expert, gen, gamma),
-            "disc_loss": float(loss.detach()),
+            **disc.update(replay_pool(cfg, buffer), gen, it),
             "sample_return": float(np.mean([tr.ret for tr in samp])),
             "sample_crash_rate": float(np.mean([tr.crashed for tr in samp])),
             "sample_length": float(np.mean([len(tr) for tr in samp])),
@@ -331,19 +336,12 @@ def train(
         }
         records.append(rec)
         if progress:
-            import sys
-
-            print(
-                f"[{name}] round {it + 1}/{cfg.iterations}: D accuracy "
-                f"{rec['disc_accuracy']:.3f} -> {rec['disc_accuracy_after']:.3f}, generator "
-                f"return {rec['sample_return']:.2f}, crash {rec['sample_crash_rate']:.2f}",
-                file=sys.stderr,
-            )
+            announce(name, rec, cfg.iterations)
         if gen_steps >= cfg.env_step_budget:
             stop = "env_step_budget"
             break
-    d.eval()
-    reward = planner_reward()
+    disc.d.eval()
+    reward = disc.reward()
     stats: dict[str, Any] = {
         "variant": cfg.variant,
         "generator": cfg.generator,
@@ -370,13 +368,39 @@ def train(
     )
 
 
+def load_policy(model: dict[str, Any], name: str) -> Any:
+    """The saved policy: the planner with the learned reward (planner generator) or PPO's actor
+    on the observation (``model["generator"] == "ppo"``)."""
+    if model.get("generator") == "ppo":
+        from drive_il.algos.peers.common import policy_from_model
+
+        return policy_from_model(model, name)
+    from drive_il.algos.reward.maxent import load_policy as planner_load_policy
+
+    return planner_load_policy(model, name)
+
+
 def bench_curves(res: Result) -> list[dict[str, Any]]:
-    """The discriminator's accuracy per round (before its update)."""
-    return records_curve(
-        res,
-        f"{res.algo}_disc_accuracy",
-        "iteration",
-        "disc_accuracy",
-        xlabel="round",
-        ylabel="discriminator accuracy (balanced)",
+    """The discriminator's accuracy per round (before its update); with the PPO generator,
+    against the environment steps, with the generator's own episodes' return (the
+    environment's reward of its training episodes that ended in the round)."""
+    if res.stats.get("generator") != "ppo":
+        return records_curve(
+            res,
+            f"{res.algo}_disc_accuracy",
+            "iteration",
+            "disc_accuracy",
+            xlabel="round",
+            ylabel="discriminator accuracy (balanced)",
+        )
+    ended = dataclasses.replace(
+        res, records=[r for r in res.records if r.get("sample_return") is not None]
     )
+    return [
+        *records_curve(res, f"{res.algo}_ppo_disc_accuracy", "env_steps", "disc_accuracy",
+                       xlabel="generator environment steps",
+                       ylabel="discriminator accuracy (balanced)"),
+        *records_curve(ended, f"{res.algo}_ppo_return", "env_steps", "sample_return",
+                       xlabel="generator environment steps",
+                       ylabel="return of the generator's episodes"),
+    ]  # fmt: skip
