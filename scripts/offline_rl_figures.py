@@ -160,6 +160,61 @@ def plots(res: dict[str, Any], folder: Path) -> None:
     ax.set_ylabel("max_a Q(s0, a) - discounted return")
     ax.axhline(0, color="k", lw=0.5)
     save_figure(fig, folder / "overestimation.png", dpi=120)
+    size_plot(res, folder)
+
+
+def size_curves(res: dict[str, Any]) -> dict[str, dict[str, list[tuple[int, list[float]]]]]:
+    """Per log kind trained at more than one size, per learner: (episodes, normalized scores
+    over seeds) by size, the whole log included."""
+    refs = res["references"]
+    by: dict[str, dict[str, dict[int, list[float]]]] = {}
+    for run in res["runs"]:
+        base = run["log"].partition("#")[0]
+        n = int(run.get("train_episodes", res["logs"][run["log"]]["episodes"]))
+        by.setdefault(base, {}).setdefault(run["learner"], {}).setdefault(n, []).append(
+            norm(run["return"], refs)
+        )
+    return {
+        base: {name: sorted(sizes.items()) for name, sizes in curves.items()}
+        for base, curves in by.items()
+        if any(len(sizes) > 1 for sizes in curves.values())
+    }
+
+
+def size_table(res: dict[str, Any]) -> str:
+    lines = ["| log | learner | episodes: normalized (seeds) |", "|---|---|---|"]
+    for base, curves in size_curves(res).items():
+        for name in ORDER:
+            if name in curves and len(curves[name]) > 1:
+                cells = ", ".join(f"{n}: {mean_sd(s)} ({len(s)})" for n, s in curves[name])
+                lines.append(f"| {base} | {name} | {cells} |")
+    return "\n".join(lines)
+
+
+def size_plot(res: dict[str, Any], folder: Path) -> None:
+    """``size.png``: normalized score against the number of logged episodes trained on."""
+    from drive_il.bench.figures import pyplot, save_figure
+
+    curves = size_curves(res)
+    if not curves:
+        return
+    plt = pyplot()
+    fig, axes = plt.subplots(1, len(curves), figsize=(5 * len(curves), 4), squeeze=False)
+    for ax, (base, by_learner) in zip(axes[0], curves.items()):
+        for name in ORDER:
+            pts = by_learner.get(name, [])
+            if len(pts) < 2:
+                continue
+            xs = [n for n, _ in pts]
+            ys = [float(np.mean(s)) for _, s in pts]
+            es = [float(np.std(s, ddof=1)) if len(s) > 1 else 0.0 for _, s in pts]
+            ax.errorbar(xs, ys, yerr=es, marker="o", capsize=2, label=name)
+        ax.set_xscale("log")
+        ax.set_xlabel(f"{base}: logged episodes trained on")
+        ax.set_ylabel("normalized score")
+        ax.axhline(1.0, color="grey", lw=0.5)
+        ax.legend(fontsize=7)
+    save_figure(fig, folder / "size.png", dpi=120)
 
 
 def merged(paths: list[Path]) -> dict[str, Any]:
@@ -187,6 +242,8 @@ def main() -> None:
     print(score_table(res), "\n")
     print(q_table(res), "\n")
     print(time_table(res))
+    if size_curves(res):
+        print("\n" + size_table(res))
     plots(res, path.parent)
 
 
