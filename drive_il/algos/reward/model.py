@@ -260,3 +260,31 @@ def embedding(reward: LearnedReward, phi: np.ndarray) -> np.ndarray:
     for w, b in reward.layers[:-1]:
         x = np.maximum(x @ w + b, 0.0)
     return x
+
+
+def check_embedding_network(net: LearnedReward) -> None:
+    """A one-line error unless ``net`` has hidden layers (a linear reward's embedding is the
+    standardized features themselves), no bound and no linear skip (so that ``net(phi) =
+    embedding(net, phi) @ W + b`` and the last layer is all there is to replace)."""
+    if len(net.layers) < 2:
+        raise DriveILError(
+            "the reward network has no hidden layers (a linear reward): its embedding is the "
+            "standardized features themselves"
+        )
+    if net.bound > 0 or net.skip is not None:
+        raise DriveILError(
+            "the reward network is bounded or has a linear skip: it has no plain last layer"
+        )
+
+
+def embedding_reward(net: LearnedReward, w: np.ndarray, bias: float = 0.0) -> LearnedReward:
+    """``r(phi) = w . embedding(net, phi) + bias`` as one :class:`LearnedReward`: ``net``'s
+    standardization and hidden layers, frozen, then the linear layer ``(w, bias)`` in place of
+    its own last layer (Bayesian REX's reward over a T-REX embedding, Brown et al. 2020)."""
+    check_embedding_network(net)
+    w = np.asarray(w, dtype=np.float64).reshape(-1)
+    d = net.layers[-1][0].shape[0]
+    if w.shape != (d,):
+        raise DriveILError(f"embedding reward: {w.size} weights for an embedding of width {d}")
+    layers = [*net.layers[:-1], (w[:, None].copy(), np.array([float(bias)]))]
+    return LearnedReward(net.mean, net.std, 0.0, layers)

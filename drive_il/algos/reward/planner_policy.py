@@ -24,7 +24,7 @@ Light to import: the planner (highway-env) is imported when a policy is built or
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -38,6 +38,10 @@ from drive_il.types import Policy, ProbsPolicy
 if TYPE_CHECKING:
     from drive_il.data.rollout import Episode
     from drive_il.planners.ttc_vi import RewardFn, TTCPlanner
+
+FeatureMap = Callable[[np.ndarray], np.ndarray]
+"""Per-step features (T, N_FEATURES) -> per-step values (T, d) that feature expectations sum
+instead of the features themselves (e.g. a reward network's last hidden layer)."""
 
 MIN_LAMBDA = 1e-6
 """Mixture components with a smaller weight are dropped from :class:`PlannerMixture`."""
@@ -163,8 +167,13 @@ def feature_expectations(
     gamma: float,
     columns: np.ndarray | None = None,
     scales: np.ndarray | None = None,
+    *,
+    feature_map: FeatureMap | None = None,
 ) -> np.ndarray:
-    """Monte Carlo ``mu = mean_episodes sum_t gamma^t phi_t[columns] * scales``.
+    """Monte Carlo ``mu = mean_episodes sum_t gamma^t phi_t[columns] * scales``, or with a
+    ``feature_map`` ``g`` (per-step features (T, N_FEATURES) -> (T, d), e.g. a reward network's
+    embedding) ``mean_episodes sum_t gamma^t g(phi)_t`` (``columns`` and ``scales`` then index
+    and scale ``g``'s output).
 
     Every array must be (T, N_FEATURES) -- features in REWARD_FEATURES order; a different
     width (e.g. a dataset written with another feature set) raises DriveILError.
@@ -182,7 +191,7 @@ def feature_expectations(
             )
         if not np.isfinite(f).all():
             raise DriveILError(f"episode {i}: non-finite features")
-        sums.append(discounted_sum(f, gamma))
+        sums.append(discounted_sum(f if feature_map is None else feature_map(f), gamma))
     mu = np.mean(sums, axis=0)
     if columns is not None:
         mu = mu[columns]
@@ -229,10 +238,13 @@ def rollout_mu(
     workers: int = 1,
     progress: bool = False,
     desc: str | None = None,
+    feature_map: FeatureMap | None = None,
 ) -> tuple[np.ndarray, list[Episode]]:
-    """A policy's feature expectations from one rollout per seed, and the episodes."""
+    """A policy's feature expectations from one rollout per seed (see
+    :func:`feature_expectations`), and the episodes."""
     from drive_il.data.rollout import collect
 
     eps = collect(policy, preset, seeds, workers=workers, progress=progress, desc=desc)
-    mu = feature_expectations([e.trajectory.features for e in eps], gamma, columns, scales)
+    arrays = [e.trajectory.features for e in eps]
+    mu = feature_expectations(arrays, gamma, columns, scales, feature_map=feature_map)
     return mu, eps

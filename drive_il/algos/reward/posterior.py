@@ -1,6 +1,7 @@
-"""Reward posteriors over a linear reward on the hand-crafted features, and their uses: what
-Bayesian IRL (:mod:`~drive_il.algos.reward.birl`) and Bayesian REX
-(:mod:`~drive_il.algos.reward.brex`) share.
+"""Reward posteriors over a linear reward on the hand-crafted features (or, for Bayesian REX,
+on a frozen reward network's last-layer embedding), and their uses: what Bayesian IRL
+(:mod:`~drive_il.algos.reward.birl`) and Bayesian REX (:mod:`~drive_il.algos.reward.brex`)
+share.
 
 A posterior is a set of samples ``w_j`` (unit vectors on a scaled feature subset, the sampler's
 space, :mod:`~drive_il.algos.reward.mcmc`). A policy with feature expectations ``mu(pi)`` has
@@ -11,12 +12,21 @@ with its ``1 - alpha`` VaR (Brown & Niekum 2018, "Efficient probabilistic perfor
 inverse reinforcement learning"; :func:`~drive_il.algos.reward.mcmc.var_bound`). The planner
 drives with the posterior mean direction ``normalize(mean_j w_j)`` or the MAP sample.
 
+**Embedding posteriors.** With ``embedding`` set (a reward network with hidden layers,
+:func:`~drive_il.algos.reward.model.embedding`), the posterior's features are that network's
+last hidden layer ``e(phi)`` (named ``emb0``, ``emb1``, ...; scales 1), the reward of sample j is
+``w_j . e(phi)`` and a policy's feature expectations are ``mu(pi) = E[sum_t gamma^t e(phi_t)]``
+(:meth:`RewardPosterior.policy_mu`, from its rollouts' per-step features). Values, bounds and
+EVDs are then computed exactly as above; what has no meaning there are per-feature weights on
+the hand-crafted features (:meth:`RewardPosterior.weights`, ``sphere_weights``).
+
 Light to import: torch and the simulator load when a policy runs or rolls out.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, Literal
@@ -25,7 +35,15 @@ import numpy as np
 
 from drive_il.algos.base import Demos, Result, check_finite_fields, in_range, require
 from drive_il.algos.reward.mcmc import Chains, check_sampler_args, lower_bound, var_bound
-from drive_il.algos.reward.model import full_weights, subset_scales
+from drive_il.algos.reward.model import (
+    LearnedReward,
+    check_embedding_network,
+    full_weights,
+    reward_from_state,
+    reward_state,
+    subset_scales,
+)
+from drive_il.algos.reward.model import embedding as embedding_of
 from drive_il.errors import DriveILError
 from drive_il.planners.config import PlannerConfig
 from drive_il.spaces import N_FEATURES, REWARD_FEATURES
@@ -99,7 +117,9 @@ def validate_posterior_fields(cfg: Any) -> tuple[np.ndarray, np.ndarray]:
 class RewardPosterior:
     """Samples ``samples`` (M, k) of unit weights on the scaled feature subset ``features``
     (scales ``scales``), their log-posteriors, the demonstrations' feature expectations ``mu_demo``
-    (k,) and optionally a random policy's ``mu_random`` (k,), discounted by ``value_gamma``."""
+    (k,) and optionally a random policy's ``mu_random`` (k,), discounted by ``value_gamma``.
+    With ``embedding`` (see the module doc) the k features are that network's last hidden
+    layer, named by :func:`embedding_names`."""
 
     features: tuple[str, ...]
     scales: np.ndarray
@@ -108,6 +128,9 @@ class RewardPosterior:
     mu_demo: np.ndarray
     value_gamma: float
     mu_random: np.ndarray | None = None
+    embedding: LearnedReward | None = None
+    """The frozen network whose last hidden layer gives the features (None: the hand-crafted
+    subset ``features``)."""
 
     def __post_init__(self) -> None:
         k = len(self.features)
@@ -115,12 +138,39 @@ class RewardPosterior:
         ok = ok and self.log_post.shape == (len(self.samples),) and self.scales.shape == (k,)
         ok = ok and self.mu_demo.shape == (k,)
         ok = ok and (self.mu_random is None or self.mu_random.shape == (k,))
+        if self.embedding is not None:
+            check_embedding_network(self.embedding)
+            ok = ok and self.features == embedding_names(embedding_width(self.embedding))
         if not ok:
             raise DriveILError(f"inconsistent posterior arrays for {k} features")
 
+    def _hand_only(self, what: str) -> None:
+        if self.embedding is not None:
+            raise DriveILError(
+                f"{what}: the posterior is over a reward network's embedding, not over the "
+                "hand-crafted features"
+            )
+
     @property
     def columns(self) -> np.ndarray:
+        self._hand_only("feature columns")
         return subset_scales(self.features, [])[0]
+
+    def feature_map(self, phi: np.ndarray) -> np.ndarray:
+        """The posterior's per-step features of hand-crafted features ``phi`` (..., N_FEATURES):
+        the scaled subset, or the embedding."""
+        if self.embedding is not None:
+            return embedding_of(self.embedding, phi)
+        return np.asarray(phi, dtype=float)[..., self.columns] * self.scales
+
+    def policy_mu(self, feature_arrays: Sequence[np.ndarray]) -> np.ndarray:
+        """Feature expectations (k,) on the posterior's features of episodes given by their
+        per-step hand-crafted features (T, N_FEATURES) each, discounted by ``value_gamma``."""
+        from drive_il.algos.reward.planner_policy import feature_expectations
+
+        if self.embedding is None:
+            return self.subset_mu(feature_expectations(feature_arrays, self.value_gamma))
+        return feature_expectations(feature_arrays, self.value_gamma, feature_map=self.feature_map)
 
     def mean_direction(self) -> np.ndarray:
         m = self.samples.mean(0)
@@ -132,13 +182,18 @@ class RewardPosterior:
     def map_sample(self) -> np.ndarray:
         return self.samples[int(np.argmax(self.log_post))]
 
+    def direction(self, which: str) -> np.ndarray:
+        """The ``mean`` direction or the ``map`` sample (k,)."""
+        return self.mean_direction() if which == "mean" else self.map_sample()
+
     def weights(self, which: str) -> np.ndarray:
         """The planner's weight vector over REWARD_FEATURES of the ``mean`` or ``map`` reward."""
-        w = self.mean_direction() if which == "mean" else self.map_sample()
-        return full_weights(w, self.columns, self.scales)
+        self._hand_only("planner weights")
+        return full_weights(self.direction(which), self.columns, self.scales)
 
     def subset_mu(self, mu_full: np.ndarray) -> np.ndarray:
         """A feature-expectation vector over REWARD_FEATURES on the scaled subset."""
+        self._hand_only("hand-crafted feature expectations")
         return np.asarray(mu_full, dtype=float)[self.columns] * self.scales
 
     def credible_intervals(self, level: float = 0.95) -> dict[str, tuple[float, float, float]]:
@@ -190,14 +245,34 @@ class RewardPosterior:
             "mu_demo": [float(x) for x in self.mu_demo],
             "mu_random": None if self.mu_random is None else [float(x) for x in self.mu_random],
             "value_gamma": float(self.value_gamma),
+            "embedding": None if self.embedding is None else reward_state(self.embedding),
         }
+
+
+def embedding_width(net: LearnedReward) -> int:
+    """The width of a network's last hidden layer (its embedding)."""
+    return int(net.layers[-1][0].shape[0])
+
+
+def embedding_names(d: int) -> tuple[str, ...]:
+    """The feature names of a d-unit embedding posterior: ``emb0 .. emb{d-1}``."""
+    return tuple(f"emb{i}" for i in range(d))
 
 
 def posterior_from_state(state: dict[str, Any]) -> RewardPosterior:
     """The posterior :meth:`RewardPosterior.state` wrote (KeyError on a missing key: the loader
-    calls that a corrupt model)."""
+    calls that a corrupt model; models from before embedding posteriors have no
+    ``embedding``)."""
     features = tuple(str(x) for x in state["features"])
-    subset_scales(features, [])  # known names, collision among them
+    net = state.get("embedding")
+    embed: LearnedReward | None = None
+    if net is None:
+        subset_scales(features, [])  # known names, collision among them
+    else:
+        loaded = reward_from_state(net)
+        if not isinstance(loaded, LearnedReward):
+            raise DriveILError("the posterior's embedding is not a reward network")
+        embed = loaded
     mu_r = state["mu_random"]
     samples = np.asarray(state["samples"], dtype=float)
     if samples.ndim != 2 or not np.allclose(np.linalg.norm(samples, axis=1), 1.0, atol=1e-6):
@@ -210,11 +285,14 @@ def posterior_from_state(state: dict[str, Any]) -> RewardPosterior:
         mu_demo=np.asarray(state["mu_demo"], dtype=float),
         value_gamma=float(state["value_gamma"]),
         mu_random=None if mu_r is None else np.asarray(mu_r, dtype=float),
+        embedding=embed,
     )
 
 
 def posterior_policy(model: dict[str, Any], name: str) -> TTCPlanner:
-    """The planner driven by a saved posterior's mean or MAP reward (``model["policy"]``)."""
+    """The planner driven by a saved posterior's mean or MAP reward (``model["policy"]``): the
+    saved reward ``model["reward"]`` where there is one (an embedding posterior's, its constant
+    included), else the posterior's weights."""
     from drive_il.algos.base import config_from_dict
     from drive_il.algos.reward.planner_policy import planner_policy
 
@@ -223,7 +301,13 @@ def posterior_policy(model: dict[str, Any], name: str) -> TTCPlanner:
         raise DriveILError(f"unknown posterior policy {which!r}")
     planner = config_from_dict(PlannerConfig, model["planner"])
     planner.validate()
-    return planner_policy(posterior_from_state(model["posterior"]).weights(which), planner, name)
+    post = posterior_from_state(model["posterior"])
+    reward: Any
+    if model.get("reward") is not None:
+        reward = reward_from_state(model["reward"])
+    else:
+        reward = post.weights(which)
+    return planner_policy(reward, planner, name)
 
 
 def demo_feature_expectations(
@@ -242,32 +326,59 @@ def chains_posterior(
     columns: np.ndarray,
     scales: np.ndarray,
     mu_random: np.ndarray | None,
+    *,
+    embedding: LearnedReward | None = None,
 ) -> RewardPosterior:
-    """The posterior of sampled ``chains`` on ``cfg.features`` (scaled by ``scales``), with
-    the demonstrations' feature expectations discounted by ``cfg.value_gamma``."""
+    """The posterior of sampled ``chains`` on ``cfg.features`` (scaled by ``scales``), or with
+    ``embedding`` on that network's last hidden layer, with the demonstrations' feature
+    expectations discounted by ``cfg.value_gamma``."""
+    from drive_il.algos.reward.planner_policy import feature_expectations
+
+    if embedding is None:
+        features = tuple(cfg.features)
+        mu_demo = demo_feature_expectations(demos, columns, scales, cfg.value_gamma)
+    else:
+        features = embedding_names(embedding_width(embedding))
+        scales = np.ones(len(features))
+        mu_demo = feature_expectations(
+            [tr.features for tr in demos.trajectories],
+            cfg.value_gamma,
+            feature_map=functools.partial(embedding_of, embedding),
+        )
     return RewardPosterior(
-        features=tuple(cfg.features),
+        features=features,
         scales=scales,
         samples=chains.flat(),
         log_post=chains.log_post.reshape(-1),
-        mu_demo=demo_feature_expectations(demos, columns, scales, cfg.value_gamma),
+        mu_demo=mu_demo,
         value_gamma=cfg.value_gamma,
         mu_random=mu_random,
+        embedding=embedding,
     )
 
 
 def random_feature_expectations(
-    preset: str, episodes: int, columns: np.ndarray, scales: np.ndarray, gamma: float, seed: int
+    preset: str,
+    episodes: int,
+    columns: np.ndarray | None,
+    scales: np.ndarray | None,
+    gamma: float,
+    seed: int,
+    *,
+    feature_map: Any = None,
 ) -> tuple[np.ndarray | None, int]:
     """A uniformly random policy's feature expectations from ``episodes`` rollouts on rollout
-    seeds (None for 0 episodes), and the environment steps spent."""
+    seeds (None for 0 episodes), and the environment steps spent; ``feature_map`` as in
+    :func:`~drive_il.algos.reward.planner_policy.feature_expectations`."""
     if episodes <= 0:
         return None, 0
     from drive_il.algos.reward.planner_policy import rollout_mu, rollout_seeds
     from drive_il.policies import load_policy as load_spec
 
     seeds = rollout_seeds([], episodes, seed=seed, paired=False)
-    mu, eps = rollout_mu(load_spec("random"), preset, seeds, gamma, columns, scales)
+    mu, eps = rollout_mu(
+        load_spec("random"), preset, seeds, gamma, columns, scales, feature_map=feature_map
+    )
     return mu, sum(len(e.trajectory) for e in eps)
 
 
@@ -307,6 +418,12 @@ def describe(res: Result) -> list[str]:
         f"ESS min {s['ess_min']:.0f}",
         f"{'feature':<15} {'scale':>6} {'mean':>7} {'95% credible':>17} {'MAP':>7}",
     ]
+    if "embedding_dim" in s:
+        lines.insert(
+            1,
+            f"features: the last hidden layer of {s['embedding_of']} ({s['embedding_dim']} "
+            f"units, {s['embedding_dead']} of them zero on every ranked step)",
+        )
     for r in posterior_table(posterior_from_state(res.model["posterior"])):
         lines.append(
             f"{r['feature']:<15} {r['scale']:>6g} {r['mean']:>7.3f} "
@@ -411,21 +528,28 @@ def posterior_result(
     t0: float,
     env_steps: int,
     stats: dict[str, Any],
+    reward: LearnedReward | None = None,
 ) -> Result:
-    """The :class:`Result` of a posterior learner: the planner with the mean or MAP reward."""
+    """The :class:`Result` of a posterior learner: the planner with the mean or MAP reward
+    (``reward``, saved with the model, where the posterior's weights are not the planner's
+    reward as they stand: an embedding posterior's reward with its constant)."""
     from drive_il.algos.reward.planner_policy import planner_policy
     from drive_il.checkpoints import plain
 
     planner = cfg.planner
+    drive: Any = post.weights(cfg.policy) if reward is None else reward
+    model = {
+        "posterior": post.state(),
+        "policy": cfg.policy,
+        "planner": plain(dataclasses.asdict(planner)),
+    }
+    if reward is not None:
+        model["reward"] = reward_state(reward)
     return Result(
         algo=algo,
-        policy=planner_policy(post.weights(cfg.policy), planner, f"{algo}-{cfg.policy}"),
+        policy=planner_policy(drive, planner, f"{algo}-{cfg.policy}"),
         config=cfg,
-        model={
-            "posterior": post.state(),
-            "policy": cfg.policy,
-            "planner": plain(dataclasses.asdict(planner)),
-        },
+        model=model,
         train_time_s=time.perf_counter() - t0,
         demos=len(demos),
         demo_steps=demos.steps,
@@ -481,14 +605,13 @@ def policy_under_posterior(
 ) -> dict[str, Any]:
     """A policy's rollouts (:class:`~drive_il.data.rollout.Episode`) under the posterior: its
     feature expectations on the posterior's scaled subset, :meth:`RewardPosterior.evaluate`,
-    and the rollouts' true return and crash rate (for checking the bounds)."""
-    from drive_il.algos.reward.planner_policy import feature_expectations
-
+    and the rollouts' true return and crash rate (for checking the bounds); an embedding
+    posterior's feature expectations are the rollouts' mean embedding counts."""
     try:
-        mu_full = feature_expectations([e.trajectory.features for e in episodes], post.value_gamma)
+        mu = post.policy_mu([e.trajectory.features for e in episodes])
     except DriveILError as e:
         raise DriveILError(f"cannot compute the policy's feature expectations: {e}") from None
-    out = post.evaluate(post.subset_mu(mu_full), alpha, delta)
+    out = post.evaluate(mu, alpha, delta)
     if "nevd_var" in out:
         out["normalized_lower"] = 1.0 - out["nevd_var"]
     out["return"] = float(np.mean([e.stats["return"] for e in episodes]))
