@@ -268,6 +268,7 @@ def probes() -> list[Probe]:
         ),  # fmt: skip
         # the ranking learners and their ladders
         *_ranking_probes(),
+        *_brex_embedding_probes(),
         # bench
         Probe("bench out is a file", ("bench", "--out", "existing.csv"), "is a file"),
         Probe("bench out unwritable", ("bench", "--out", "/proc/x"), "cannot write"),
@@ -370,6 +371,30 @@ def _ranking_probes() -> list[Probe]:
     return out
 
 
+def _brex_embedding_probes() -> list[Probe]:
+    """Bayesian REX on a T-REX network's embedding: the model it reads (``--trex-model``)."""
+    brex = ("train", "brex", "--expert", "fast", "--episodes", "1", "--preset", "tiny")
+    trex = ("--feature-source", "trex", "--trex-model")
+    rows = [
+        ("without a T-REX model", ("--feature-source", "trex"), "needs trex_model"),
+        ("missing T-REX model", (*trex, "nowhere.pt"), "not found"),
+        ("text file as T-REX model", (*trex, "notes.txt"), "not a drive-il model"),
+        ("BC model as T-REX model", (*trex, "bc-model.pt"), "not a T-REX model"),
+        ("linear T-REX model", (*trex, "trex-linear.pt"), "without hidden layers"),
+        ("T-REX member out of range", (*trex, "trex-deep.pt", "--trex-member", "2"), "range"),
+        ("T-REX model for the hand features", ("--trex-model", "trex-deep.pt"), "feature_source"),
+        (
+            "hand features for the T-REX source",
+            (*trex, "trex-deep.pt", "--features", "collision,speed"),
+            "feature_source hand",
+        ),
+    ]
+    return [
+        Probe(f"train brex {name}", (*brex, *extra, "--out", "m.pt"), needle)
+        for name, extra, needle in rows
+    ]
+
+
 def make_fixtures(folder: Path) -> None:
     """The files the probes refer to (see the module docstring)."""
     from drive_il.data import save_dataset
@@ -428,7 +453,32 @@ def _bad_models(folder: Path, trajs: list) -> None:
         ckpt["model"]["state_dict"][first], float("nan")
     )
     torch.save(ckpt, folder / "nan-weights.pt")
+    shutil.copy(folder / "good.pt", folder / "bc-model.pt")
     (folder / "good.pt").unlink()
+    _trex_models(folder)
+
+
+def _trex_models(folder: Path) -> None:
+    """Two saved T-REX models without training: ``trex-linear.pt`` (no hidden layers) and
+    ``trex-deep.pt`` (two members with one hidden layer of 4 units)."""
+    from drive_il.algos.reward.model import LearnedReward, mean_reward, reward_state
+    from drive_il.checkpoints import save_checkpoint
+    from drive_il.spaces import N_FEATURES
+
+    rng = np.random.default_rng(1)
+    for name, widths in (("trex-linear.pt", [1]), ("trex-deep.pt", [4, 1])):
+        members = []
+        for _ in range(2):
+            layers, d = [], N_FEATURES
+            for h in widths:
+                layers.append((rng.normal(size=(d, h)), rng.normal(size=h)))
+                d = h
+            members.append(LearnedReward(np.zeros(N_FEATURES), np.ones(N_FEATURES), 0.0, layers))
+        model = {
+            "reward": reward_state(mean_reward(members)),
+            "members": [reward_state(m) for m in members],
+        }
+        save_checkpoint(folder / name, "trex", {"config": {}, "model": model})
 
 
 def snapshot(folder: Path) -> dict[str, tuple[int, int]]:

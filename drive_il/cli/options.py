@@ -18,7 +18,8 @@ A field's flag is ``--field-name`` (or an alias in :data:`ALIASES`); its
 ``dataclasses.field(metadata=...)`` can say otherwise: ``{"flags": ("--mu-episodes",)}`` names
 the field's flags (when ``--field-name`` belongs to the train command, e.g. ``--episodes``), and
 on a nested config ``{"flag_prefix": "planner-"}`` prefixes its fields' flags
-(``--planner-gamma``: the nested config's fields may share names with the outer one's).
+(``--planner-gamma``: the nested config's fields may share names with the outer one's);
+``{"metavar": "PATH"}`` names the value in ``--help``.
 """
 
 from __future__ import annotations
@@ -222,6 +223,8 @@ def add_config_options(
         flags = field_flags(f, flag_prefix)
         if set(flags) & _OWNED_FLAGS:
             raise TypeError(f"{cls.__name__}.{f.name} collides with a train option: {flags}")
+        if "metavar" in f.metadata:
+            kw = {**kw, "metavar": f.metadata["metavar"]}
         doc = docs.get(f.name, f.name)
         help_ = f"{doc} (default: {_show(value)})".replace("%", "%%")
         group.add_argument(*flags, dest=prefix + f.name, default=None, help=help_, **kw)

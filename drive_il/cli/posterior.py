@@ -3,7 +3,10 @@ posterior (``birl``, ``birl-active``, ``birl-sufficient`` or ``brex``): each pol
 out once on evaluation seeds, its feature expectations give its value under every posterior
 sample (see :mod:`drive_il.algos.reward.posterior`): the posterior mean, the high-confidence
 lower bound on the ``alpha``-quantile, the EVD to the demonstrations with its ``1 - alpha``
-VaR, and a reward-hacking flag; the policies are ranked by the lower bound."""
+VaR, and a reward-hacking flag; the policies are ranked by the lower bound.
+
+A ``brex`` posterior over a T-REX embedding (``--feature-source trex``) values a policy by its
+rollouts' mean embedding counts."""
 
 from __future__ import annotations
 

@@ -138,7 +138,9 @@ def _console(*args: str) -> subprocess.CompletedProcess:
         ("birl-sufficient", ("--mcmc-burn-in", "6000"), "must be less than the number of samples"),
         ("brex", ("--beta", "-1"), "beta must be finite and > 0"),
         ("brex", ("--noise", "0.5", "1.5"), "noise levels must lie in (0, 1]"),
-        ("brex", ("--feature-source", "trex"), "pending the T-REX learner"),
+        ("brex", ("--feature-source", "trex"), "feature_source trex needs trex_model"),
+        ("brex", ("--feature-source", "trex", "--trex-model", "no/t.pt"), "not found"),
+        ("brex", ("--trex-model", "t.pt"), "apply to feature_source trex"),
         ("brex", ("--mcmc-burn-in", "25000"), "must be less than the number of samples"),
         ("gail", ("--generator", "nosuch"), "unknown generator 'nosuch'"),
         ("airl", ("--generator", "nosuch"), "unknown generator 'nosuch'"),
@@ -161,3 +163,41 @@ def test_bad_config_is_one_line_before_any_demonstration(tmp_path, learner, flag
     assert needle in lines[0] and "Traceback" not in p.stderr
     assert "collect" not in p.stderr  # no demonstration was collected (its progress bar)
     assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_brex_on_a_trained_trex_embedding_saves_loads_and_values_policies(
+    tiny_expert_episodes, tmp_path
+):
+    """T-REX with a hidden layer, saved; Bayesian REX over its member 0's embedding; the model
+    acts after loading exactly as trained, and values policies under the posterior by their
+    rollouts' mean embedding counts."""
+    from drive_il.algos.reward import brex, trex
+    from drive_il.algos.reward.model import embedding
+    from drive_il.algos.reward.posterior import policy_under_posterior, posterior_of_model
+    from drive_il.data.rollout import collect
+    from drive_il.envs import make_env
+    from drive_il.policies import load_policy
+
+    ranked = Demos(tuple(e.trajectory for e in tiny_expert_episodes), expert="fast", preset="tiny")
+    t = trex.train(trex.TREXConfig.fast(), ranked, seed=0)
+    trex_path = t.save(tmp_path / "trex.pt")
+    cfg = dataclasses.replace(
+        brex.BREXConfig.fast(), feature_source="trex", trex_model=str(trex_path)
+    )
+    demos = ranked.first(2)
+    res = brex.train(cfg, demos, seed=0)
+    assert res.stats["embedding_dim"] == trex.TREXConfig.fast().hidden_sizes[0]
+    path = res.save(tmp_path / "brex.pt")
+    policy = registry.load_model(path)
+    env = make_env("tiny")
+    obs, _ = env.reset(seed=1_000_000)
+    np.testing.assert_allclose(policy.action_probs(obs, env), res.policy.action_probs(obs, env))
+    env.close()
+    post, kind = posterior_of_model(str(path))
+    assert kind == "brex" and post.embedding is not None
+    net = post.embedding
+    eps = collect(load_policy("random"), "tiny", [1_000_000, 1_000_001])
+    out = policy_under_posterior(post, eps, 0.05, 0.5)
+    mu = np.mean([embedding(net, e.trajectory.features).sum(0) for e in eps], axis=0)
+    assert out["value_mean"] == pytest.approx(float((post.samples @ mu).mean()))
+    assert out["episodes"] == 2 and np.isfinite(out["nevd_var"])

@@ -164,7 +164,20 @@ def test_best_of_k_starts():
         (brex.BREXConfig, {"noise": (0.0,)}, "noise levels must lie in (0, 1]"),
         (brex.BREXConfig, {"rank_by": "age"}, "unknown rank_by"),
         (brex.BREXConfig, {"margin": -1.0}, "margin"),
-        (brex.BREXConfig, {"feature_source": "trex"}, "pending the T-REX learner"),
+        (brex.BREXConfig, {"feature_source": "trex"}, "feature_source trex needs trex_model"),
+        (brex.BREXConfig, {"trex_model": "t.pt"}, "apply to feature_source trex"),
+        (brex.BREXConfig, {"trex_level": "none"}, "apply to feature_source trex"),
+        (
+            brex.BREXConfig,
+            {"feature_source": "trex", "trex_model": "t.pt", "features": ("collision",)},
+            "features and feature_scales apply to feature_source hand",
+        ),
+        (
+            brex.BREXConfig,
+            {"feature_source": "trex", "trex_model": "t.pt", "trex_member": -2},
+            "trex_member must be >= -1",
+        ),
+        (brex.BREXConfig, {"feature_source": "trex", "trex_model": "no/t.pt"}, "not found"),
         (brex.BREXConfig, {"noise_episodes": -1}, "noise_episodes"),
     ],
 )
