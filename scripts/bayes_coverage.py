@@ -14,6 +14,11 @@ seeds (environment return; also under the demonstrator's own reward from experts
 on the same evaluation seeds instead of the posterior's own demonstrations and random
 reference, so that the bound and the true normalized value share their reference.
 
+A Bayesian REX posterior over a T-REX embedding (``brex --feature-source trex``) values each
+policy by its rollouts' mean embedding counts, computed from the rollouts' per-step features:
+it needs the rollouts, so ``--policies`` (which holds hand-crafted feature expectations only) is
+refused for such a model.
+
 Writes ``pairs.csv`` (one row per model x policy), ``policies.csv`` (per policy: true return,
 crash rate, feature expectations) and ``coverage.md`` under ``--out``; prints the summary.
 """
@@ -28,7 +33,7 @@ import numpy as np
 import pandas as pd
 
 from drive_il.algos.reward.planner_policy import feature_expectations
-from drive_il.algos.reward.posterior import posterior_of_model
+from drive_il.algos.reward.posterior import RewardPosterior, posterior_of_model
 from drive_il.data.rollout import collect
 from drive_il.experts import load_spec
 from drive_il.policies import check_policy_spec, load_policy
@@ -44,15 +49,18 @@ def spearman(x: np.ndarray, y: np.ndarray) -> float:
     return float(np.corrcoef(rx, ry)[0, 1])
 
 
-def rollout_policies(specs: list[str], args: argparse.Namespace) -> pd.DataFrame:
+def rollout_policies(
+    specs: list[str], args: argparse.Namespace
+) -> tuple[pd.DataFrame, dict[str, list[np.ndarray]]]:
     """Each policy's rollouts on the evaluation seeds: return, crash rate, the expert's own
-    reward and the undiscounted feature expectations."""
+    reward and the undiscounted feature expectations; and its rollouts' per-step features."""
     seeds = eval_seeds(args.episodes, args.seed)
     w_expert = np.asarray(load_spec(args.expert).reward.weights, dtype=float)
-    prow = []
+    prow, steps = [], {}
     for s in specs:
         eps = collect(load_policy(s), args.preset, seeds, progress=True, desc=s)
-        mu = feature_expectations([e.trajectory.features for e in eps], 1.0)
+        steps[s] = [e.trajectory.features for e in eps]
+        mu = feature_expectations(steps[s], 1.0)
         prow.append(
             {
                 "policy": s,
@@ -62,7 +70,7 @@ def rollout_policies(specs: list[str], args: argparse.Namespace) -> pd.DataFrame
                 **{c: float(v) for c, v in zip(MU_COLUMNS, mu, strict=True)},
             }
         )
-    return pd.DataFrame(prow).set_index("policy")
+    return pd.DataFrame(prow).set_index("policy"), steps
 
 
 def main() -> None:
@@ -92,22 +100,32 @@ def main() -> None:
     posts = {name: posterior_of_model(path) for name, path in models.items()}
     if any(p.value_gamma != 1.0 for p, _ in posts.values()):
         raise SystemExit("drive-il: error: the bounds here need value_gamma = 1 posteriors")
-    pol = (
-        pd.read_csv(args.policies).set_index("policy").loc[specs]
-        if args.policies
-        else rollout_policies(specs, args)
-    )
+    embedded = [name for name, (p, _) in posts.items() if p.embedding is not None]
+    if embedded and args.policies:
+        raise SystemExit(
+            f"drive-il: error: {embedded[0]} is a posterior over a T-REX embedding: it needs the "
+            "policies' rollouts, not --policies (hand-crafted feature expectations only)"
+        )
+    steps: dict[str, list[np.ndarray]] = {}
+    if args.policies:
+        pol = pd.read_csv(args.policies).set_index("policy").loc[specs]
+    else:
+        pol, steps = rollout_policies(specs, args)
+
+    def mu_under(post: RewardPosterior, s: str) -> np.ndarray:
+        """Policy ``s``'s feature expectations on ``post``'s features."""
+        if post.embedding is None:
+            return post.subset_mu(pol.loc[s, MU_COLUMNS].to_numpy(float))
+        return post.policy_mu(steps[s])
+
     for col in ("return", "expert_reward"):
         lo, hi = pol.loc["random", col], pol.loc[ref[0], col]
         pol[f"true_{col}"] = (pol[col] - lo) / (hi - lo)
     if args.reference == "rollouts":
-        mu_of = {s: pol.loc[s, MU_COLUMNS].to_numpy(float) for s in ref}
         posts = {
             name: (
                 dataclasses.replace(
-                    post,
-                    mu_demo=post.subset_mu(mu_of[ref[0]]),
-                    mu_random=post.subset_mu(mu_of["random"]),
+                    post, mu_demo=mu_under(post, ref[0]), mu_random=mu_under(post, "random")
                 ),
                 kind,
             )
@@ -119,8 +137,7 @@ def main() -> None:
         for s in specs:
             if s in skip:
                 continue  # a reference: normalized to 0 (or 1) by definition
-            mu = pol.loc[s, MU_COLUMNS].to_numpy(float)
-            r = post.evaluate(post.subset_mu(mu), args.alpha, args.delta)
+            r = post.evaluate(mu_under(post, s), args.alpha, args.delta)
             r["normalized_lower"] = 1.0 - r["nevd_var"]
             rows.append(
                 {

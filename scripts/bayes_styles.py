@@ -6,7 +6,9 @@ style should be most similar to its own expert.
     nice python scripts/bayes_styles.py --model fast@s0=/tmp/m/birl-fast-s0.pt \\
         --model cautious=/tmp/m/birl-cautious.pt ... --out reports/bayes/styles.md
 
-(a model's label is its style, the expert's name, optionally followed by ``@TAG``).
+(a model's label is its style, the expert's name, optionally followed by ``@TAG``). A Bayesian
+REX posterior over a T-REX embedding (``brex --feature-source trex``) has no weights on the
+hand-crafted features to compare with the experts' and is refused.
 
 Writes a Markdown file (``--out``) and prints it.
 """
@@ -55,6 +57,11 @@ def main() -> None:
     for label, path in models.items():
         style = label.split("@")[0]
         post, kind = posterior_of_model(path)
+        if post.embedding is not None:
+            raise SystemExit(
+                f"drive-il: error: {path}: a posterior over a T-REX embedding has no weights on "
+                "the hand-crafted features to compare with the experts'"
+            )
         mean = post.mean_direction()
         cos = {
             other: cosine(mean, sphere_weights(expert_weights(other, post.features),
