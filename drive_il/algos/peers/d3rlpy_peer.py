@@ -27,7 +27,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import time
-from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any, ClassVar, Self
 
 from drive_il.algos.base import Demos, Result, check_finite_fields, in_range, require
@@ -152,27 +151,6 @@ def _import_d3rlpy(name: str) -> Any:
     return d3rlpy
 
 
-@contextlib.contextmanager
-def _global_rng(seed: int) -> Iterator[None]:
-    """``d3rlpy.seed(seed)`` reseeds Python's, numpy's and torch's global generators (its
-    replay buffer samples from numpy's): run under ``seed`` and restore them afterwards."""
-    import random
-
-    import numpy as np
-    import torch
-
-    py_state, np_state = random.getstate(), np.random.get_state()  # noqa: NPY002
-    with torch.random.fork_rng(devices=[]):
-        random.seed(seed)
-        np.random.seed(seed)  # noqa: NPY002
-        torch.manual_seed(seed)
-        try:
-            yield
-        finally:
-            random.setstate(py_state)
-            np.random.set_state(np_state)  # noqa: NPY002
-
-
 def mdp_dataset(d3: Any, demos: Demos) -> Any:
     """The log as d3rlpy's ``MDPDataset`` (see the module docstring for the timeout rows)."""
     import numpy as np
@@ -260,8 +238,12 @@ def fit_d3rlpy(
     cfg: D3rlpyConfig, demos: Demos, tr: Transitions, *, seed: int, progress: bool = False
 ) -> D3rlpyFit:
     """Train d3rlpy's learner on the log ``demos`` (``tr``: its checked transitions) under
-    ``seed`` and convert it (see the module docstring)."""
-    with _global_rng(seed):
+    ``seed`` and convert it (see the module docstring). ``d3rlpy.seed`` reseeds Python's,
+    numpy's and torch's global generators (its replay buffer samples from numpy's): the fit runs
+    under ``seed`` and they are restored afterwards."""
+    from drive_il.algos.peers.common import seeded_globals
+
+    with seeded_globals(seed):
         return _fit(_import_d3rlpy(cfg.learner), cfg, demos, tr, progress=progress)
 
 
