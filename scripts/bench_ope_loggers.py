@@ -10,9 +10,10 @@ on-policy truths with columns ``policy, truth, truth_se`` (e.g. the one ``bench_
 evaluation seeds); ``--truth-model PATH=CSV`` adds a model's truth from the per-episode CSV of
 ``drive-il eval PATH --csv CSV`` (mean and standard error of ``return``).
 
-Driving logs: log 0 is the pool itself; logs 1.. are drawn with replacement from the pool
-(episodes resampled, as a bootstrap would), because full independent logs of every planner
-target cost too much on a small machine. The bounds' coverage over ``--bound-logs`` logs of
+Driving logs: log k is the k-th disjoint block of ``--log-episodes`` episodes of the pools
+(independent logs) while there is one; the logs after that are drawn with replacement from the
+whole pool (episodes resampled, as a bootstrap would), and the summary says how many of each
+there were. The bounds' coverage over ``--bound-logs`` logs of
 ``--bound-episodes`` episodes is drawn the same way; it is therefore coverage conditional on
 the pool, and the tabular part measures it over fully independent logs, against the exact
 value. Writes under ``--out``: summary.md, CSV tables, plots/*.png, manifest.json.
@@ -431,7 +432,7 @@ def run(args: argparse.Namespace, argv: list[str]) -> int:
     mvw.to_csv(out / "driving_model_vs_wdr.csv", index=False)
     plot_model(mvw, out / "plots" / "model_vs_wdr.png")
     plot_bounds(tab["bounds"], out / "plots" / "tabular_bounds.png", "target")
-    text = summary_text(argv, pool, truth, est, sel, side, mvw, bsum, tab, times)
+    text = summary_text(argv, pool, truth, est, sel, side, mvw, bsum, tab, times, args.log_episodes)
     write_summary(out, text, {"argv": argv, "pool": meta, "times_s": times})
     return 0
 
@@ -447,7 +448,10 @@ def summary_text(
     bsum: pd.DataFrame,
     tab: dict[str, pd.DataFrame],
     times: dict[str, float],
+    n: int,
 ) -> str:
+    logs = int(est["log"].nunique())
+    independent = min(logs, len(pool.trajectories) // n)  # as log_indices draws them
     mean_sel = (
         sel.groupby(["weighting", "estimator"], sort=False)
         .agg(
@@ -485,6 +489,9 @@ def summary_text(
         + ", ".join(f"`{r['policy']}` {r['share']:g} ({r['episodes']} ep.)" for r in loggers)
         + "; recorded (never drive): "
         + ", ".join(f"`{s}`" for s in pool.recorded),
+        "",
+        f"Logs: {independent} independent (disjoint blocks of {n} episodes), "
+        f"{logs - independent} resampled with replacement from the pool.",
         "",
         "## Truth",
         "",

@@ -164,11 +164,12 @@ def plots(res: dict[str, Any], folder: Path) -> None:
 
 
 def size_curves(res: dict[str, Any]) -> dict[str, dict[str, list[tuple[int, list[float]]]]]:
-    """Per log kind trained at more than one size, per learner: (episodes, normalized scores
-    over seeds) by size, the whole log included."""
+    """Per log kind trained on its first N episodes (a ``LOG/N`` plan item) as well, per
+    learner: (episodes, normalized scores over seeds) by size, the whole log included."""
     refs = res["references"]
+    sized = {r["log"].partition("#")[0] for r in res["runs"] if r.get("size") is not None}
     by: dict[str, dict[str, dict[int, list[float]]]] = {}
-    for run in res["runs"]:
+    for run in (r for r in res["runs"] if r["log"].partition("#")[0] in sized):
         base = run["log"].partition("#")[0]
         n = int(run.get("train_episodes", res["logs"][run["log"]]["episodes"]))
         by.setdefault(base, {}).setdefault(run["learner"], {}).setdefault(n, []).append(
