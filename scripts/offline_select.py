@@ -134,6 +134,8 @@ def main() -> None:
     ap.add_argument("--eval-seed", type=int, default=4_110_000)
     ap.add_argument("--steps", type=int, default=5_000, help="gradient steps")
     ap.add_argument("--workers", type=int, default=1, help="rollout processes")
+    ap.add_argument("--every", type=int, default=1,
+                    help="score every N-th checkpoint (the last always)")  # fmt: skip
     ap.add_argument("--out", help="folder: results.json")
     args = ap.parse_args()
     if args.summarize:
@@ -183,7 +185,10 @@ def main() -> None:
             t0 = time.perf_counter()
             fit = get(name).load().train(config_for(name, args.steps), train, seed=seed)
             checkpoints = []
-            for k, ck in enumerate(fit.model["checkpoints"]):
+            kept = fit.model["checkpoints"]
+            for k, ck in enumerate(kept):
+                if (k + 1) % args.every and k + 1 != len(kept):
+                    continue
                 policy = policy_from_model(fit.model, name, k)
                 t1 = time.perf_counter()
                 estimates = held_out_estimates(policy, held_out)
