@@ -1,11 +1,14 @@
 """The vocabulary every module shares: actions, reward features and the policy observation's
-layout. Plain constants (no simulator import), so the command line and the configs load fast.
+layout. Plain constants and one predicate on them (no simulator import), so the command line
+and the configs load fast.
 
 Actions are highway-env's ``DiscreteMetaAction`` indices; reward features are documented in
 :mod:`drive_il.features`, which computes them.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 REWARD_FEATURES: tuple[str, ...] = (
     "collision",
@@ -25,6 +28,13 @@ REWARD_FEATURES: tuple[str, ...] = (
 )
 N_FEATURES = len(REWARD_FEATURES)
 FEATURE_INDEX = {name: i for i, name in enumerate(REWARD_FEATURES)}
+
+
+def collided(phi: Any) -> bool:
+    """Whether a step's features ``phi`` (``REWARD_FEATURES`` order) record a crash: its
+    ``collision`` term is 1 (above one half)."""
+    return bool(phi[FEATURE_INDEX["collision"]] > 0.5)
+
 
 ACTIONS: tuple[str, ...] = ("LANE_LEFT", "IDLE", "LANE_RIGHT", "FASTER", "SLOWER")
 N_ACTIONS = len(ACTIONS)

@@ -8,7 +8,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from drive_il.errors import DriveILError
-from drive_il.spaces import N_ACTIONS, N_FEATURES
+from drive_il.spaces import N_ACTIONS, N_FEATURES, collided
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -57,7 +57,7 @@ class Trajectory:
 
     @property
     def crashed(self) -> bool:
-        return bool(len(self) and self.features[-1, 0] > 0.5)
+        return bool(len(self)) and collided(self.features[-1])
 
     @property
     def ret(self) -> float:

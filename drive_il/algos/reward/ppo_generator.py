@@ -47,6 +47,7 @@ from drive_il.algos.reward.discriminator import (
     replay_pool,
 )
 from drive_il.algos.reward.gcl import sample_seeds
+from drive_il.spaces import collided
 
 if TYPE_CHECKING:
     from drive_il.algos.reward.adversarial import AdversarialConfig
@@ -133,7 +134,7 @@ class DiscriminatorReward(VecEnvWrapper):
         self._ret += env_rews
         self._len += 1
         for j in np.flatnonzero(dones):
-            crashed = bool(infos[j]["phi"][0] > 0.5)  # phi's collision term, as Trajectory's
+            crashed = collided(infos[j]["phi"])
             self.episodes.append((float(self._ret[j]), int(self._len[j]), crashed))
             self._ret[j], self._len[j] = 0.0, 0
         self._obs = obs
