@@ -68,7 +68,12 @@ import numpy as np
 
 from drive_il.algos.base import Demos, Result, require
 from drive_il.algos.reward.apprenticeship import DEFAULT_FEATURES
-from drive_il.algos.reward.model import embedding, embedding_reward, subset_scales
+from drive_il.algos.reward.model import (
+    demo_min_offset,
+    embedding,
+    embedding_reward,
+    subset_scales,
+)
 from drive_il.algos.reward.posterior import (
     SamplerConfig,
     bench_curves,
@@ -81,6 +86,7 @@ from drive_il.algos.reward.posterior import (
     run_sampler,
     validate_posterior_fields,
 )
+from drive_il.algos.reward.trex import LEVELS
 from drive_il.errors import DriveILError
 from drive_il.planners.config import PlannerConfig, planner_field
 
@@ -95,7 +101,6 @@ RANK_BY = ("return", "noise")
 FEATURE_SOURCES = ("hand", "trex")
 TREX_KINDS = ("trex", "drex")
 """Saved models whose reward network is a T-REX network (``feature_source="trex"``)."""
-TREX_LEVELS = ("demo-min", "none")
 DEFAULT_SCALES: tuple[tuple[str, float], ...] = (("collision", 10.0),)
 
 
@@ -177,8 +182,8 @@ class BREXConfig:
             )
             require(self.trex_member >= -1, f"trex_member must be >= -1, got {self.trex_member}")
             require(
-                self.trex_level in TREX_LEVELS,
-                f"unknown trex_level {self.trex_level!r}; choose from {TREX_LEVELS}",
+                self.trex_level in LEVELS,
+                f"unknown trex_level {self.trex_level!r}; choose from {LEVELS}",
             )
         else:
             require(
@@ -455,8 +460,8 @@ def demo_min_bias(post: Any, which: str, demos: Demos) -> float:
     """The constant ``c`` that puts the smallest value of ``w . e(phi) + c`` over the
     demonstrated steps at 0 (``w`` the ``mean`` or ``map`` sample; ``trex_level="demo-min"``)."""
     w = post.direction(which)
-    steps = [np.asarray(tr.features, dtype=float) for tr in demos.trajectories if len(tr)]
-    return -float(min((post.feature_map(f) @ w).min() for f in steps))
+    steps = [np.asarray(tr.features, dtype=float) for tr in demos.trajectories]
+    return demo_min_offset(lambda f: post.feature_map(f) @ w, steps)
 
 
 def load_policy(model: dict[str, Any], name: str) -> TTCPlanner:

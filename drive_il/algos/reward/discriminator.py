@@ -117,11 +117,12 @@ class Discriminator:
     def offset(self) -> float:
         """The constant added to the reward that drives the generator: ``level="demo-min"``
         puts the smallest ``d`` (``g``) over the demonstrated steps at 0, ``"none"`` adds 0."""
+        from drive_il.algos.reward.model import demo_min_offset
         from drive_il.algos.reward.nets import learned_reward
 
         if self.cfg.level == "none":
             return 0.0
-        return -float(learned_reward(self.d)(self.expert.phi.double().numpy()).min())
+        return demo_min_offset(learned_reward(self.d), [self.expert.phi.double().numpy()])
 
     def reward(self) -> Any:
         """The reward over the per-step features that drives the planner generator and its

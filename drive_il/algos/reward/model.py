@@ -251,6 +251,14 @@ def mean_reward(members: Sequence[LearnedReward], offset: float = 0.0) -> Learne
     return LearnedReward(first.mean, first.std, 0.0, layers, skip)
 
 
+def demo_min_offset(reward: Any, steps: Sequence[np.ndarray]) -> float:
+    """``c = -min_t r(phi_t)`` over the demonstrated per-step features ``steps`` (arrays (T_i,
+    N_FEATURES); empty ones skipped): the constant that puts the reward's smallest demonstrated
+    value at 0, the ``level="demo-min"`` of T-REX, preference learning, GAIL / AIRL and Bayesian
+    REX's embedding reward. ``reward`` maps an array of steps to their rewards."""
+    return -float(min(np.asarray(reward(np.asarray(f))).min() for f in steps if len(f)))
+
+
 def embedding(reward: LearnedReward, phi: np.ndarray) -> np.ndarray:
     """The input of the reward's last linear layer, ``(..., d)``: the last hidden layer's ReLU
     activations, or the standardized features ``(phi - mean) / std`` for a linear reward, so
@@ -260,6 +268,11 @@ def embedding(reward: LearnedReward, phi: np.ndarray) -> np.ndarray:
     for w, b in reward.layers[:-1]:
         x = np.maximum(x @ w + b, 0.0)
     return x
+
+
+def embedding_width(net: LearnedReward) -> int:
+    """The width of a network's last hidden layer (its embedding, :func:`embedding`)."""
+    return int(net.layers[-1][0].shape[0])
 
 
 def check_embedding_network(net: LearnedReward) -> None:
@@ -283,7 +296,7 @@ def embedding_reward(net: LearnedReward, w: np.ndarray, bias: float = 0.0) -> Le
     its own last layer (Bayesian REX's reward over a T-REX embedding, Brown et al. 2020)."""
     check_embedding_network(net)
     w = np.asarray(w, dtype=np.float64).reshape(-1)
-    d = net.layers[-1][0].shape[0]
+    d = embedding_width(net)
     if w.shape != (d,):
         raise DriveILError(f"embedding reward: {w.size} weights for an embedding of width {d}")
     layers = [*net.layers[:-1], (w[:, None].copy(), np.array([float(bias)]))]

@@ -38,6 +38,7 @@ from drive_il.algos.reward.mcmc import Chains, check_sampler_args, lower_bound, 
 from drive_il.algos.reward.model import (
     LearnedReward,
     check_embedding_network,
+    embedding_width,
     full_weights,
     reward_from_state,
     reward_state,
@@ -247,11 +248,6 @@ class RewardPosterior:
             "value_gamma": float(self.value_gamma),
             "embedding": None if self.embedding is None else reward_state(self.embedding),
         }
-
-
-def embedding_width(net: LearnedReward) -> int:
-    """The width of a network's last hidden layer (its embedding)."""
-    return int(net.layers[-1][0].shape[0])
 
 
 def embedding_names(d: int) -> tuple[str, ...]:

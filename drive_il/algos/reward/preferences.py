@@ -274,7 +274,7 @@ def fit(
 ) -> tuple[list[LearnedReward], LearnedReward, float]:
     """The ensemble refitted on every answer so far; its levelled mean and the offset."""
     from drive_il.algos.reward import bradley_terry as bt
-    from drive_il.algos.reward.model import mean_reward
+    from drive_il.algos.reward.model import demo_min_offset, mean_reward
     from drive_il.algos.reward.trex import fit_settings
 
     flat = frags.real_steps
@@ -286,7 +286,7 @@ def fit(
         for m in range(cfg.trex.ensemble)
     ]
     levelled = cfg.trex.level == "demo-min" and cfg.after_crash == "none"
-    offset = -float(mean_reward(members)(flat).min()) if levelled else 0.0
+    offset = demo_min_offset(mean_reward(members), [flat]) if levelled else 0.0
     return members, mean_reward(members, offset), offset
 
 

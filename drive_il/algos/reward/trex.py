@@ -203,7 +203,7 @@ def fit_ranking(
     trajectory indices) of trajectories with per-step ``features`` (see the module doc);
     ``rewards``, the per-step environment rewards, where ``cfg.labels == "returns"``."""
     from drive_il.algos.reward import bradley_terry as bt
-    from drive_il.algos.reward.model import mean_reward
+    from drive_il.algos.reward.model import demo_min_offset, mean_reward
     from drive_il.algos.reward.ranking import check_snippet_length, flip_pairs, sample_snippets
 
     t0 = time.perf_counter()
@@ -244,7 +244,7 @@ def fit_ranking(
     raw = mean_reward(members)
     offset = 0.0
     if cfg.level == "demo-min":
-        offset = -float(min(raw(np.asarray(f)).min() for f in features if len(f)))
+        offset = demo_min_offset(raw, features)
     reward = mean_reward(members, offset)
     return RankingFit(
         members=members,
