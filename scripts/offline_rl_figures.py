@@ -26,10 +26,15 @@ def norm(r: float, refs: dict[str, Any]) -> float:
     return (r - lo) / (hi - lo)
 
 
+def log_kind(run: dict[str, Any]) -> str:
+    """The kind of a run's log: ``mixed#3`` pools with ``mixed#0`` as ``mixed``."""
+    return str(run["log"].partition("#")[0])
+
+
 def kind(run: dict[str, Any]) -> str:
-    """The row a run belongs to: its log's kind (``mixed#3`` pools with ``mixed#0``), with the
-    number of episodes when the run used the log's first N (``mixed (200)``)."""
-    name = run["log"].partition("#")[0]
+    """The row a run belongs to: its log's kind, with the number of episodes when the run used
+    the log's first N (``mixed (200)``)."""
+    name = log_kind(run)
     return name if run.get("size") is None else f"{name} ({run['size']})"
 
 
@@ -167,10 +172,10 @@ def size_curves(res: dict[str, Any]) -> dict[str, dict[str, list[tuple[int, list
     """Per log kind trained on its first N episodes (a ``LOG/N`` plan item) as well, per
     learner: (episodes, normalized scores over seeds) by size, the whole log included."""
     refs = res["references"]
-    sized = {r["log"].partition("#")[0] for r in res["runs"] if r.get("size") is not None}
+    sized = {log_kind(r) for r in res["runs"] if r.get("size") is not None}
     by: dict[str, dict[str, dict[int, list[float]]]] = {}
-    for run in (r for r in res["runs"] if r["log"].partition("#")[0] in sized):
-        base = run["log"].partition("#")[0]
+    for run in (r for r in res["runs"] if log_kind(r) in sized):
+        base = log_kind(run)
         n = int(run.get("train_episodes", res["logs"][run["log"]]["episodes"]))
         by.setdefault(base, {}).setdefault(run["learner"], {}).setdefault(n, []).append(
             norm(run["return"], refs)
