@@ -143,11 +143,19 @@ def counted_imap(pool: Any, fn: Callable[[Any], Any], jobs: Iterable[Any]) -> It
 
 @functools.cache
 def _step_counter() -> type:
-    """The wrapper that counts :func:`env_steps_taken` (built on first use, as
-    :func:`_feature_observation`)."""
+    """The wrapper that counts :func:`env_steps_taken` and gives each new road the exact faster
+    neighbour search (:func:`~drive_il.planners.ttc_vi.use_straight_road`); built on first use,
+    as :func:`_feature_observation`."""
     import gymnasium as gym
 
+    from drive_il.planners.ttc_vi import use_straight_road
+
     class StepCounter(gym.Wrapper):
+        def reset(self, **kwargs: Any) -> Any:
+            out = self.env.reset(**kwargs)
+            use_straight_road(self.env.unwrapped)  # the same steps, faster
+            return out
+
         def step(self, action: Any) -> Any:
             _STEPS[0] += 1
             return self.env.step(action)

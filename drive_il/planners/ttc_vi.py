@@ -82,6 +82,19 @@ def last_time_cells(shape: tuple[int, int, int]) -> np.ndarray:
     return last
 
 
+def use_straight_road(env: Any) -> None:
+    """Give a live environment's road :class:`StraightRoad`'s neighbour search (its class swapped
+    in place; call after every reset, which builds a new road) when the road is highway-env's plain
+    :class:`Road` on one road of straight lanes along +x (:func:`~drive_il.planners.fast_sim.
+    road_lanes`). There the lane direction is (1, 0), so ``(x - sx) * 1 + (y - sy) * 0`` equals
+    highway-env's ``np.dot`` projection exactly and every step is bit for bit the same; the
+    neighbour search, called by every vehicle in every simulation frame, is the largest single
+    cost of an environment step."""
+    road = getattr(env, "road", None)
+    if type(road) is Road and fast_sim.road_lanes(road.network) is not None:
+        road.__class__ = StraightRoad
+
+
 def _network_memo(network: Any) -> dict[int, Any]:
     memo: dict[int, Any] = {id(network): network}
     for _from, tos in network.graph.items():

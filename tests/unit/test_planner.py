@@ -122,6 +122,33 @@ def test_light_copy_keeps_leaders_of_nearby_vehicles():
     assert sim.vehicle is not u.vehicle and sim.road.network is u.road.network
 
 
+def test_live_road_neighbour_search_is_exact():
+    """make_env's roads use StraightRoad's neighbour search; stepped against highway-env's own
+    Road from the same seeds and actions, every observation, reward and vehicle state is equal."""
+    from highway_env.road.road import Road
+
+    from drive_il.planners.ttc_vi import StraightRoad
+
+    fast, plain = make_env("tiny"), make_env("tiny")
+    rng = np.random.default_rng(3)
+    for episode in range(3):
+        fast.reset(seed=episode)
+        plain.reset(seed=episode)
+        assert type(fast.unwrapped.road) is StraightRoad
+        plain.unwrapped.road.__class__ = Road
+        for _ in range(40):
+            a = int(rng.integers(5))
+            o1, r1, t1, tr1, _ = fast.step(a)
+            o2, r2, t2, tr2, _ = plain.step(a)
+            np.testing.assert_array_equal(o1, o2)
+            assert (r1, t1, tr1) == (r2, t2, tr2)
+            for v1, v2 in zip(fast.unwrapped.road.vehicles, plain.unwrapped.road.vehicles):
+                np.testing.assert_array_equal(v1.position, v2.position)
+                assert (v1.speed, v1.heading, v1.lane_index) == (v2.speed, v2.heading, v2.lane_index)
+            if t1 or tr1:
+                break
+
+
 def test_probabilities_softmax_and_greedy():
     env = make_env("tiny")
     env.reset(seed=4)
