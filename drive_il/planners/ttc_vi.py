@@ -90,7 +90,7 @@ def use_straight_road(env: Any) -> None:
     highway-env's ``np.dot`` projection exactly and every step is bit for bit the same; the
     neighbour search, called by every vehicle in every simulation frame, is the largest single
     cost of an environment step."""
-    road = getattr(env, "road", None)
+    road: Any = getattr(env, "road", None)
     if type(road) is Road and fast_sim.road_lanes(road.network) is not None:
         road.__class__ = StraightRoad
 

@@ -105,10 +105,9 @@ def _ppo_config(variant: str, **changes):
 @pytest.mark.parametrize("variant", ["gail", "airl"])
 def test_ppo_generator_trains_saves_and_loads_as_a_policy(demos, variant, tmp_path):
     from drive_il.algos import registry
-    from drive_il.algos.peers.common import ImitationPolicy
+    from drive_il.algos.peers.common import ImitationPolicy, round_policy
     from drive_il.algos.reward import adversarial
     from drive_il.algos.reward.model import reward_from_state
-    from drive_il.algos.reward.ppo_generator import round_policy
     from drive_il.checkpoints import load_checkpoint
 
     cfg = _ppo_config(variant, ppo_snapshot_every=1)

@@ -18,6 +18,7 @@ from drive_il.algos.cloning import arrays, bc, dagger, labels, mlp
 from drive_il.algos.peers import bc as peer_bc
 from drive_il.algos.peers import dagger as peer_dagger
 from drive_il.algos.peers import gail as peer_gail
+from drive_il.algos.peers.common import round_policy
 from drive_il.checkpoints import load_checkpoint
 from drive_il.data.rollout import collect
 from drive_il.envs import obs_shape
@@ -360,8 +361,13 @@ def test_imitation_gail_peer(demos, tmp_path) -> None:
     path = res.save(tmp_path / "gail.pt")
     assert load_checkpoint(path)["kind"] == "imitation-gail"
     np.testing.assert_allclose(load_policy(str(path)).batch_probs(obs), p)
-    again = peer_gail.train(cfg, on_tiny(demos["features"]), seed=0)
+    # the same run keeping every round's actor (2 rounds of 2 x 32 steps): training unchanged
+    kept = dataclasses.replace(cfg, ppo_snapshot_every=1)
+    again = peer_gail.train(kept, on_tiny(demos["features"]), seed=0)
     np.testing.assert_allclose(again.policy.batch_probs(obs), p)
+    assert [s["env_steps"] for s in again.model["round_policies"]] == [64, 128]
+    last = round_policy(again.model, -1, "last")
+    np.testing.assert_allclose(last.batch_probs(obs), p)
     with pytest.raises(DriveILError, match="demo_batch_size"):
         big = dataclasses.replace(cfg, demo_batch_size=10_000)
         peer_gail.train(big, on_tiny(demos["features"]), seed=0)

@@ -144,7 +144,11 @@ def test_live_road_neighbour_search_is_exact():
             assert (r1, t1, tr1) == (r2, t2, tr2)
             for v1, v2 in zip(fast.unwrapped.road.vehicles, plain.unwrapped.road.vehicles):
                 np.testing.assert_array_equal(v1.position, v2.position)
-                assert (v1.speed, v1.heading, v1.lane_index) == (v2.speed, v2.heading, v2.lane_index)
+                assert (v1.speed, v1.heading, v1.lane_index) == (
+                    v2.speed,
+                    v2.heading,
+                    v2.lane_index,
+                )
             if t1 or tr1:
                 break
 

@@ -173,6 +173,32 @@ def policy_from_model(model: dict[str, Any], name: str) -> ImitationPolicy:
     )
 
 
+def keep_round(every: int, index: int, rounds: int) -> bool:
+    """Whether round ``index`` (0-based) of ``rounds`` is kept with ``ppo_snapshot_every=every``:
+    every ``every``-th round and the last (none when ``every`` is 0)."""
+    return bool(every) and ((index + 1) % every == 0 or index + 1 == rounds)
+
+
+def round_snapshot(sb3_policy: Any, iteration: int, env_steps: int) -> dict[str, Any]:
+    """A copy of an SB3 actor-critic's weights after a generator round, as the PPO-generator
+    models keep them (``round_policies``, for the score against environment steps; ours and the
+    imitation peers')."""
+    state = sb3_policy.state_dict()
+    return {
+        "iteration": int(iteration),
+        "env_steps": int(env_steps),
+        "state_dict": {k: v.detach().clone() for k, v in state.items()},
+    }
+
+
+def round_policy(model: dict[str, Any], index: int, name: str) -> ImitationPolicy:
+    """The ``index``-th kept round's actor of a PPO-generator model (:func:`round_snapshot`;
+    ``ppo_snapshot_every``), as a policy: the final policy's architecture with that round's
+    weights."""
+    snap = model["round_policies"][index]
+    return policy_from_model({**model, "state_dict": snap["state_dict"]}, name)
+
+
 # -- imitation's pieces --------------------------------------------------------------------------
 def quiet_logger(folder: str | None = None) -> Any:
     """An imitation logger that writes nothing (imitation's default prints to stdout and

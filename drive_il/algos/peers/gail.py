@@ -48,6 +48,10 @@ class ImitationGAILConfig:
     """Policy and value network widths (the same as our BC's)."""
     activation: Activation = "relu"
     """Hidden activation: relu or tanh."""
+    ppo_snapshot_every: int = 0
+    """Keep the generator's actor-critic weights after every N-th round (a round is ``n_envs *
+    ppo_n_steps`` environment steps) and the last in the model file (``round_policies``, as our
+    PPO generator's, to score the policy against environment steps; 0: none)."""
 
     @classmethod
     def fast(cls) -> ImitationGAILConfig:
@@ -78,6 +82,10 @@ class ImitationGAILConfig:
             self.n_envs <= DEMO_SEED_STRIDE,
             f"n_envs must be <= {DEMO_SEED_STRIDE} (the episode seeds of a training seed), "
             f"got {self.n_envs}",
+        )
+        require(
+            self.ppo_snapshot_every >= 0,
+            f"ppo_snapshot_every must be >= 0, got {self.ppo_snapshot_every}",
         )
         require(self.ppo_lr > 0, f"ppo_lr must be > 0, got {self.ppo_lr}")
         require(self.ppo_ent_coef >= 0, f"ppo_ent_coef must be >= 0, got {self.ppo_ent_coef}")
@@ -119,9 +127,11 @@ def train_peer(
         demos_result,
         flat_trajectories,
         generator_venv,
+        keep_round,
         ppo_learner,
         quiet,
         quiet_logger,
+        round_snapshot,
         seeded_globals,
     )
     from drive_il.data import to_imitation
@@ -182,8 +192,15 @@ def train_peer(
             log_dir=scratch,
             custom_logger=quiet_logger(scratch),
         )
+        rounds = cfg.total_timesteps // trainer.gen_train_timesteps
+        snapshots: list[dict[str, Any]] = []
+
+        def after_round(index: int) -> None:
+            if keep_round(cfg.ppo_snapshot_every, index, rounds):
+                snapshots.append(round_snapshot(learner.policy, index + 1, learner.num_timesteps))
+
         with contextlib.redirect_stderr(sys.stderr if progress else io.StringIO()):
-            trainer.train(cfg.total_timesteps)  # its round bar writes to stderr
+            trainer.train(cfg.total_timesteps, callback=after_round)  # its bar writes to stderr
         venv.close()
     wall = time.perf_counter() - t0
     steps = int(learner.num_timesteps)
@@ -199,4 +216,7 @@ def train_peer(
         history=hist,
     )
     stats = {"total_timesteps": steps}
-    return demos_result(name, policy, cfg, demos, wall, stats, env_steps=steps)
+    result = demos_result(name, policy, cfg, demos, wall, stats, env_steps=steps)
+    if snapshots:
+        result.model["round_policies"] = snapshots
+    return result

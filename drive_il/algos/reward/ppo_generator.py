@@ -158,7 +158,9 @@ def train_ppo(cfg: AdversarialConfig, demos: Demos, *, seed: int, progress: bool
     from drive_il.algos.peers.common import (
         ImitationPolicy,
         generator_venv,
+        keep_round,
         ppo_learner,
+        round_snapshot,
         seeded_globals,
     )
     from drive_il.algos.reward.model import reward_state
@@ -224,16 +226,8 @@ def train_ppo(cfg: AdversarialConfig, demos: Demos, *, seed: int, progress: bool
                 "wall_time_s": time.perf_counter() - t0,
             }
             records.append(rec)
-            every = cfg.ppo_snapshot_every
-            if every and ((it + 1) % every == 0 or it + 1 == rounds):
-                state = learner.policy.state_dict()
-                snapshots.append(
-                    {
-                        "iteration": it + 1,
-                        "env_steps": rec["env_steps"],
-                        "state_dict": {k: v.detach().clone() for k, v in state.items()},
-                    }
-                )
+            if keep_round(cfg.ppo_snapshot_every, it, rounds):
+                snapshots.append(round_snapshot(learner.policy, it + 1, rec["env_steps"]))
             if progress:
                 announce(name, rec, rounds)
         venv.close()
@@ -275,12 +269,3 @@ def train_ppo(cfg: AdversarialConfig, demos: Demos, *, seed: int, progress: bool
         stats=plain(stats),
         records=records,
     )
-
-
-def round_policy(model: dict[str, Any], index: int, name: str) -> Any:
-    """The ``index``-th saved round's actor of a PPO-generator model (``ppo_snapshot_every``),
-    as a policy: the final policy's architecture with that round's weights."""
-    from drive_il.algos.peers.common import policy_from_model
-
-    snap = model["round_policies"][index]
-    return policy_from_model({**model, "state_dict": snap["state_dict"]}, name)
