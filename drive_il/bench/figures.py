@@ -43,7 +43,9 @@ def headline(mt: pd.DataFrame, path: Path) -> Path:
     best IQM on top; references (expert, random) in grey."""
     plt = pyplot()
     mt = mt.sort_values("normalized_iqm", ascending=True)
-    fig, ax = plt.subplots(figsize=(7.5, 0.42 * len(mt) + 1.2))
+    # rows 0.42 in apart, closer beyond 10 so that the figure and the table below it stay on
+    # the first screen (the page's layout check)
+    fig, ax = plt.subplots(figsize=(7.5, min(0.42 * len(mt), 4.2) + 1.2))
     y = np.arange(len(mt))
     for i, (_, r) in enumerate(mt.iterrows()):
         color = REFERENCE_COLOR if r["reference"] else "#1f5fa8"
