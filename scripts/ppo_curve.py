@@ -8,7 +8,9 @@ train gail|airl --generator ppo``; imitation's: ``drive-il train imitation-gail|
 which keeps the actor after every N-th generator round. Every kept actor is rolled out on the
 evaluation seeds ``--seed .. --seed + --episodes - 1``, as are both ends of the normalized score
 (the ``fast`` expert and the random policy), and ``DIR/results.json`` gets one row per (model,
-round): its environment steps, mean return, crash rate and normalized score. ``DIR/curve.png``
+round): its environment steps, mean return, crash rate, normalized score, and the share of its
+training demonstrations' states at which its most likely action is the demonstrated one (when
+the folder the model records as its demonstrations exists). ``DIR/curve.png``
 draws the normalized score against environment steps, one line per model and the mean per label;
 ``DIR/table.md`` gives, per label and budget, the mean and the per-model scores. Results are
 written after every rollout; a rerun with the same ``--out`` continues where it stopped.
@@ -71,6 +73,26 @@ def rollout(policy: Any, episodes: int, seed: int) -> dict[str, Any]:
     }
 
 
+def demo_agreement(policy: Any, demos: list[Any]) -> float:
+    """The share of the demonstrated states at which the actor's most likely action is the
+    demonstrated one (its training demonstrations: the model's recorded source)."""
+    from drive_il.policies import observation_probs
+
+    obs = np.concatenate([np.asarray(tr.obs[:-1]) for tr in demos])
+    acts = np.concatenate([tr.acts for tr in demos])
+    return float((observation_probs(policy, obs).argmax(1) == acts).mean())
+
+
+def training_demos(ckpt: dict[str, Any]) -> list[Any] | None:
+    """The demonstrations a model was trained on, when its recorded source folder still exists."""
+    from drive_il.data.io import load_dataset
+
+    folder = ((ckpt.get("extra") or {}).get("source") or {}).get("demos")
+    if not folder or not Path(folder).is_dir():
+        return None
+    return load_dataset(folder)[0]
+
+
 def curves(rows: list[dict[str, Any]]) -> dict[str, dict[int, list[float]]]:
     """label -> env steps -> the normalized scores of that label's models at that budget."""
     out: dict[str, dict[int, list[float]]] = {}
@@ -81,17 +103,20 @@ def curves(rows: list[dict[str, Any]]) -> dict[str, dict[int, list[float]]]:
 
 def table(rows: list[dict[str, Any]]) -> str:
     lines = [
-        "| learner | env steps | models | normalized (mean) | per model | crash (mean) |",
-        "|---|---|---|---|---|---|",
+        "| learner | env steps | models | normalized (mean) | per model | crash (mean) "
+        "| demo agreement (mean) |",
+        "|---|---|---|---|---|---|---|",
     ]
     for label, by_steps in curves(rows).items():
         for steps in sorted(by_steps):
             these = [r for r in rows if r["label"] == label and r["env_steps"] == steps]
             per = " / ".join(f"{r['normalized']:.2f}" for r in these)
             crash = np.mean([r["crash_rate"] for r in these])
+            agree = [r["demo_agreement"] for r in these if "demo_agreement" in r]
+            shown = f"{np.mean(agree):.2f}" if agree else "-"
             lines.append(
                 f"| {label} | {steps:,} | {len(these)} | {np.mean(by_steps[steps]):.3f} | {per} "
-                f"| {crash:.0%} |"
+                f"| {crash:.0%} | {shown} |"
             )
     return "\n".join(lines) + "\n"
 
@@ -161,19 +186,22 @@ def main(argv: list[str] | None = None) -> int:
             refs[name] = rollout(make(), args.episodes, args.seed)
             save()
             print(name, f"{refs[name]['return']:.2f}", flush=True)
-    done = {(r["model"], r["iteration"]) for r in res["rows"]}
+    rows = {(r["model"], r["iteration"]): r for r in res["rows"]}
     for label, path in models:
-        model = load_checkpoint(path)["model"]
+        ckpt = load_checkpoint(path)
+        demos = training_demos(ckpt)
         for index, r in enumerate(kept[str(path)]):
-            if (str(path), r["iteration"]) in done:
-                continue
-            policy = round_policy(model, index, f"{label}@{r['env_steps']}")
-            measured = rollout(policy, args.episodes, args.seed)
-            row = {"label": label, "model": str(path), **r, **measured}
-            row["normalized"] = scored(row["returns"], refs)
-            res["rows"].append(row)
+            policy = round_policy(ckpt["model"], index, f"{label}@{r['env_steps']}")
+            row = rows.get((str(path), r["iteration"]))
+            if row is None:
+                measured = rollout(policy, args.episodes, args.seed)
+                row = {"label": label, "model": str(path), **r, **measured}
+                row["normalized"] = scored(row["returns"], refs)
+                res["rows"].append(row)
+                print(label, path.name, r["env_steps"], f"{row['normalized']:.3f}", flush=True)
+            if demos is not None and "demo_agreement" not in row:
+                row["demo_agreement"] = demo_agreement(policy, demos)
             save()
-            print(label, path.name, r["env_steps"], f"{row['normalized']:.3f}", flush=True)
     (out / "table.md").write_text(table(res["rows"]))
     figure(res["rows"], out / "curve.png")
     print(table(res["rows"]))

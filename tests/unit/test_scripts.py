@@ -326,3 +326,53 @@ def test_checkpoint_selection_scores_the_pick_by_its_true_value(offline_select, 
     text = offline_select.table([tmp_path])
     assert "| cql | 0 | 0.900 (1) | 0.700 | 2, 0.700, 0.200 | 1, 0.900, 0.000 |" in text
     assert "fqe: mean regret 0.200" in text
+
+
+@pytest.fixture(scope="module")
+def ppo_curve(load_script):
+    return load_script("ppo_curve")
+
+
+def test_ppo_curve_averages_each_budget_over_its_models(ppo_curve):
+    """One table row per (label, env steps): the mean normalized score over the models that
+    kept that round, each model's score, the mean crash rate and demonstration agreement."""
+    rows = [
+        {
+            "label": "gail",
+            "model": m,
+            "env_steps": n,
+            "normalized": x,
+            "crash_rate": c,
+            "demo_agreement": a,
+        }  # fmt: skip
+        for m, n, x, c, a in [
+            ("a.pt", 1024, 0.5, 0.2, 0.1),
+            ("b.pt", 1024, 0.7, 0.0, 0.3),
+            ("a.pt", 2048, 0.9, 0.1, 0.2),
+        ]
+    ]
+    assert ppo_curve.curves(rows) == {"gail": {1024: [0.5, 0.7], 2048: [0.9]}}
+    text = ppo_curve.table(rows)
+    assert "| gail | 1,024 | 2 | 0.600 | 0.50 / 0.70 | 10% | 0.20 |" in text
+    assert "| gail | 2,048 | 1 | 0.900 | 0.90 | 10% | 0.20 |" in text
+
+
+@pytest.mark.parametrize(
+    ("flags", "match"),
+    [
+        (["--model", "nolabel.pt"], "use LABEL:PATH"),
+        (["--model", "gail:/no/such/model.pt"], "is not a file"),
+        (["--model", "gail:{m}", "--episodes", "0"], "--episodes must be >= 1"),
+        (["--model", "gail:{m}", "--model", "x:{m}"], "given twice"),
+    ],
+)
+def test_ppo_curve_bad_input_is_one_line_before_any_work(ppo_curve, tmp_path, capsys, flags, match):
+    from drive_il.cli import exit_code
+
+    model = tmp_path / "m.pt"
+    model.write_bytes(b"")
+    argv = [f.format(m=model) for f in flags] + ["--out", str(tmp_path / "out")]
+    assert exit_code(lambda: ppo_curve.main(argv), "ppo_curve") == 2
+    err = capsys.readouterr().err
+    assert match in err and err.count("\n") == 1 and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
