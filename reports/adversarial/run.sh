@@ -8,11 +8,12 @@ export PYTHONPATH=$PWD
 OUT=${OUT:-/tmp/adv}
 EVAL_SEED=4300000   # evaluation seeds 4300000 .. 4300099, measured once
 EPISODES=${EPISODES:-50}
+SEEDS=${SEEDS:-0 1 2}   # training seeds (the final table: 0 1 2 3 4)
 mkdir -p "$OUT"
 run() { nice python -m drive_il "$@" --workers 1; }
 
 # demonstrations: 20 episodes of the fast expert per training seed (its own block)
-for s in 0 1 2; do
+for s in $SEEDS; do
   [ -e "$OUT/demos_s$s" ] || run collect --expert fast --episodes 20 --seed $((s * 10000)) \
     --out "$OUT/demos_s$s" --quiet
 done
@@ -27,7 +28,7 @@ train_eval() {  # algo seed episodes
   run eval "$OUT/${1}_s$2.pt" --episodes "$3" --seed $EVAL_SEED --json --quiet \
     > "$OUT/eval_${1}_s$2.json"
 }
-for s in 0 1 2; do train_eval gcl $s "$EPISODES"; done
-for s in ${ADV_SEEDS:-0 1 2}; do
+for s in $SEEDS; do train_eval gcl $s "$EPISODES"; done
+for s in ${ADV_SEEDS:-$SEEDS}; do
   for algo in gail airl; do train_eval $algo $s "${ADV_EPISODES:-30}"; done
 done

@@ -21,7 +21,7 @@ def main(out: Path, algos: list[str]) -> None:
     r_e, r_r = expert["return"], random["return"]
     rows = []
     for algo in algos:
-        for s in (0, 1, 2):
+        for s in range(10):  # the training seeds run.sh (0-2) and later runs (3, 4) wrote
             ev, tr = out / f"eval_{algo}_s{s}.json", out / f"train_{algo}_s{s}.json"
             if not (ev.exists() and tr.exists()):
                 continue
@@ -49,7 +49,7 @@ def main(out: Path, algos: list[str]) -> None:
         f"{expert['first_seed']}"
     )
     print(
-        "| learner | normalized per seed (0, 1, 2) | mean | crash per seed | mean crash | "
+        "| learner | normalized per seed (0, 1, ...) | mean | crash per seed | mean crash | "
         "train time (s) |"
     )
     print("|---|---|---|---|---|---|")

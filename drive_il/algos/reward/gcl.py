@@ -229,7 +229,7 @@ def train(
         rec = {
             "iteration": it + 1,
             **first,
-            "final_loss": float(loss),
+            "final_loss": float(loss.detach()),
             "sample_return": float(np.mean([tr.ret for tr in samp])) if samp else 0.0,
             "sample_crash_rate": float(np.mean(crashed)) if samp else 0.0,
             "sample_length": float(np.mean(set_lens[: len(samp)])) if samp else 0.0,
