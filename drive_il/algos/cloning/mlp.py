@@ -31,7 +31,7 @@ from drive_il.spaces import N_ACTIONS
 from drive_il.types import ProbsPolicy
 
 if TYPE_CHECKING:
-    from drive_il.algos.cloning.bc import BCConfig
+    from drive_il.algos.cloning.config import BCConfig
 
 ARCH_FAMILY = "drive_il-mlp"
 
