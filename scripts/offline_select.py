@@ -27,12 +27,16 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from offline_rl import config_for, rollout, summary
+
+from drive_il.cli.common import exit_code
+from drive_il.errors import DriveILError
 
 ESTIMATES = ("fqe", "wdr")
 
@@ -142,11 +146,14 @@ def main() -> None:
         print(table(args.summarize))
         return
     if args.log is None or args.train_episodes is None or args.out is None:
-        raise SystemExit("--log, --train-episodes and --out are required (or --summarize DIR)")
+        raise DriveILError("--log, --train-episodes and --out are required (or --summarize DIR)")
+    if args.every < 1:
+        raise DriveILError(f"--every must be >= 1, got {args.every}")
 
     import torch
 
     from drive_il.algos.offline.qnet import policy_from_model
+    from drive_il.algos.peers.common import keep_round
     from drive_il.algos.registry import get
     from drive_il.bench.report import provenance
     from drive_il.data.demos import DatasetSource
@@ -187,7 +194,7 @@ def main() -> None:
             checkpoints = []
             kept = fit.model["checkpoints"]
             for k, ck in enumerate(kept):
-                if (k + 1) % args.every and k + 1 != len(kept):
+                if not keep_round(args.every, k, len(kept)):
                     continue
                 policy = policy_from_model(fit.model, name, k)
                 t1 = time.perf_counter()
@@ -207,4 +214,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(exit_code(main, "offline_select"))
