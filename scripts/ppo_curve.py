@@ -41,16 +41,16 @@ def parse_model(text: str) -> tuple[str, Path]:
     return label.strip(), Path(path)
 
 
-def kept_rounds(path: Path) -> list[dict[str, Any]]:
-    """The kept rounds of a PPO-generator model (iteration and env steps), refused when it kept
-    none."""
+def ppo_checkpoint(path: Path) -> dict[str, Any]:
+    """The checkpoint of a PPO-generator model, refused when it kept no round actors."""
     from drive_il.checkpoints import load_checkpoint
 
-    model = load_checkpoint(path)["model"]
+    ckpt = load_checkpoint(path)
+    model = ckpt["model"]
     rounds = model.get("round_policies") if isinstance(model, dict) else None
     if not rounds:
         raise DriveILError(f"{path} keeps no round policies (train it with --ppo-snapshot-every N)")
-    return [{"iteration": r["iteration"], "env_steps": r["env_steps"]} for r in rounds]
+    return ckpt
 
 
 def scored(returns: list[float], refs: dict[str, Any]) -> float:
@@ -154,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
     models = [parse_model(m) for m in args.model]
     if len({p.resolve() for _, p in models}) < len(models):
         raise DriveILError("a --model path is given twice")
-    kept = {str(p): kept_rounds(p) for _, p in models}
+    ckpts = {str(p): ppo_checkpoint(p) for _, p in models}
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise DriveILError(f"--out {out} exists and is not a folder")
@@ -175,7 +175,6 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     from drive_il.algos.peers.common import round_policy
-    from drive_il.checkpoints import load_checkpoint
     from drive_il.experts import load_expert
     from drive_il.types import RandomPolicy
 
@@ -188,9 +187,10 @@ def main(argv: list[str] | None = None) -> int:
             print(name, f"{refs[name]['return']:.2f}", flush=True)
     rows = {(r["model"], r["iteration"]): r for r in res["rows"]}
     for label, path in models:
-        ckpt = load_checkpoint(path)
+        ckpt = ckpts[str(path)]
         demos = training_demos(ckpt)
-        for index, r in enumerate(kept[str(path)]):
+        for index, kept in enumerate(ckpt["model"]["round_policies"]):
+            r = {"iteration": kept["iteration"], "env_steps": kept["env_steps"]}
             policy = round_policy(ckpt["model"], index, f"{label}@{r['env_steps']}")
             row = rows.get((str(path), r["iteration"]))
             if row is None:
