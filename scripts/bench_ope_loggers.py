@@ -65,10 +65,16 @@ def read_truth(path: Path, models: list[str]) -> pd.DataFrame:
     return pd.concat([truth, pd.DataFrame(rows)], ignore_index=True)
 
 
+def independent_logs(size: int, n: int) -> int:
+    """How many disjoint blocks of n episodes a pool of ``size`` holds: the logs
+    :func:`log_indices` draws independently."""
+    return size // n
+
+
 def log_indices(size: int, n: int, k: int) -> list[int]:
     """Episodes of log k: the k-th disjoint block of n episodes of the pool while there is one
     (independent logs), then n episodes drawn from the whole pool with replacement."""
-    if (k + 1) * n <= size:
+    if k < independent_logs(size, n):
         return list(range(k * n, (k + 1) * n))
     return np.random.default_rng([7, k]).integers(0, size, n).tolist()
 
@@ -451,7 +457,7 @@ def summary_text(
     n: int,
 ) -> str:
     logs = int(est["log"].nunique())
-    independent = min(logs, len(pool.trajectories) // n)  # as log_indices draws them
+    independent = min(logs, independent_logs(len(pool.trajectories), n))
     mean_sel = (
         sel.groupby(["weighting", "estimator"], sort=False)
         .agg(
