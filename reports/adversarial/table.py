@@ -1,4 +1,5 @@
-"""Build reports/adversarial/results.json and the Markdown table from the JSON files of run.sh.
+"""Build reports/adversarial/results.json and the Markdown tables from the JSON files of run.sh
+(and, where they exist, of run_transfer.sh: the fast -> full table).
 
 Usage: python reports/adversarial/table.py OUT_DIR [ALGO ...]
 """
@@ -40,8 +41,9 @@ def main(out: Path, algos: list[str]) -> None:
                 }
             )
     ref = {"expert": expert, "random": random}
+    transfer = transfer_rows(out, (r_e, r_r))
     (Path(__file__).parent / "results.json").write_text(
-        json.dumps({"references": ref, "runs": rows}, indent=1) + "\n"
+        json.dumps({"references": ref, "runs": rows, "transfer": transfer}, indent=1) + "\n"
     )
     print(
         f"expert {r_e:.2f} (crash {expert['crash_rate']:.0%}), random {r_r:.2f} "
@@ -63,6 +65,59 @@ def main(out: Path, algos: list[str]) -> None:
         print(
             f"| {algo} | {ns} | {np.mean([r['normalized'] for r in rs]):.3f} | {cs} | "
             f"{np.mean([r['crash_rate'] for r in rs]):.1%} | {ts} |"
+        )
+    print_transfer(transfer)
+
+
+TRANSFER_ALGOS = ("airl", "gail", "maxent", "bc")
+
+
+def transfer_rows(out: Path, fast_ref: tuple[float, float]) -> list[dict]:
+    """One row per (learner, training seed) with both presets' scores, each normalized against
+    the expert and random on its own preset; empty without run_transfer.sh's references."""
+    if not (out / "full_expert.json").exists() or not (out / "full_random.json").exists():
+        return []
+    full_ref = load(out / "full_expert.json")["return"], load(out / "full_random.json")["return"]
+    rows = []
+    for algo in TRANSFER_ALGOS:
+        for s in range(10):
+            fast, full = out / f"eval_{algo}_s{s}.json", out / f"full_{algo}_s{s}.json"
+            if not (fast.exists() and full.exists()):
+                continue
+            row: dict = {"algo": algo, "seed": s}
+            for preset, path, (r_e, r_r) in (("fast", fast, fast_ref), ("full", full, full_ref)):
+                e = load(path)
+                row[f"{preset}_episodes"] = e["episodes"]
+                row[f"{preset}_normalized"] = (e["return"] - r_r) / (r_e - r_r)
+                row[f"{preset}_crash_rate"] = e["crash_rate"]
+            row["loss"] = row["fast_normalized"] - row["full_normalized"]
+            rows.append(row)
+    return rows
+
+
+def print_transfer(rows: list[dict]) -> None:
+    if not rows:
+        return
+    print(
+        "\n| learner | fast (per seed) | full (per seed) | loss fast -> full (per seed) | "
+        "mean loss | crash fast / full |"
+    )
+    print("|---|---|---|---|---|---|")
+    for algo in TRANSFER_ALGOS:
+        rs = [r for r in rows if r["algo"] == algo]
+        if not rs:
+            continue
+        cols = [
+            " / ".join(f"{r[k]:.3f}" for r in rs)
+            for k in ("fast_normalized", "full_normalized", "loss")
+        ]
+        crash = (
+            f"{np.mean([r['fast_crash_rate'] for r in rs]):.0%} / "
+            f"{np.mean([r['full_crash_rate'] for r in rs]):.0%}"
+        )
+        print(
+            f"| {algo} | {cols[0]} | {cols[1]} | {cols[2]} | "
+            f"{np.mean([r['loss'] for r in rs]):.3f} | {crash} |"
         )
 
 
