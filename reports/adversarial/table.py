@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,16 @@ import numpy as np
 
 def load(path: Path) -> dict:
     return json.loads(path.read_text())
+
+
+def per_algo(rows: list[dict], algos: Sequence[str]) -> list[tuple[str, list[dict]]]:
+    """The rows of each learner in ``algos`` that has any, in that order."""
+    return [(a, rs) for a in algos if (rs := [r for r in rows if r["algo"] == a])]
+
+
+def joined(rs: list[dict], key: str, fmt: str = ".3f") -> str:
+    """One column of per-seed values: ``a / b / c``."""
+    return " / ".join(f"{r[key]:{fmt}}" for r in rs)
 
 
 def main(out: Path, algos: list[str]) -> None:
@@ -55,16 +66,11 @@ def main(out: Path, algos: list[str]) -> None:
         "train time (s) |"
     )
     print("|---|---|---|---|---|---|")
-    for algo in algos:
-        rs = [r for r in rows if r["algo"] == algo]
-        if not rs:
-            continue
-        ns = " / ".join(f"{r['normalized']:.3f}" for r in rs)
-        cs = " / ".join(f"{r['crash_rate']:.0%}" for r in rs)
-        ts = " / ".join(f"{r['train_time_s']:.0f}" for r in rs)
+    for algo, rs in per_algo(rows, algos):
+        ns, cs = joined(rs, "normalized"), joined(rs, "crash_rate", ".0%")
         print(
             f"| {algo} | {ns} | {np.mean([r['normalized'] for r in rs]):.3f} | {cs} | "
-            f"{np.mean([r['crash_rate'] for r in rs]):.1%} | {ts} |"
+            f"{np.mean([r['crash_rate'] for r in rs]):.1%} | {joined(rs, 'train_time_s', '.0f')} |"
         )
     print_transfer(transfer)
 
@@ -96,28 +102,26 @@ def transfer_rows(out: Path, fast_ref: tuple[float, float]) -> list[dict]:
 
 
 def print_transfer(rows: list[dict]) -> None:
+    """The fast -> full table: per-seed scores and losses, the mean loss with its standard error
+    over training seeds."""
     if not rows:
         return
     print(
         "\n| learner | fast (per seed) | full (per seed) | loss fast -> full (per seed) | "
-        "mean loss | crash fast / full |"
+        "mean loss ± SE over seeds | crash fast / full |"
     )
     print("|---|---|---|---|---|---|")
-    for algo in TRANSFER_ALGOS:
-        rs = [r for r in rows if r["algo"] == algo]
-        if not rs:
-            continue
-        cols = [
-            " / ".join(f"{r[k]:.3f}" for r in rs)
-            for k in ("fast_normalized", "full_normalized", "loss")
-        ]
+    for algo, rs in per_algo(rows, TRANSFER_ALGOS):
+        cols = [joined(rs, k) for k in ("fast_normalized", "full_normalized", "loss")]
+        loss = np.array([r["loss"] for r in rs])
+        se = loss.std(ddof=1) / np.sqrt(len(loss)) if len(loss) > 1 else float("nan")
         crash = (
             f"{np.mean([r['fast_crash_rate'] for r in rs]):.0%} / "
             f"{np.mean([r['full_crash_rate'] for r in rs]):.0%}"
         )
         print(
-            f"| {algo} | {cols[0]} | {cols[1]} | {cols[2]} | "
-            f"{np.mean([r['loss'] for r in rs]):.3f} | {crash} |"
+            f"| {algo} | {cols[0]} | {cols[1]} | {cols[2]} | {loss.mean():.3f} ± {se:.3f} | "
+            f"{crash} |"
         )
 
 
