@@ -38,7 +38,7 @@ from drive_il.types import ProbsPolicy, Trajectory
 
 if TYPE_CHECKING:
     from drive_il.algos.base import Demos, Result
-    from drive_il.algos.peers.bc import ImitationBCConfig
+    from drive_il.algos.peers.config import ImitationBCConfig
 
 ARCH_FAMILY = "sb3-actor-critic"
 ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "tanh": nn.Tanh}

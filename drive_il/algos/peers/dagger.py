@@ -32,8 +32,8 @@ from drive_il.algos.cloning.dagger import RECORDS_TABLE as RECORDS_TABLE
 from drive_il.algos.cloning.dagger import bench_curves as bench_curves
 from drive_il.algos.cloning.dagger import for_budget as for_budget
 from drive_il.algos.cloning.labels import BetaKind, check_round_fields, queried_expert
-from drive_il.algos.peers.bc import ImitationBCConfig
 from drive_il.algos.peers.bc import load_policy as load_policy
+from drive_il.algos.peers.config import ImitationBCConfig
 from drive_il.types import Policy
 
 if TYPE_CHECKING:

@@ -19,8 +19,8 @@ import time
 from typing import Any
 
 from drive_il.algos.base import Demos, Result, check_finite_fields, require
-from drive_il.algos.peers.bc import Activation, check_activation, check_widths
 from drive_il.algos.peers.bc import load_policy as load_policy
+from drive_il.algos.peers.config import Activation, check_activation, check_widths
 from drive_il.seeds import DEMO_SEED_STRIDE
 
 

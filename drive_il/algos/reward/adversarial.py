@@ -75,8 +75,8 @@ from drive_il.algos.base import (
     records_curve,
     require,
 )
-from drive_il.algos.peers.bc import Activation, check_activation
-from drive_il.algos.peers.bc import check_widths as check_layers
+from drive_il.algos.peers.config import Activation, check_activation
+from drive_il.algos.peers.config import check_widths as check_layers
 from drive_il.algos.reward.discriminator import Transitions as Transitions
 from drive_il.algos.reward.discriminator import announce, discriminator, replay_pool, transitions
 from drive_il.algos.reward.discriminator import disc_logits as disc_logits
