@@ -1,8 +1,7 @@
 #!/usr/bin/env bash
 # The fast -> full transfer of reports/adversarial/README.md: GAIL's discriminator reward, AIRL's
 # recovered reward g (without the shaping term), MaxEnt IRL's deep reward and BC, each trained on
-# 20 `fast` demonstrations
-# (the same per-seed blocks as run.sh), evaluated on EPISODES episodes of `full` from seed
+# 20 `fast` demonstrations (the same per-seed blocks as run.sh), evaluated on EPISODES episodes of `full` from seed
 # 4,300,000 (the evaluation seeds of run.sh), beside the expert and random on `full`. The `fast`
 # scores of GAIL and AIRL are run.sh's (same seeds, same models); MaxEnt's and BC's are measured
 # here. A `full` episode costs about 14 s of planner time; eval runs on WORKERS processes.
@@ -33,9 +32,8 @@ done
 evaluate expert:fast full "$OUT/full_expert.json"
 evaluate random full "$OUT/full_random.json"
 for s in $SEEDS; do
-  for algo in bc gail airl; do evaluate "$OUT/${algo}_s$s.pt" full "$OUT/full_${algo}_s$s.json"; done
-done
-for s in $SEEDS; do
   for algo in bc maxent; do evaluate "$OUT/${algo}_s$s.pt" fast "$OUT/eval_${algo}_s$s.json"; done
-  evaluate "$OUT/maxent_s$s.pt" full "$OUT/full_maxent_s$s.json"
+  for algo in bc gail airl maxent; do
+    evaluate "$OUT/${algo}_s$s.pt" full "$OUT/full_${algo}_s$s.json"
+  done
 done

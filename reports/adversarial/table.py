@@ -18,6 +18,16 @@ def load(path: Path) -> dict:
     return json.loads(path.read_text())
 
 
+TRAINING_SEEDS = range(10)
+"""The training seeds whose files are read: run.sh's 0-2, the later runs' 3 and 4."""
+
+
+def normalized(ret: float, ref: tuple[float, float]) -> float:
+    """``(R - R_random) / (R_expert - R_random)``, ``ref = (R_expert, R_random)``."""
+    r_e, r_r = ref
+    return (ret - r_r) / (r_e - r_r)
+
+
 def per_algo(rows: list[dict], algos: Sequence[str]) -> list[tuple[str, list[dict]]]:
     """The rows of each learner in ``algos`` that has any, in that order."""
     return [(a, rs) for a in algos if (rs := [r for r in rows if r["algo"] == a])]
@@ -33,7 +43,7 @@ def main(out: Path, algos: list[str]) -> None:
     r_e, r_r = expert["return"], random["return"]
     rows = []
     for algo in algos:
-        for s in range(10):  # the training seeds run.sh (0-2) and later runs (3, 4) wrote
+        for s in TRAINING_SEEDS:
             ev, tr = out / f"eval_{algo}_s{s}.json", out / f"train_{algo}_s{s}.json"
             if not (ev.exists() and tr.exists()):
                 continue
@@ -45,7 +55,7 @@ def main(out: Path, algos: list[str]) -> None:
                     "episodes": e["episodes"],
                     "first_seed": e["first_seed"],
                     "return": e["return"],
-                    "normalized": (e["return"] - r_r) / (r_e - r_r),
+                    "normalized": normalized(e["return"], (r_e, r_r)),
                     "crash_rate": e["crash_rate"],
                     "train_time_s": t["train_time_s"],
                     "env_steps": t["env_steps"],
@@ -86,15 +96,15 @@ def transfer_rows(out: Path, fast_ref: tuple[float, float]) -> list[dict]:
     full_ref = load(out / "full_expert.json")["return"], load(out / "full_random.json")["return"]
     rows = []
     for algo in TRANSFER_ALGOS:
-        for s in range(10):
+        for s in TRAINING_SEEDS:
             fast, full = out / f"eval_{algo}_s{s}.json", out / f"full_{algo}_s{s}.json"
             if not (fast.exists() and full.exists()):
                 continue
             row: dict = {"algo": algo, "seed": s}
-            for preset, path, (r_e, r_r) in (("fast", fast, fast_ref), ("full", full, full_ref)):
+            for preset, path, ref in (("fast", fast, fast_ref), ("full", full, full_ref)):
                 e = load(path)
                 row[f"{preset}_episodes"] = e["episodes"]
-                row[f"{preset}_normalized"] = (e["return"] - r_r) / (r_e - r_r)
+                row[f"{preset}_normalized"] = normalized(e["return"], ref)
                 row[f"{preset}_crash_rate"] = e["crash_rate"]
             row["loss"] = row["fast_normalized"] - row["full_normalized"]
             rows.append(row)
