@@ -7,6 +7,8 @@ Forms (one grammar for ``eval``, ``video``, ``ope`` and the Python API)::
     expert:NAME@T                softmax(Q / T) over the planner's Q-values (T >= 0; 0: greedy)
     expert:NAME+eps=E            epsilon-greedy: (1 - E) greedy + E uniform (0 <= E <= 1)
     expert:NAME@T+eps=E          the softmax mixed with a uniform share E
+    rung:LADDER/RUNG             one rung of a ladder of suboptimal demonstrators
+                                 (experts/ladder-NAME.toml; :mod:`drive_il.ladder`)
     PATH                         a model saved by any learner (``drive-il train ... --out PATH``)
     greedy:POLICY                any of these acting with its most likely action
 
@@ -32,7 +34,9 @@ from drive_il.types import Policy, ProbsPolicy, RandomPolicy
 if TYPE_CHECKING:
     from drive_il.planners.ttc_vi import TTCPlanner
 
-SPEC_FORMS = "'random', 'expert:NAME[@T][+eps=E]', a saved model path or 'greedy:POLICY'"
+SPEC_FORMS = (
+    "'random', 'expert:NAME[@T][+eps=E]', 'rung:LADDER/RUNG', a saved model path or 'greedy:POLICY'"
+)
 
 
 class Greedy(ProbsPolicy):
@@ -149,6 +153,22 @@ def parse_expert_spec(spec: str) -> tuple[str, float | None, float | None]:
     return name, temperature, epsilon
 
 
+def parse_rung_spec(spec: str) -> tuple[Any, Any]:
+    """``rung:LADDER/RUNG`` -> (the ladder, its rung), checked: the ladder file parses and
+    names the rung."""
+    from drive_il.ladder import load_ladder
+
+    ladder_name, slash, rung_name = spec[len("rung:") :].rpartition("/")
+    if not slash or not ladder_name or not rung_name:
+        raise DriveILError(f"policy {spec!r} names no rung (rung:LADDER/RUNG)")
+    ladder = load_ladder(ladder_name)
+    for rung in ladder.rungs:
+        if rung.name == rung_name:
+            return ladder, rung
+    names = ", ".join(r.name for r in ladder.rungs)
+    raise DriveILError(f"policy {spec!r}: ladder {ladder.name} has no rung {rung_name!r} ({names})")
+
+
 def check_policy_spec(spec: str) -> None:
     """Cheap checks of a spec (names, numbers, file existence), before anything is loaded."""
     if not isinstance(spec, str) or not spec.strip():
@@ -163,6 +183,9 @@ def check_policy_spec(spec: str) -> None:
 
         name, _, _ = parse_expert_spec(spec)
         load_spec(name)
+        return
+    if spec.startswith("rung:"):
+        parse_rung_spec(spec)
         return
     path = Path(spec)
     if not path.is_file():
@@ -184,6 +207,9 @@ def load_policy(spec: str) -> Policy:
 
             return load_expert(name, temperature=temperature or 0.0)
         return behavior_policy(name, temperature=temperature, epsilon=epsilon)
+    if spec.startswith("rung:"):
+        ladder, rung = parse_rung_spec(spec)
+        return rung.policy(ladder.name)
     from drive_il.algos.registry import load_model
 
     return load_model(spec)

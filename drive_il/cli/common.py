@@ -21,7 +21,7 @@ from typing import Any, NoReturn, TypeVar
 from drive_il.errors import EXIT_USAGE, DriveILError
 
 PROG = "drive-il"
-POLICY_HELP = "random | expert:NAME[@T][+eps=E] | model path | greedy:POLICY"
+POLICY_HELP = "random | expert:NAME[@T][+eps=E] | rung:LADDER/RUNG | model path | greedy:POLICY"
 
 
 class Parser(argparse.ArgumentParser):

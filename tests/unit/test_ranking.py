@@ -150,3 +150,22 @@ def test_unknown_ladder_and_ladder_as_expert():
         load_ladder("ladder-nope")
     with pytest.raises(DriveILError, match="not an expert"):
         load_spec("ladder-fast")
+
+
+def test_rung_policy_spec_builds_the_rung_and_checks_its_names():
+    from drive_il.policies import check_policy_spec, load_policy
+
+    spec = load_ladder("ladder-fast")
+    rung = spec.rungs[3]
+    policy = load_policy(f"rung:ladder-fast/{rung.name}")
+    assert policy.name == f"{spec.name}/{rung.name}"
+    noisy = next(r for r in spec.rungs if 0 < r.epsilon < 1)
+    assert load_policy(f"rung:ladder-fast/{noisy.name}").epsilon == noisy.epsilon
+    for bad, msg in [
+        ("rung:ladder-fast", "names no rung"),
+        ("rung:ladder-fast/", "names no rung"),
+        ("rung:ladder-fast/nope", "has no rung 'nope'"),
+        ("rung:ladder-nope/random", "unknown ladder"),
+    ]:
+        with pytest.raises(DriveILError, match=msg):
+            check_policy_spec(bad)

@@ -320,10 +320,12 @@ def ppo_learner(
     critic are MLPs of ``hidden_sizes`` and ``activation`` (:func:`build_sb3_policy`'s
     architecture, so :class:`ImitationPolicy` wraps its policy). Call under
     :func:`seeded_globals` (or a seeded ``fork_rng``): it seeds the global generators with
-    ``seed``."""
+    ``seed``. Its logger writes nothing (SB3's default makes an empty ``SB3-<time>`` folder in
+    the temporary directory at every ``learn``)."""
     from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger
 
-    return PPO(
+    learner = PPO(
         "MlpPolicy",
         venv,
         n_steps=int(n_steps),
@@ -340,6 +342,8 @@ def ppo_learner(
         device="cpu",
         verbose=0,
     )
+    learner.set_logger(Logger(folder=None, output_formats=[]))
+    return learner
 
 
 def flat_trajectories(demos: Sequence[Trajectory]) -> list[Trajectory]:
