@@ -4,8 +4,10 @@ the high-confidence lower bounds, on driving and on a tabular MDP.
     python scripts/bench_ope_loggers.py --pool DIR --truth CSV [--truth-model PATH=CSV ...]
         --out reports/ope-loggers [--logs 5] [--bound-logs 100] [--delta 0.05]
 
-``--pool`` is a log written by ``drive-il log --logger ... --record ...`` in which every
-candidate is a logger or a recorded policy (no re-simulation needed). ``--truth`` is a CSV of
+``--pool`` is a log written by ``drive-il log --logger ... --record ...``; its loggers and
+recorded policies are candidates read off the log, and each ``--candidate POLICY`` adds one whose
+distributions at the logged states come from one re-simulation of the pool (a planner-based
+model that was not recorded while logging). ``--truth`` is a CSV of
 on-policy truths with columns ``policy, truth, truth_se`` (e.g. the one ``bench_ope.py`` wrote on
 evaluation seeds); ``--truth-model PATH=CSV`` adds a model's truth from the per-episode CSV of
 ``drive-il eval PATH --csv CSV`` (mean and standard error of ``return``).
@@ -369,6 +371,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--pool", type=Path, action="append", required=True, help="repeatable")
     p.add_argument("--truth", type=Path, required=True)
     p.add_argument("--truth-model", action="append", default=[], metavar="PATH=CSV")
+    p.add_argument(
+        "--candidate", action="append", default=[], metavar="POLICY",
+        help="a further target, re-simulated on the pool (repeatable; its truth by --truth-model)",
+    )  # fmt: skip
+    p.add_argument("--workers", type=int, default=1, help="processes of the re-simulation")
     p.add_argument("--single", type=Path, default=None, help="single-logger driving_estimates.csv")
     p.add_argument(
         "--single-all", type=Path, default=None, help="single-logger driving_estimates_all_logs.csv"
@@ -388,8 +395,12 @@ def main(argv: list[str] | None = None) -> int:
 
 def run(args: argparse.Namespace, argv: list[str]) -> int:
     delta = check_delta(args.delta)
-    if args.logs < 1 or args.bound_logs < 1 or args.tabular_logs < 1:
-        raise DriveILError("--logs, --bound-logs and --tabular-logs must be >= 1")
+    if min(args.logs, args.bound_logs, args.tabular_logs, args.workers) < 1:
+        raise DriveILError("--logs, --bound-logs, --tabular-logs and --workers must be >= 1")
+    from drive_il.policies import check_policy_spec, load_policy
+
+    for spec in args.candidate:
+        check_policy_spec(spec)
     out = args.out
     (out / "plots").mkdir(parents=True, exist_ok=True)
     times: dict[str, float] = {}
@@ -400,12 +411,16 @@ def run(args: argparse.Namespace, argv: list[str]) -> int:
     if len(set(seeds)) != len(seeds):
         raise DriveILError("the pools share episode seeds: they are not independent")
     truth = read_truth(args.truth, args.truth_model)
-    specs = [*pool.specs, *pool.recorded]
+    extra = [s for s in args.candidate if s not in {*pool.specs, *pool.recorded}]
+    specs = [*pool.specs, *pool.recorded, *extra]
     missing = [s for s in specs if s not in set(truth["policy"])]
     if missing:
         raise DriveILError(f"no truth for {missing}")
     truth = truth[truth["policy"].isin(specs)].reset_index(drop=True)
-    dists = dict(zip(specs, target_dists_on_log(pool, specs, [None] * len(specs), preset="fast")))
+    policies = [None] * (len(specs) - len(extra)) + [load_policy(s) for s in extra]
+    dists = dict(
+        zip(specs, target_dists_on_log(pool, specs, policies, preset="fast", workers=args.workers))
+    )
     est = driving_estimates(
         pool, dists, truth, args.logs, args.log_episodes, args.fqe_features, args.model_k
     )

@@ -376,3 +376,25 @@ def test_ppo_curve_bad_input_is_one_line_before_any_work(ppo_curve, tmp_path, ca
     err = capsys.readouterr().err
     assert match in err and err.count("\n") == 1 and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    ("flags", "match"),
+    [
+        (["--workers", "0"], "--workers must be >= 1"),
+        (["--candidate", "expert:nosuch"], "unknown expert"),
+        (["--candidate", "rung:ladder-fast/nope"], "has no rung 'nope'"),
+    ],
+)
+def test_bench_ope_loggers_checks_its_options_before_reading_the_pool(
+    load_script, tmp_path, capsys, flags, match
+):
+    from drive_il.cli import exit_code
+
+    script = load_script("bench_ope_loggers")
+    argv = ["--pool", str(tmp_path / "no-pool"), "--truth", str(tmp_path / "no.csv"), *flags]
+    argv += ["--out", str(tmp_path / "out")]
+    assert exit_code(lambda: script.main(argv), "bench_ope_loggers") == 2
+    err = capsys.readouterr().err
+    assert match in err and err.count("\n") == 1 and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
