@@ -340,7 +340,14 @@ LEARNERS: dict[str, Learner] = {
             "AIRL (Fu et al. 2018): D = exp f / (exp f + pi), the planner driven by the recovered "
             "reward g, or PPO on f - log pi (--generator ppo)",
             planner_based=True,
-            defaults=(("variant", "airl"), ("replay_iterations", 1)),
+            defaults=(
+                ("variant", "airl"),
+                ("replay_iterations", 1),
+                ("ppo_ent_coef", 0.0),
+                ("ppo_disc_steps", 50),
+                ("ppo_disc_batch_size", 128),
+                ("ppo_disc_lr", 3e-3),
+            ),
             fixed=("variant",),
         ),
     )

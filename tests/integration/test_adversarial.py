@@ -182,8 +182,8 @@ def test_ppo_generator_through_the_command_line(tmp_path):
     train = console(
         "train", "gail", "--generator", "ppo", "--preset", "tiny", "--expert", "fast",
         "--episodes", "2", "--env-step-budget", "32", "--ppo-n-envs", "2", "--ppo-n-steps", "16",
-        "--ppo-batch-size", "16", "--ppo-hidden-sizes", "16", "--batch-size", "8",
-        "--disc-steps", "3", "--out", "m.pt",
+        "--ppo-batch-size", "16", "--ppo-hidden-sizes", "16", "--ppo-disc-batch-size", "8",
+        "--ppo-disc-steps", "3", "--out", "m.pt",
     )  # fmt: skip
     assert train["generator"] == "ppo" and train["env_steps"] == 32 and train["rounds"] == 1
     ev = console("eval", "m.pt", "--preset", "tiny", "--episodes", "2")

@@ -12,9 +12,11 @@ import pytest
 import torch
 
 from drive_il.algos.base import Demos
+from drive_il.algos.registry import get
 from drive_il.algos.reward import sampling as smp
 from drive_il.algos.reward.adversarial import (
     AdversarialConfig,
+    DiscSchedule,
     Transitions,
     check_demos,
     disc_logits,
@@ -179,6 +181,9 @@ def test_gail_reward_is_log_d_minus_log_one_minus_d(rng):
         ({"ppo_snapshot_every": -1}, "ppo_snapshot_every must be >= 0"),
         ({"variant": "wgail"}, "unknown variant"),
         ({"batch_size": 0}, "batch_size must be >= 1"),
+        ({"ppo_disc_steps": 0}, "ppo_disc_steps must be >= 1"),
+        ({"ppo_disc_batch_size": 0}, "ppo_disc_batch_size must be >= 1"),
+        ({"ppo_disc_lr": 0.0}, "ppo_disc_lr must be > 0"),
         ({"sample_temperature": 0.0}, "sample_temperature must be > 0"),
         ({"hidden_sizes": (0,)}, "hidden_sizes must be positive"),
         ({"lr": float("nan")}, "lr must be finite"),
@@ -229,21 +234,34 @@ def test_a_demo_set_smaller_than_one_discriminator_batch_is_refused(
     """Refused before anything is simulated (the trajectories here could not be replayed), by
     the hook the command line runs before training and by ``train``."""
     trajs = (make_trajectory(np.zeros((6, 125))), make_trajectory(np.zeros((4, 125))))
+    field = "ppo_disc_batch_size" if generator == "ppo" else "batch_size"
     cfg = dataclasses.replace(
-        AdversarialConfig(), variant=variant, batch_size=16, generator=generator
+        AdversarialConfig(), variant=variant, generator=generator, **{field: 16}
     )
-    with pytest.raises(DriveILError, match="at least batch_size=16 demonstrated transitions"):
+    with pytest.raises(DriveILError, match=f"at least {field}=16 demonstrated transitions"):
         check_demos(cfg, Demos(trajs))
-    with pytest.raises(DriveILError, match="at least batch_size=16 demonstrated transitions"):
+    with pytest.raises(DriveILError, match=f"at least {field}=16 demonstrated transitions"):
         train_adversarial(cfg, Demos(trajs), seed=0)
     with pytest.raises(DriveILError, match="needs at least 1 non-empty"):
         train_adversarial(cfg, Demos(), seed=0)
-    check_demos(dataclasses.replace(cfg, batch_size=8), Demos(trajs))  # 8 steps: one batch
+    check_demos(dataclasses.replace(cfg, **{field: 8}), Demos(trajs))  # 8 steps: one batch
+
+
+def test_each_generator_reads_its_own_discriminator_schedule():
+    cfg = dataclasses.replace(AdversarialConfig(), disc_steps=7, batch_size=9, lr=0.5)
+    assert cfg.disc_schedule() == DiscSchedule(7, 9, 0.5)
+    ppo = dataclasses.replace(cfg, generator="ppo")
+    assert ppo.disc_schedule() == DiscSchedule(4, 256, 1e-3)  # the ppo_disc_* fields
+    airl = get("airl").default_config()
+    assert dataclasses.replace(airl, generator="ppo").disc_schedule() == DiscSchedule(50, 128, 3e-3)
+    assert airl.ppo_ent_coef == 0.0 and get("gail").default_config().ppo_ent_coef == 0.01
 
 
 def test_the_ppo_generator_needs_the_features_observation(make_trajectory):
     trajs = (make_trajectory(np.zeros((20, 3, 3, 10)), obs_type="ttc"),)
-    cfg = dataclasses.replace(AdversarialConfig(), generator="ppo", batch_size=8)
+    cfg = dataclasses.replace(
+        AdversarialConfig(), generator="ppo", batch_size=8, ppo_disc_batch_size=8
+    )
     with pytest.raises(DriveILError, match="PPO generator acts on the 'features' observation"):
         check_demos(cfg, Demos(trajs, obs_type="ttc"))
     check_demos(dataclasses.replace(cfg, generator="planner"), Demos(trajs, obs_type="ttc"))

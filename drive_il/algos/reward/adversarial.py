@@ -37,13 +37,15 @@ and generated transitions share one feature map.
 
 Each round: generator transitions (planner: ``samples`` episodes; PPO: one rollout of
 ``ppo_n_steps`` steps in each of ``ppo_n_envs`` environments, rewarded by the discriminator as it
-stands, followed by PPO's update), then ``disc_steps`` Adam steps on balanced minibatches
-(``batch_size`` demonstrated and as many generator transitions, from the last
-``replay_iterations`` rounds). The discriminator's accuracy on all demonstrated transitions and
-the round's new generator transitions is recorded before and after its update, with the
-generator's environment steps so far. The planner generator stops after ``iterations`` rounds
-or once it has taken ``env_step_budget`` environment steps; the PPO generator runs
-``env_step_budget // (ppo_n_envs * ppo_n_steps)`` rounds, never more steps than the budget.
+stands, followed by PPO's update), then the generator's discriminator schedule
+(:meth:`AdversarialConfig.disc_schedule`: ``disc_steps`` Adam steps at ``lr`` on balanced
+minibatches of ``batch_size`` demonstrated and as many generator transitions with the planner,
+the ``ppo_disc_*`` fields with PPO), from the last ``replay_iterations`` rounds. The
+discriminator's accuracy on all demonstrated transitions and the round's new generator
+transitions is recorded before and after its update, with the generator's environment steps so
+far. The planner generator stops after ``iterations`` rounds or once it has taken
+``env_step_budget`` environment steps; the PPO generator runs ``env_step_budget // (ppo_n_envs *
+ppo_n_steps)`` rounds, never more steps than the budget.
 
 **Level.** Where the end of an episode (a crash) is worth 0, the reward's constant decides
 whether living pays; AIRL leaves it free (a constant in ``g`` is absorbed by ``h``) and GAIL's
@@ -90,6 +92,16 @@ GENERATORS = ("planner", "ppo")
 
 
 @dataclasses.dataclass(frozen=True)
+class DiscSchedule:
+    """The discriminator's update in each round: ``steps`` Adam steps at ``lr``, each on
+    ``batch_size`` demonstrated and as many generator transitions."""
+
+    steps: int
+    batch_size: int
+    lr: float
+
+
+@dataclasses.dataclass(frozen=True)
 class AdversarialConfig:
     """GAIL / AIRL hyperparameters (planner or PPO generator)."""
 
@@ -108,17 +120,17 @@ class AdversarialConfig:
     """Generator environment steps at most. Planner: training stops after the round that reaches
     it. PPO: ``env_step_budget // (ppo_n_envs * ppo_n_steps)`` rounds (at least one rollout)."""
     disc_steps: int = 50
-    """Discriminator Adam steps per round."""
+    """Planner generator: discriminator Adam steps per round."""
     batch_size: int = 128
-    """Demonstrated (and as many generator) transitions per discriminator step; the
-    demonstrations must hold at least this many."""
+    """Planner generator: demonstrated (and as many generator) transitions per discriminator
+    step; the demonstrations must hold at least this many."""
     hidden_sizes: tuple[int, ...] = (32,)
     """Widths of the reward network's hidden layers (GAIL's ``d``, AIRL's ``g``; ReLU); none:
     linear."""
     shaping_hidden_sizes: tuple[int, ...] = (32,)
     """AIRL: widths of the shaping potential ``h``'s hidden layers (over the observation)."""
     lr: float = 3e-3
-    """Adam learning rate of the discriminator."""
+    """Planner generator: Adam learning rate of the discriminator."""
     weight_decay: float = 1e-4
     """Adam weight decay."""
     reward_bound: float = 0.0
@@ -147,9 +159,18 @@ class AdversarialConfig:
     """PPO generator: PPO's passes over each rollout."""
     ppo_lr: float = 3e-4
     """PPO generator: Adam learning rate of the actor-critic."""
-    ppo_ent_coef: float = 0.0
+    ppo_ent_coef: float = 0.01
     """PPO generator: PPO's entropy bonus, the weight ``lambda`` of GAIL's causal entropy
-    ``lambda H(pi)`` (AIRL's reward ``f - log pi`` carries its entropy term already)."""
+    ``lambda H(pi)`` (the ``airl`` learner's default is 0: its reward ``f - log pi`` carries its
+    entropy term already)."""
+    ppo_disc_steps: int = 4
+    """PPO generator: discriminator Adam steps per round (the ``airl`` learner's default: 50)."""
+    ppo_disc_batch_size: int = 256
+    """PPO generator: demonstrated (and as many generator) transitions per discriminator step;
+    the demonstrations must hold at least this many (the ``airl`` learner's default: 128)."""
+    ppo_disc_lr: float = 1e-3
+    """PPO generator: Adam learning rate of the discriminator (the ``airl`` learner's default:
+    3e-3)."""
     ppo_gamma: float = 0.99
     """PPO generator: discount of PPO's returns and of AIRL's shaping ``gamma h(s') - h(s)``
     (the planner generator's is ``planner.gamma``)."""
@@ -179,11 +200,20 @@ class AdversarialConfig:
             ppo_batch_size=16,
             ppo_epochs=2,
             ppo_hidden_sizes=(16,),
+            ppo_disc_steps=3,
+            ppo_disc_batch_size=8,
         )
 
     def discount(self) -> float:
         """AIRL's shaping discount: the generator's (``planner.gamma`` or ``ppo_gamma``)."""
         return float(self.ppo_gamma if self.generator == "ppo" else self.planner.gamma)
+
+    def disc_schedule(self) -> DiscSchedule:
+        """The generator's discriminator schedule: ``disc_steps``, ``batch_size``, ``lr`` with
+        the planner, ``ppo_disc_steps``, ``ppo_disc_batch_size``, ``ppo_disc_lr`` with PPO."""
+        if self.generator == "ppo":
+            return DiscSchedule(self.ppo_disc_steps, self.ppo_disc_batch_size, self.ppo_disc_lr)
+        return DiscSchedule(self.disc_steps, self.batch_size, self.lr)
 
     def rollout_steps(self) -> int:
         """Environment steps of one PPO generator round."""
@@ -222,7 +252,13 @@ class AdversarialConfig:
 
     def check_ppo(self) -> None:
         """The PPO generator's fields (checked whatever the generator)."""
-        for name in ("ppo_n_envs", "ppo_n_steps", "ppo_epochs"):
+        for name in (
+            "ppo_n_envs",
+            "ppo_n_steps",
+            "ppo_epochs",
+            "ppo_disc_steps",
+            "ppo_disc_batch_size",
+        ):
             value = getattr(self, name)
             require(value >= 1, f"{name} must be >= 1, got {value}")
         require(
@@ -235,7 +271,8 @@ class AdversarialConfig:
             f"ppo_batch_size must lie in 2 .. ppo_n_envs * ppo_n_steps = {rollout} (one "
             f"rollout), got {self.ppo_batch_size}",
         )
-        require(self.ppo_lr > 0, f"ppo_lr must be > 0, got {self.ppo_lr}")
+        for name in ("ppo_lr", "ppo_disc_lr"):
+            require(getattr(self, name) > 0, f"{name} must be > 0, got {getattr(self, name)}")
         require(self.ppo_ent_coef >= 0, f"ppo_ent_coef must be >= 0, got {self.ppo_ent_coef}")
         in_range("ppo_gamma", self.ppo_gamma, 0.0, 1.0, lo_open=True)
         check_layers("ppo_hidden_sizes", self.ppo_hidden_sizes)
@@ -269,9 +306,11 @@ def check_demos(cfg: AdversarialConfig, demos: Demos) -> None:
             demos.obs_type == "features",
             f"the PPO generator acts on the 'features' observation, not {demos.obs_type!r}",
         )
+    batch = cfg.disc_schedule().batch_size
+    field = "ppo_disc_batch_size" if cfg.generator == "ppo" else "batch_size"
     require(
-        demos.steps >= cfg.batch_size,
-        f"{name} needs at least batch_size={cfg.batch_size} demonstrated transitions (one "
+        demos.steps >= batch,
+        f"{name} needs at least {field}={batch} demonstrated transitions (one "
         f"discriminator batch), got {demos.steps}",
     )
 

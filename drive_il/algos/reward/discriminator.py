@@ -134,18 +134,18 @@ class Discriminator:
         return r if self.cfg.level == "none" else mean_reward([r], self.offset())
 
     def update(self, pool: Transitions, gen: Transitions, it: int) -> dict[str, float]:
-        """``disc_steps`` Adam steps on balanced minibatches of the demonstrated transitions
+        """The schedule's Adam steps on balanced minibatches of the demonstrated transitions
         (label 1) and ``pool``'s (label 0); the balanced accuracy on all demonstrated
         transitions and the round's new ones (``gen``) before and after, and the last loss."""
         import torch
         import torch.nn.functional as F
 
-        cfg, name = self.cfg, self.variant
+        sched, name = self.cfg.disc_schedule(), self.variant
         acc_before = self.accuracy(gen)
         loss = torch.zeros(())
-        for _ in range(cfg.disc_steps):
-            ie = torch.randint(len(self.expert), (cfg.batch_size,), generator=self.rng)
-            ig = torch.randint(len(pool), (cfg.batch_size,), generator=self.rng)
+        for _ in range(sched.steps):
+            ie = torch.randint(len(self.expert), (sched.batch_size,), generator=self.rng)
+            ig = torch.randint(len(pool), (sched.batch_size,), generator=self.rng)
             le = self.logits(self.expert.take(ie))
             lg = self.logits(pool.take(ig))
             loss = F.binary_cross_entropy_with_logits(
@@ -173,7 +173,8 @@ class Discriminator:
 def discriminator(cfg: AdversarialConfig, trajs: Any, seed: int) -> Discriminator:
     """A fresh :class:`Discriminator` for the demonstrations ``trajs``: its networks initialized
     from ``seed`` (the caller's torch state untouched), their inputs standardized over the
-    demonstrated features (and observations), Adam at ``lr`` and ``weight_decay``."""
+    demonstrated features (and observations), Adam at the schedule's ``lr`` and
+    ``weight_decay``."""
     import numpy as np
     import torch
 
@@ -198,7 +199,7 @@ def discriminator(cfg: AdversarialConfig, trajs: Any, seed: int) -> Discriminato
         om, osd = smp.standardization([expert.obs.numpy()])
         h.phi_mean.copy_(om)
         h.phi_std.copy_(osd)
-    opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    opt = torch.optim.Adam(params, lr=cfg.disc_schedule().lr, weight_decay=cfg.weight_decay)
     return Discriminator(cfg, d, h, opt, torch.Generator().manual_seed(seed), expert)
 
 
