@@ -73,8 +73,8 @@ class Rung:
         """The rung as a policy (named ``LADDER/RUNG``)."""
         from drive_il.experts import load_spec
         from drive_il.planners.config import LinearReward
+        from drive_il.planners.noisy import EpsilonGreedyPolicy
         from drive_il.planners.ttc_vi import TTCPlanner
-        from drive_il.policies import EpsilonGreedyPolicy
 
         spec = load_spec(self.expert)
         weights = {**spec.weights(), **dict(self.reward)}

@@ -20,19 +20,16 @@ temperature, an epsilon outside [0, 1] are one-line errors.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from drive_il.errors import DriveILError
 from drive_il.planners.config import q_to_probs
-from drive_il.spaces import N_ACTIONS
+from drive_il.planners.noisy import EpsilonGreedyPolicy as EpsilonGreedyPolicy
+from drive_il.planners.noisy import check_epsilon as check_epsilon
 from drive_il.types import Policy, ProbsPolicy, RandomPolicy
-
-if TYPE_CHECKING:
-    from drive_il.planners.ttc_vi import TTCPlanner
 
 SPEC_FORMS = (
     "'random', 'expert:NAME[@T][+eps=E]', 'rung:LADDER/RUNG', a saved model path or 'greedy:POLICY'"
@@ -61,41 +58,11 @@ class Greedy(ProbsPolicy):
         return q_to_probs(inner(obs), 0.0)
 
 
-class EpsilonGreedyPolicy(ProbsPolicy):
-    """``(1 - epsilon) pi_T(a|s) + epsilon / N_ACTIONS`` around a planner's Q, where ``pi_T`` is
-    the greedy one-hot (``temperature`` 0: epsilon-greedy) or ``softmax(Q / T)`` (a softmax
-    expert with a uniform floor: every action keeps probability >= epsilon / N_ACTIONS)."""
-
-    def __init__(
-        self, base: TTCPlanner, epsilon: float, name: str | None = None, *, temperature: float = 0
-    ) -> None:
-        self.base = base
-        self.epsilon = check_epsilon(epsilon)
-        self.temperature = check_temperature(temperature)
-        at = f"@{self.temperature:g}" if self.temperature > 0 else ""
-        self.name = name or f"{base.name}{at}+eps={self.epsilon:g}"
-
-    def probs_from_q(self, q: np.ndarray) -> np.ndarray:
-        return (1.0 - self.epsilon) * q_to_probs(q, self.temperature) + self.epsilon / N_ACTIONS
-
-    def action_probs(self, obs: np.ndarray, env: Any) -> np.ndarray:
-        return self.probs_from_q(self.base.q_values(env))
-
-
 def check_temperature(temperature: float) -> float:
     """A softmax temperature: finite and >= 0 (0: greedy)."""
     from drive_il.experts import check_temperature as check
 
     return check(temperature)
-
-
-def check_epsilon(epsilon: float) -> float:
-    """A uniform share: finite, in [0, 1]."""
-    if isinstance(epsilon, bool) or not isinstance(epsilon, (int, float)):
-        raise DriveILError(f"epsilon must be a number, got {epsilon!r}")
-    if not (math.isfinite(epsilon) and 0.0 <= epsilon <= 1.0):
-        raise DriveILError(f"epsilon must lie in [0, 1], got {epsilon}")
-    return float(epsilon)
 
 
 def behavior_spec(expert_name: str, *, temperature: float | None, epsilon: float | None) -> str:

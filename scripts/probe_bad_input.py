@@ -213,7 +213,12 @@ def probes() -> list[Probe]:
         Probe(
             "train airl ppo demonstrations below one batch",
             ("train", "airl", "--demos", "demos", "--out", "m.pt", "--generator", "ppo"),
-            "at least batch_size=128 demonstrated transitions",
+            "at least ppo_disc_batch_size=128 demonstrated transitions",
+        ),
+        Probe(
+            "train gail ppo demonstrations below one batch",
+            ("train", "gail", "--demos", "demos", "--out", "m.pt", "--generator", "ppo"),
+            "at least ppo_disc_batch_size=256 demonstrated transitions",
         ),
         Probe(
             "train maxent-linear as deep",
