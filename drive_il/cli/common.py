@@ -281,8 +281,9 @@ def _json_default(x: Any) -> Any:
 
 def exit_code(run: Callable[[], int | None], prog: str = PROG) -> int:
     """``run()``'s exit code; bad input (:class:`DriveILError`) is one line on stderr and code 2,
-    Ctrl-C one line and code 130. The scripts under ``scripts/`` end with
-    ``sys.exit(exit_code(main, "NAME"))``."""
+    Ctrl-C one line and code 130; a reader that closes the pipe early (``drive-il eval ... --json |
+    head``) ends the command quietly with code 141, as a shell's SIGPIPE would. The scripts under
+    ``scripts/`` end with ``sys.exit(exit_code(main, "NAME"))``."""
     try:
         return run() or 0
     except DriveILError as e:
@@ -291,3 +292,9 @@ def exit_code(run: Callable[[], int | None], prog: str = PROG) -> int:
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # stdout's reader is gone: point stdout at devnull so the interpreter's final flush
+        # does not raise again (the Python documentation's recipe for SIGPIPE)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141

@@ -94,3 +94,16 @@ def test_every_subcommand_formats_its_help():
 
     paths = walk(build_parser(), ())
     assert ("train", "bc") in paths and ("train", "maxent") in paths and ("bench",) in paths
+
+
+def test_a_reader_that_closes_the_pipe_ends_the_command_quietly(tmp_path):
+    """``drive-il eval ... --json | head -c 1``: code 141 (a shell's SIGPIPE), no traceback."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "drive_il", "eval", "random", "--preset", "tiny", "--episodes", "1",
+         "--quiet", "--json"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path,
+    )  # fmt: skip
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.close()  # the reader is gone before the command prints its result
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141 and "Traceback" not in err and "BrokenPipe" not in err
