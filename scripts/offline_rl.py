@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -66,15 +67,42 @@ def plan_item(item: str) -> tuple[str, int | None, int]:
     return log, (int(size_text) if size_text else None), int(seed_text)
 
 
-def config_for(name: str, steps: int) -> Any:
+def config_for(name: str, steps: int, sets: dict[str, float] | None = None) -> Any:
+    """The learner's default config (filtered BC greedy, the Q-learners at ``steps`` gradient
+    steps), with ``sets``' ``LEARNER.FIELD`` values for this learner replaced (validated)."""
     from drive_il.algos.registry import get
 
     cfg = get(name).default_config()
     if name == "filtered-bc":
-        return dataclasses.replace(cfg, bc=dataclasses.replace(cfg.bc, greedy=True))
+        cfg = dataclasses.replace(cfg, bc=dataclasses.replace(cfg.bc, greedy=True))
     if hasattr(cfg, "q"):
-        return dataclasses.replace(cfg, q=dataclasses.replace(cfg.q, steps=steps))
+        cfg = dataclasses.replace(cfg, q=dataclasses.replace(cfg.q, steps=steps))
+    mine = {k.partition(".")[2]: v for k, v in (sets or {}).items() if k.partition(".")[0] == name}
+    if mine:
+        cfg = dataclasses.replace(cfg, **mine)
+        cfg.validate()
     return cfg
+
+
+def parse_sets(items: list[str], learners: list[str]) -> dict[str, float]:
+    """``LEARNER.FIELD=NUMBER`` items (a top-level numeric field of a learner that runs)."""
+    from drive_il.algos.registry import get
+    from drive_il.errors import DriveILError
+
+    out: dict[str, float] = {}
+    for item in items:
+        key, eq, text = item.partition("=")
+        name, dot, field = key.partition(".")
+        if not eq or not dot or name not in learners:
+            raise DriveILError(f"--set {item!r}: use LEARNER.FIELD=NUMBER for one of {learners}")
+        cfg = get(name).default_config()
+        if not isinstance(getattr(cfg, field, None), (int, float)):
+            raise DriveILError(f"--set {item!r}: {name} has no numeric field {field!r}")
+        try:
+            out[key] = type(getattr(cfg, field))(text)
+        except ValueError:
+            raise DriveILError(f"--set {item!r}: {text!r} is not a number") from None
+    return out
 
 
 def rollout(policy: Any, seeds: list[int], gamma: float) -> list[dict[str, Any]]:
@@ -120,8 +148,11 @@ def main() -> None:
     ap.add_argument("--eval-episodes", type=int, default=50)
     ap.add_argument("--eval-seed", type=int, default=4_100_000)
     ap.add_argument("--steps", type=int, default=5_000, help="Q-learners' gradient steps")
+    ap.add_argument("--set", action="append", default=[], metavar="LEARNER.FIELD=X",
+                    help="a learner's config value, e.g. cql.alpha=0.3 (repeatable)")  # fmt: skip
     ap.add_argument("--out", required=True)
     args = ap.parse_args()
+    sets = parse_sets(args.set, args.learners.split(","))
 
     import torch
 
@@ -140,8 +171,11 @@ def main() -> None:
         + [f"--split-loggers {s}" for s in args.split_loggers]
         + [f"--plan {args.plan}", f"--learners {args.learners}"]
         + [f"--eval-episodes {args.eval_episodes}", f"--eval-seed {args.eval_seed}"]
-        + [f"--steps {args.steps}", f"--out {args.out}"]
+        + [f"--steps {args.steps}"]
+        + [f"--set {s}" for s in args.set]
+        + [f"--out {args.out}"]
     )
+    res["sets"] = sets
     if res.get("command"):  # the first invocation of a results file that predates "commands"
         res.setdefault("commands", []).append(res.pop("command"))
     res.setdefault("commands", []).append(command)
@@ -180,7 +214,7 @@ def main() -> None:
             if (log, size, seed, name) in done:
                 continue
             entry = get(name)
-            cfg = config_for(name, args.steps)
+            cfg = config_for(name, args.steps, sets)
             t0 = time.perf_counter()
             fit = entry.load().train(cfg, data, seed=seed)
             t1 = time.perf_counter()
@@ -208,4 +242,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from drive_il.cli import exit_code
+
+    sys.exit(exit_code(main, "offline_rl"))
