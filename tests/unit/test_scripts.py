@@ -398,3 +398,24 @@ def test_bench_ope_loggers_checks_its_options_before_reading_the_pool(
     err = capsys.readouterr().err
     assert match in err and err.count("\n") == 1 and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+def test_offline_rl_sets_replace_one_learners_field_and_refuse_the_rest(load_script):
+    from drive_il.errors import DriveILError
+
+    script = load_script("offline_rl")
+    sets = script.parse_sets(["cql.alpha=0.3"], ["bc", "cql"])
+    assert sets == {"cql.alpha": 0.3}
+    assert script.config_for("cql", 100, sets).alpha == 0.3
+    assert script.config_for("cql", 100, sets).q.steps == 100
+    assert not hasattr(script.config_for("bc", 100, sets), "alpha")
+    for bad, match in [
+        ("cql.alpha", "use LEARNER.FIELD=NUMBER"),
+        ("bcq.tau=0.1", "use LEARNER.FIELD=NUMBER"),  # not among the learners that run
+        ("cql.nope=1", "no numeric field 'nope'"),
+        ("cql.alpha=x", "'x' is not a number"),
+    ]:
+        with pytest.raises(DriveILError, match=match):
+            script.parse_sets([bad], ["bc", "cql"])
+    with pytest.raises(DriveILError, match="alpha"):
+        script.config_for("cql", 100, {"cql.alpha": -1.0})
