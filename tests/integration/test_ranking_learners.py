@@ -13,7 +13,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _cli(*args: str) -> dict:
+def _cli(*args: str, stderr: list[str] | None = None) -> dict:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     out = subprocess.run(
         [sys.executable, "-m", "drive_il", *args, "--quiet", "--json"],
@@ -23,6 +23,8 @@ def _cli(*args: str) -> dict:
         timeout=600,
     )
     assert out.returncode == 0, out.stderr
+    if stderr is not None:
+        stderr.append(out.stderr)
     return json.loads(out.stdout)
 
 
@@ -47,6 +49,17 @@ def test_train_trex_from_a_ladder_then_eval(tmp_path):
     assert res["ensemble"] == 3 and 0 <= res["heldout_accuracy"] <= 1
     ev = _cli("eval", str(model), "--preset", "tiny", "--episodes", "1", "--seed", "200000")
     assert ev["policy"] == "trex" and np.isfinite(ev["return"])
+
+
+def test_the_preference_peer_trains_quietly_with_quiet(tmp_path):
+    """imitation's reward trainer draws a progress bar each round; ``--quiet`` hides it."""
+    err: list[str] = []
+    res = _cli(
+        "train", "imitation-preferences", "--expert", "ladder-fast", "--episodes", "6",
+        "--preset", "tiny", "--fragment-length", "4", "--comparisons", "50",
+        "--out", str(tmp_path / "p.pt"), stderr=err,
+    )  # fmt: skip
+    assert res["algo"] == "imitation-preferences" and "Training reward model" not in err[0]
 
 
 def test_imitation_reward_net_becomes_the_planners_reward():

@@ -156,8 +156,10 @@ def train(
 ) -> Result:
     """imitation's preference comparisons on ``demos`` (see the module doc)."""
     import contextlib
+    import functools
     import io
     import tempfile
+    from unittest import mock
 
     import gymnasium as gym
     import torch
@@ -180,6 +182,9 @@ def train(
         torch.random.fork_rng(devices=[]),
         quiet(),
         contextlib.redirect_stdout(io.StringIO()),
+        # its reward trainer draws a progress bar on stderr every round, with no option to
+        # turn it off: shown only with progress on
+        mock.patch.object(pc, "tqdm", functools.partial(pc.tqdm, disable=not progress)),
     ):
         log = quiet_logger(tmp)  # its per-round means need a folder (left empty)
         torch.manual_seed(seed)
