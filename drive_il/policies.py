@@ -21,7 +21,7 @@ temperature, an epsilon outside [0, 1] are one-line errors.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -30,6 +30,9 @@ from drive_il.planners.config import q_to_probs
 from drive_il.planners.noisy import EpsilonGreedyPolicy as EpsilonGreedyPolicy
 from drive_il.planners.noisy import check_epsilon as check_epsilon
 from drive_il.types import Policy, ProbsPolicy, RandomPolicy
+
+if TYPE_CHECKING:
+    from drive_il.ladder import LadderSpec, Rung
 
 SPEC_FORMS = (
     "'random', 'expert:NAME[@T][+eps=E]', 'rung:LADDER/RUNG', a saved model path or 'greedy:POLICY'"
@@ -120,7 +123,7 @@ def parse_expert_spec(spec: str) -> tuple[str, float | None, float | None]:
     return name, temperature, epsilon
 
 
-def parse_rung_spec(spec: str) -> tuple[Any, Any]:
+def parse_rung_spec(spec: str) -> tuple[LadderSpec, Rung]:
     """``rung:LADDER/RUNG`` -> (the ladder, its rung), checked: the ladder file parses and
     names the rung."""
     from drive_il.ladder import load_ladder
