@@ -71,6 +71,12 @@ def probes() -> list[Probe]:
         Probe("eval huge episode count", ("eval", "random", "--episodes", "10000000"), "episodes"),
         Probe("eval zero episodes", ("eval", "random", "--episodes", "0"), "episodes"),
         Probe("eval NaN temperature", ("eval", "expert:fast@nan", *tiny), "temperature"),
+        Probe("eval unknown rung", ("eval", "rung:ladder-fast/nope", *tiny), "has no rung 'nope'"),
+        Probe(
+            "log unknown rung",
+            ("log", "--logger", "rung:ladder-fast/nope=1", "--out", "log", *tiny),
+            "has no rung 'nope'",
+        ),
         Probe("eval negative temperature", ("eval", "expert:fast@-1", *tiny), "temperature"),
         Probe("eval infinite temperature", ("eval", "expert:fast@inf", *tiny), "temperature"),
         Probe("eval epsilon above 1", ("eval", "expert:fast+eps=1.5", *tiny), "epsilon"),
