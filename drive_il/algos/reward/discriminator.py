@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 from drive_il.errors import DriveILError
 
 if TYPE_CHECKING:
-    from drive_il.algos.reward.adversarial import AdversarialConfig
+    from drive_il.algos.reward.adversarial_config import AdversarialConfig
 
 
 @dataclasses.dataclass

@@ -50,7 +50,7 @@ from drive_il.algos.reward.gcl import sample_seeds
 from drive_il.spaces import collided
 
 if TYPE_CHECKING:
-    from drive_il.algos.reward.adversarial import AdversarialConfig
+    from drive_il.algos.reward.adversarial_config import AdversarialConfig
 
 
 def phi_info(env: Any) -> Any:
