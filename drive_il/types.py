@@ -63,6 +63,23 @@ class Trajectory:
     def ret(self) -> float:
         return float(self.rews.sum())
 
+    def head(self, k: int) -> Trajectory:
+        """The first ``k`` steps (the whole episode if it is no longer). A cut episode neither
+        terminated nor was truncated: it stops before its end, and re-simulating its steps
+        leaves the environment running."""
+        if k >= len(self):
+            return self
+        return dataclasses.replace(
+            self,
+            obs=self.obs[: k + 1],
+            acts=self.acts[:k],
+            rews=self.rews[:k],
+            features=self.features[:k],
+            behavior_probs=self.behavior_probs[:k],
+            terminated=False,
+            truncated=False,
+        )
+
     @property
     def dones(self) -> np.ndarray:
         """(T,) True only at the last step of an episode that terminated (a crash); a time-limit

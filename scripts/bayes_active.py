@@ -116,7 +116,9 @@ def summary_text(
     lines = [
         f"# Active queries for Bayesian IRL ({args.expert}, preset {args.preset})",
         "",
-        f"Training seeds {seeds} ({args.demos} demonstration(s) each, disjoint blocks); "
+        f"Training seeds {seeds} ({args.demos} demonstration(s) each, disjoint blocks"
+        + (f", cut to their first {args.demo_prefix} step(s)" if args.demo_prefix else "")
+        + "); "
         f"{args.queries} expert queries, {args.queries_per_round} a round, pools of "
         f"{args.pool_episodes} rollouts.",
     ]
@@ -211,6 +213,12 @@ def main() -> None:
     ap.add_argument("--preset", default="fast")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--demos", type=int, default=1, help="initial demonstrations per seed")
+    ap.add_argument(
+        "--demo-prefix",
+        type=int,
+        default=0,
+        help="keep only the first K steps of each demonstration (0: whole episodes)",
+    )
     ap.add_argument("--queries", type=int, default=30)
     ap.add_argument("--queries-per-round", type=int, default=10)
     ap.add_argument("--pool-episodes", type=int, default=2)
@@ -245,6 +253,7 @@ def main() -> None:
         queries=args.queries,
         queries_per_round=args.queries_per_round,
         pool_episodes=args.pool_episodes,
+        demo_prefix=args.demo_prefix,
     )
     base.validate()
     t_start = time.perf_counter()

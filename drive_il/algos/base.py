@@ -79,6 +79,12 @@ class Demos:
             raise DriveILError(f"asked for {n} demonstrations, the source holds {len(self)}")
         return dataclasses.replace(self, trajectories=self.trajectories[:n])
 
+    def heads(self, steps: int) -> Demos:
+        """Every demonstration cut to its first ``steps`` steps (:meth:`Trajectory.head`)."""
+        return dataclasses.replace(
+            self, trajectories=tuple(tr.head(steps) for tr in self.trajectories)
+        )
+
     def require(self, n: int, learner: str) -> None:
         """An error unless there are at least ``n`` demonstrations with a step each."""
         have = sum(1 for tr in self.trajectories if len(tr))

@@ -65,3 +65,14 @@ def test_random_and_uncertainty_share_budget_seeds_and_initial_posterior(runs):
     # the first pool is rolled out by the same demonstrations-only posterior
     np.testing.assert_array_equal(u.model["initial_weights"], r.model["initial_weights"])
     assert u.records[0]["pool_states"] == r.records[0]["pool_states"]
+
+
+def test_demo_prefix_cuts_the_demonstrations_before_the_first_posterior(demos):
+    """``demo_prefix`` keeps the first K demonstrated steps: the labels count K plus the queries,
+    and the cut demonstration re-simulates (its grid MDPs build) although it does not end."""
+    cfg = dataclasses.replace(
+        active_birl.ActiveBIRLConfig.fast(), queries=1, queries_per_round=1, demo_prefix=2
+    )
+    assert demos.steps > 2
+    s = active_birl.train(cfg, demos, seed=3).summary()
+    assert s["demo_steps"] == 2 and s["expert_labels"] == 3 and s["n_states"] == 3

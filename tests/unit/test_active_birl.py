@@ -120,6 +120,7 @@ def test_score_pool_uses_every_posterior_sample_spread(data):
         ({"pool_episodes": 0}, "pool_episodes must be >= 1"),
         ({"pool_episodes": 51}, "pool_episodes must be <= 50"),
         ({"score_samples": 1}, "score_samples must be >= 2"),
+        ({"demo_prefix": -1}, "demo_prefix must be >= 0"),
         ({"queries": 100_000, "queries_per_round": 1}, "episode seeds of a training seed"),
         ({"birl": birl.BIRLConfig(beta=0.0)}, "beta must be finite and > 0"),
         ({"birl": birl.BIRLConfig(beta=float("nan"))}, "beta"),

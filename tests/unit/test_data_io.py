@@ -461,3 +461,26 @@ def test_the_header_names_the_first_episode_without_rewards(
     for episodes in (3, None):
         with pytest.raises(DriveILError, match="cql learns from logged rewards: episode 2"):
             DatasetSource(path, episodes=episodes).check_rewards("cql")
+
+
+@pytest.mark.parametrize("terminated", [True, False])
+def test_head_cuts_every_array_and_marks_the_cut_unfinished(terminated: bool) -> None:
+    tr = make_traj(np.random.default_rng(3), 6, seed=int(terminated))
+    cut = tr.head(2)
+    assert len(cut) == 2 and cut.obs.shape[0] == 3 and cut.seed == tr.seed
+    for name in ARRAYS:
+        mine = getattr(cut, name)
+        np.testing.assert_array_equal(mine, getattr(tr, name)[: len(mine)])
+    assert not cut.terminated and not cut.truncated and not cut.dones.any()
+    assert tr.head(6) is tr and tr.head(10) is tr  # no cut: the episode keeps its end
+    assert tr.terminated == terminated
+
+
+def test_demos_heads_cut_each_demonstration() -> None:
+    from drive_il.algos.base import Demos
+
+    rng = np.random.default_rng(4)
+    demos = Demos((make_traj(rng, 5, seed=0), make_traj(rng, 2, seed=2)), expert="fast")
+    cut = demos.heads(3)
+    assert [len(tr) for tr in cut.trajectories] == [3, 2] and cut.steps == 5
+    assert cut.expert == "fast" and demos.steps == 7

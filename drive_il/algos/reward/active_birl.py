@@ -87,6 +87,10 @@ class ActiveBIRLConfig:
     hold fewer states than the round's queries)."""
     score_samples: int = 200
     """Posterior samples (evenly spaced over the kept ones) that score the pool states."""
+    demo_prefix: int = 0
+    """Keep only the first ``demo_prefix`` steps of each demonstration (0: whole episodes): a
+    start from which the demonstrations alone leave the reward unidentified, so that what the
+    queries add can show in the score."""
     birl: BIRLConfig = dataclasses.field(
         default_factory=lambda: BIRLConfig(
             sampler=SamplerConfig(
@@ -134,6 +138,7 @@ class ActiveBIRLConfig:
             f"pool_episodes must be <= {MAX_POOL_EPISODES}, got {self.pool_episodes}",
         )
         require(self.score_samples >= 2, f"score_samples must be >= 2, got {self.score_samples}")
+        require(self.demo_prefix >= 0, f"demo_prefix must be >= 0, got {self.demo_prefix}")
         require(
             self.rounds * MAX_POOL_EPISODES <= DEMO_SEED_STRIDE,
             f"{self.rounds} rounds may need more pool episodes than the {DEMO_SEED_STRIDE} "
@@ -277,6 +282,8 @@ def train(
 
     t0 = time.perf_counter()
     cfg.validate()
+    if cfg.demo_prefix:
+        demos = demos.heads(cfg.demo_prefix)
     demos.require(1, NAME)
     expert = ExpertCache(queried_expert(demos, NAME))
     bcfg = cfg.birl
