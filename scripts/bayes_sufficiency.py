@@ -74,6 +74,13 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--fresh", action="store_true", help="EVD on --rollouts fresh seeds, not the demos' own"
     )
+    ap.add_argument(
+        "--reference",
+        choices=S.REFERENCES,
+        default=d.reference,
+        help="EVD against the demonstrations or each posterior sample's optimal policy",
+    )
+    ap.add_argument("--reference-samples", type=int, default=d.reference_samples)
     ap.add_argument("--warm-samples", type=int, default=d.warm_samples)
     ap.add_argument("--warm-burn-in", type=int, default=d.warm_burn_in)
     ap.add_argument("--policy", choices=("map", "mean"), default=d.birl.policy)
@@ -101,6 +108,8 @@ def config_from(args: argparse.Namespace) -> S.SufficiencyConfig:
         alpha=args.alpha,
         rollouts=args.rollouts,
         paired=not args.fresh,
+        reference=args.reference,
+        reference_samples=args.reference_samples,
         warm_samples=args.warm_samples,
         warm_burn_in=args.warm_burn_in,
         birl=dataclasses.replace(d.birl, policy=args.policy),

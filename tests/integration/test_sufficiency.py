@@ -96,3 +96,16 @@ def test_the_stopped_model_loads_drives_and_holds_its_posterior(full_run, tmp_pa
 
     cfg = registry.saved_config(load_checkpoint(path))
     assert cfg == full_run.config and cfg.birl.policy == "map"
+
+
+def test_the_optimal_reference_rolls_out_each_samples_planner(demos, full_run):
+    """reference="optimal": every check rolls out ``reference_samples`` planners on the check's
+    starts beside the policy's, and its VaR is over their normalized EVDs."""
+    cfg = dataclasses.replace(_cfg(0.001), max_demos=1, reference="optimal", reference_samples=2)
+    res = sufficiency.train(cfg, demos, seed=SEED)
+    rec = res.records[0]
+    assert rec["reference"] == "optimal" and full_run.records[0]["reference"] == "demos"
+    assert np.isfinite(rec["nevd_var"]) and rec["nevd_var"] >= rec["nevd_mean"] - 1e-12
+    one = dataclasses.replace(cfg, reference="demos")
+    steps_demos = sufficiency.train(one, demos, seed=SEED).env_steps
+    assert res.env_steps >= steps_demos + 2 * len(demos.trajectories[0]) - 2

@@ -114,6 +114,8 @@ def test_warm_started_chains_continue_where_the_earlier_ones_ended(rng):
         ({"warm_samples": 0}, "warm_samples must be >= 1"),
         ({"warm_burn_in": 2000}, "warm_burn_in must lie in 0 .. warm_samples - 1"),
         ({"warm_burn_in": -1}, "warm_burn_in must lie in 0 .. warm_samples - 1"),
+        ({"reference": "expert"}, "unknown reference 'expert'"),
+        ({"reference_samples": 0}, "reference_samples must be >= 1"),
     ],
 )
 def test_bad_config_values_are_one_line_errors(changes, needle):
@@ -198,3 +200,44 @@ def test_sufficiency_script_bad_input_is_one_line_before_any_work(
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and needle in err[0], err
     assert not out.exists()
+
+
+def test_optimal_reference_evd_by_hand(monkeypatch):
+    """Each sample's EVD against its own planner's feature expectations, normalized by that
+    planner's margin over random: w_j . (mu_j - mu_pi) / w_j . (mu_j - mu_random)."""
+    from drive_il.algos.reward import planner_policy as pp
+    from drive_il.algos.reward.posterior import RewardPosterior
+
+    samples = np.array([[-1.0, 0.0], [0.0, 1.0], [-0.6, 0.8]])
+    post = RewardPosterior(
+        features=("collision", "speed"),
+        scales=np.ones(2),
+        samples=samples,
+        log_post=np.zeros(3),
+        mu_demo=np.array([0.0, 2.0]),
+        value_gamma=1.0,
+        mu_random=np.array([-1.0, 0.0]),
+    )
+    mus = {(-1.0, 0.0): [0.0, 1.0], (0.0, 1.0): [-0.5, 3.0], (-0.6, 0.8): [0.0, 2.0]}
+    seen: list[list[int]] = []
+
+    def fake_policy(weights, cfg, name):
+        return tuple(float(x) for x in np.asarray(weights)[post.columns])
+
+    def fake_mu(policy, preset, seeds, gamma, columns, scales, **kw):
+        seen.append(list(seeds))
+        return np.array(mus[policy]), []
+
+    monkeypatch.setattr(pp, "planner_policy", fake_policy)
+    monkeypatch.setattr(pp, "rollout_mu", fake_mu)
+    mu_pi, mu_r = np.array([0.0, 1.0]), np.array([-1.0, 0.0])
+    b = birl.BIRLConfig.fast()
+    nevd, evd, steps = sufficiency.optimal_reference_evd(post, mu_pi, mu_r, b, [7, 8], "tiny", 3)
+    # sample 0 drives like pi (EVD 0); sample 1: (3 - 1) / 3; sample 2: 0.8 / (-0.6 + 1.6)
+    np.testing.assert_allclose(evd, [0.0, 2.0, 0.8])
+    np.testing.assert_allclose(nevd, [0.0, 2.0 / 3.0, 0.8 / 1.0], atol=1e-12)
+    assert seen == [[7, 8]] * 3 and steps == 0
+    two, _, _ = sufficiency.optimal_reference_evd(post, mu_pi, mu_r, b, [7], "tiny", 2)
+    assert len(two) == 2  # spread: the first and the last sample
+    with pytest.raises(DriveILError, match="random policy"):
+        sufficiency.optimal_reference_evd(post, mu_pi, None, b, [7], "tiny", 2)

@@ -51,6 +51,7 @@ from drive_il.algos.reward.posterior import (
     posterior_from_state,
     posterior_policy,
     posterior_table,
+    spread,
 )
 from drive_il.algos.reward.posterior import describe as describe_posterior
 from drive_il.planners.config import PlannerConfig
@@ -179,8 +180,7 @@ def select_states(
 def score_pool(data: BoltzmannData, samples: np.ndarray, m: int) -> np.ndarray:
     """:func:`greedy_entropy` of every pool state under ``m`` of the posterior ``samples``
     (M, k), evenly spaced (all of them if there are fewer)."""
-    idx = np.unique(np.linspace(0, len(samples) - 1, min(m, len(samples))).round().astype(int))
-    w = samples[idx]
+    w = spread(samples, m)
     q = np.concatenate(
         [q_values(data, w[i : i + SCORE_CHUNK]) for i in range(0, len(w), SCORE_CHUNK)]
     )

@@ -559,6 +559,13 @@ def posterior_result(
     )
 
 
+def spread(samples: np.ndarray, m: int) -> np.ndarray:
+    """``m`` of the posterior ``samples`` (M, k) evenly spaced over the chains' kept steps (all
+    of them if there are fewer): (min(m, M), k)."""
+    idx = np.unique(np.linspace(0, len(samples) - 1, min(m, len(samples))).round().astype(int))
+    return samples[idx]
+
+
 def cosine(a: Sequence[float], b: Sequence[float]) -> float:
     """Cosine similarity of two weight vectors (0 if either is zero)."""
     x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)

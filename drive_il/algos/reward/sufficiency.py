@@ -27,10 +27,18 @@ For ``n = n_0, n_0 + 1, ..`` (at most ``max_demos`` and the demonstrations given
 5. stop when ``VaR_alpha(nEVD) < threshold``: with confidence ``alpha`` the policy falls short of
    the demonstrations by less than ``threshold`` of the demonstrations' margin over random.
 
-The paper measures the EVD against each sample's optimal policy (one planning problem per
-sample, in small MDPs); here the demonstrations' feature expectations stand in for it, so one
-set of rollouts per step serves every sample. The saved model is the stopped step's posterior,
-driving like ``birl``'s.
+That is ``reference = "demos"``: the demonstrations' feature expectations stand in for the
+optimal policy, so one set of rollouts per check serves every sample; a policy that reproduces
+the demonstrations on their own starts then has EVD 0 under every sample, however wide the
+posterior. The paper measures the EVD against each sample's optimal policy instead
+(``reference = "optimal"``): for ``K`` samples spread over the chains, the planner driven by
+``w_j`` is rolled out on the same starts as ``pi_n``, and::
+
+       nEVD_j = w_j . (mu_j - mu_pi) / w_j . (mu_j - mu_random)
+
+(``mu_j`` that planner's feature expectations), so the spread of the posterior's optimal
+policies enters the VaR; ``K`` times the rollouts a check. The saved model is the stopped
+check's posterior, driving like ``birl``'s.
 
 Light to import: torch and the simulator load when the grid MDPs are built or a policy runs.
 """
@@ -41,7 +49,7 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
@@ -58,6 +66,8 @@ from drive_il.algos.reward.birl import (
     boltzmann_data,
     boltzmann_log_likelihood,
 )
+from drive_il.algos.reward.mcmc import var_bound
+from drive_il.algos.reward.model import full_weights
 from drive_il.algos.reward.posterior import (
     RewardPosterior,
     SamplerConfig,
@@ -68,6 +78,7 @@ from drive_il.algos.reward.posterior import (
     posterior_table,
     random_feature_expectations,
     run_sampler,
+    spread,
 )
 from drive_il.algos.reward.posterior import describe as describe_posterior
 from drive_il.errors import DriveILError
@@ -80,6 +91,8 @@ if TYPE_CHECKING:
     from drive_il.planners.ttc_vi import TTCPlanner
 
 ALGO = "birl-sufficient"
+Reference = Literal["demos", "optimal"]
+REFERENCES: tuple[str, ...] = ("demos", "optimal")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,6 +119,14 @@ class SufficiencyConfig:
     then enters the EVD)."""
     rollouts: int = 10
     """Monte Carlo rollouts per check on fresh rollout seeds (when not ``paired``)."""
+    reference: Reference = "demos"
+    """What the EVD of sample ``w_j`` is measured against: the ``demos``' feature expectations,
+    or the ``optimal`` policy under ``w_j`` (the planner driven by it, rolled out on the same
+    starts; Trinh et al.'s definition)."""
+    reference_samples: int = 40
+    """With ``reference = "optimal"``: the posterior samples (spread over the chains) whose
+    planners are rolled out, over which the VaR is taken (at 40 and alpha = delta = 0.05 the
+    bound is their largest nEVD)."""
     warm_samples: int = 2000
     """Steps per chain, burn-in included, at every check after the first (warm-started from
     the previous check's final states, adapted steps and learned proposal covariance; the
@@ -139,6 +160,14 @@ class SufficiencyConfig:
             f"got {self.initial_demos}",
         )
         require(self.rollouts >= 1, f"rollouts must be >= 1, got {self.rollouts}")
+        require(
+            self.reference in REFERENCES,
+            f"unknown reference {self.reference!r}; choose from {REFERENCES}",
+        )
+        require(
+            self.reference_samples >= 1,
+            f"reference_samples must be >= 1, got {self.reference_samples}",
+        )
         require(self.warm_samples >= 1, f"warm_samples must be >= 1, got {self.warm_samples}")
         require(
             0 <= self.warm_burn_in < self.warm_samples,
@@ -281,11 +310,23 @@ def run_sufficiency(
         )
         env_steps += sum(len(e.trajectory) for e in eps)
         ev = post.evaluate(mu_pi, alpha=1.0 - cfg.alpha, delta=cfg.delta)
+        if cfg.reference == "optimal":
+            nevd, evd, ref_eps = optimal_reference_evd(
+                post, mu_pi, mu_r, b, seeds, demos.preset, cfg.reference_samples, workers
+            )
+            env_steps += ref_eps
+            ev = {
+                "nevd_var": var_bound(nevd, cfg.alpha, cfg.delta) if nevd.size else math.nan,
+                "nevd_mean": float(nevd.mean()) if nevd.size else math.nan,
+                "evd_var": var_bound(evd, cfg.alpha, cfg.delta),
+                "evd_mean": float(evd.mean()),
+            }
         diag = chains.diagnostics()
         state["chains"], state["post"] = chains, post
         return {
             "demos": n,
             "demo_steps": sub.steps,
+            "reference": cfg.reference,
             "nevd_var": ev["nevd_var"],
             "nevd_mean": ev["nevd_mean"],
             "evd_var": ev["evd_var"],
@@ -315,6 +356,39 @@ def run_sufficiency(
         n_states=int(len(state["data"].root_vl)),
         build_time_s=float(state["build"]),
     )
+
+
+def optimal_reference_evd(
+    post: RewardPosterior,
+    mu_pi: np.ndarray,
+    mu_random: np.ndarray | None,
+    b: BIRLConfig,
+    seeds: Sequence[int],
+    preset: str,
+    k: int,
+    workers: int = 1,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Trinh et al.'s EVD of a policy with feature expectations ``mu_pi`` under ``k`` posterior
+    samples spread over the chains, each against its own optimal policy (the planner driven by
+    it, rolled out on ``seeds``): the normalized EVDs (samples with a zero span left out), the
+    EVDs, and the environment steps simulated."""
+    from drive_il.algos.reward.planner_policy import planner_policy, rollout_mu
+
+    if mu_random is None:  # validate() requires random episodes
+        raise DriveILError("the optimal reference needs a random policy's feature expectations")
+    ws = spread(post.samples, k)
+    evd, span, steps = [], [], 0
+    for j, w in enumerate(ws):
+        pol = planner_policy(full_weights(w, post.columns, post.scales), b.planner, f"w{j}")
+        mu_j, eps = rollout_mu(
+            pol, preset, seeds, b.value_gamma, post.columns, post.scales, workers=workers
+        )
+        steps += sum(len(e.trajectory) for e in eps)
+        evd.append(float(w @ (mu_j - mu_pi)))
+        span.append(float(w @ (mu_j - mu_random)))
+    e, d = np.asarray(evd), np.asarray(span)
+    ok = np.abs(d) > 1e-12
+    return e[ok] / d[ok], e, steps
 
 
 def _with_progress(
