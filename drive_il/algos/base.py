@@ -267,6 +267,14 @@ def require(ok: bool, message: str) -> None:
         raise DriveILError(message)
 
 
+def at_least(cfg: Any, lo: int, *names: str) -> None:
+    """Each field ``names`` of ``cfg`` is at least ``lo`` (NaN never is): the one-line error
+    ``NAME must be >= LO, got VALUE`` for the first that is not."""
+    for name in names:
+        v = getattr(cfg, name)
+        require(v >= lo, f"{name} must be >= {lo}, got {v}")
+
+
 def in_range(
     name: str, value: float, lo: float, hi: float, *, lo_open: bool = False, hi_open: bool = False
 ) -> None:

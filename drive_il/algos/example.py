@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from drive_il.algos.base import Demos, Result, check_finite_fields, require
+from drive_il.algos.base import Demos, Result, at_least, check_finite_fields
 from drive_il.spaces import N_ACTIONS
 from drive_il.types import ProbsPolicy
 
@@ -31,7 +31,7 @@ class MajorityConfig:
 
     def validate(self) -> None:
         check_finite_fields(self)
-        require(self.smoothing >= 0, f"smoothing must be >= 0, got {self.smoothing}")
+        at_least(self, 0, "smoothing")
 
     @classmethod
     def fast(cls) -> MajorityConfig:

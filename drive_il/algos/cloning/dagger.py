@@ -42,7 +42,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from drive_il.algos.base import Demos, Result, check_finite_fields, in_range, require
+from drive_il.algos.base import Demos, Result, at_least, check_finite_fields, in_range, require
 from drive_il.algos.cloning.bc import BCConfig, fit_stats, train_on_arrays
 from drive_il.algos.cloning.bc import load_policy as load_policy
 from drive_il.algos.cloning.labels import (
@@ -154,10 +154,7 @@ class DAggerConfig:
             self.max_episodes_per_round >= self.episodes_per_round,
             "max_episodes_per_round must be >= episodes_per_round",
         )
-        require(
-            self.label_temperature >= 0,
-            f"label_temperature must be >= 0, got {self.label_temperature}",
-        )
+        at_least(self, 0, "label_temperature")
         if self.bc.regret_weight > 0 and self.label_temperature == 0:
             raise DriveILError(
                 "regret_weight needs soft labels: set label_temperature > 0 (hard labels carry "

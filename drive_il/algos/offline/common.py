@@ -6,7 +6,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from drive_il.algos.base import check_finite_fields, in_range, require
+from drive_il.algos.base import at_least, check_finite_fields, in_range, require
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,9 +60,8 @@ class QConfig:
             f"hidden_sizes must be positive widths, got {self.hidden_sizes}",
         )
         require(self.lr > 0, f"lr must be > 0, got {self.lr}")
-        require(self.weight_decay >= 0, f"weight_decay must be >= 0, got {self.weight_decay}")
-        for name in ("batch_size", "steps", "target_update", "checkpoint_every"):
-            require(getattr(self, name) >= 1, f"{name} must be >= 1, got {getattr(self, name)}")
+        at_least(self, 0, "weight_decay")
+        at_least(self, 1, "batch_size", "steps", "target_update", "checkpoint_every")
         in_range("gamma", self.gamma, 0.0, 1.0, hi_open=True)
 
 

@@ -9,7 +9,7 @@ import dataclasses
 import typing
 from typing import Literal
 
-from drive_il.algos.base import check_finite_fields, require
+from drive_il.algos.base import at_least, check_finite_fields, require
 
 Activation = Literal["relu", "tanh"]
 ACTIVATION_NAMES: tuple[str, ...] = typing.get_args(Activation)
@@ -59,7 +59,5 @@ class ImitationBCConfig:
         check_widths("hidden_sizes", self.hidden_sizes)
         check_activation("activation", self.activation)
         require(self.lr > 0, f"lr must be > 0, got {self.lr}")
-        require(self.batch_size >= 1, f"batch_size must be >= 1, got {self.batch_size}")
-        require(self.n_epochs >= 1, f"n_epochs must be >= 1, got {self.n_epochs}")
-        require(self.ent_weight >= 0, f"ent_weight must be >= 0, got {self.ent_weight}")
-        require(self.l2_weight >= 0, f"l2_weight must be >= 0, got {self.l2_weight}")
+        at_least(self, 1, "batch_size", "n_epochs")
+        at_least(self, 0, "ent_weight", "l2_weight")

@@ -18,7 +18,7 @@ import dataclasses
 import time
 from typing import Any
 
-from drive_il.algos.base import Demos, Result, check_finite_fields, require
+from drive_il.algos.base import Demos, Result, at_least, check_finite_fields, require
 from drive_il.algos.peers.bc import load_policy as load_policy
 from drive_il.algos.peers.config import Activation, check_activation, check_widths
 from drive_il.seeds import DEMO_SEED_STRIDE
@@ -68,27 +68,18 @@ class ImitationGAILConfig:
 
     def validate(self) -> None:
         check_finite_fields(self)
-        for name in (
-            "total_timesteps",
-            "n_envs",
-            "ppo_n_steps",
-            "ppo_batch_size",
-            "demo_batch_size",
-            "n_disc_updates_per_round",
-        ):
-            value = getattr(self, name)
-            require(value >= 1, f"{name} must be >= 1, got {value}")
+        at_least(
+            self, 1, "total_timesteps", "n_envs", "ppo_n_steps", "ppo_batch_size",
+            "demo_batch_size", "n_disc_updates_per_round",
+        )  # fmt: skip
         require(
             self.n_envs <= DEMO_SEED_STRIDE,
             f"n_envs must be <= {DEMO_SEED_STRIDE} (the episode seeds of a training seed), "
             f"got {self.n_envs}",
         )
-        require(
-            self.ppo_snapshot_every >= 0,
-            f"ppo_snapshot_every must be >= 0, got {self.ppo_snapshot_every}",
-        )
+        at_least(self, 0, "ppo_snapshot_every")
         require(self.ppo_lr > 0, f"ppo_lr must be > 0, got {self.ppo_lr}")
-        require(self.ppo_ent_coef >= 0, f"ppo_ent_coef must be >= 0, got {self.ppo_ent_coef}")
+        at_least(self, 0, "ppo_ent_coef")
         check_widths("hidden_sizes", self.hidden_sizes)
         check_activation("activation", self.activation)
 

@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from drive_il.algos.base import Demos, Result, check_finite_fields, require
+from drive_il.algos.base import Demos, Result, at_least, check_finite_fields, require
 from drive_il.planners.config import PlannerConfig, planner_field
 
 if TYPE_CHECKING:
@@ -76,21 +76,14 @@ class ImitationPreferencesConfig:
 
     def validate(self) -> None:
         check_finite_fields(self)
-        require(self.comparisons >= 2, f"comparisons must be >= 2, got {self.comparisons}")
-        require(self.iterations >= 1, f"iterations must be >= 1, got {self.iterations}")
-        require(
-            self.fragment_length >= 1, f"fragment_length must be >= 1, got {self.fragment_length}"
-        )
+        at_least(self, 2, "comparisons")
+        at_least(self, 1, "iterations", "fragment_length")
         require(
             all(int(h) >= 1 for h in self.hidden_sizes),
             f"hidden_sizes must be positive widths, got {self.hidden_sizes}",
         )
         require(self.lr > 0, f"lr must be > 0, got {self.lr}")
-        require(self.epochs >= 1, f"epochs must be >= 1, got {self.epochs}")
-        require(
-            self.initial_epoch_multiplier >= 1,
-            f"initial_epoch_multiplier must be >= 1, got {self.initial_epoch_multiplier}",
-        )
+        at_least(self, 1, "epochs", "initial_epoch_multiplier")
         require(
             self.gatherer_temperature > 0,
             f"gatherer_temperature must be > 0, got {self.gatherer_temperature}",

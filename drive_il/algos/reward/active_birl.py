@@ -43,7 +43,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from drive_il.algos.base import Demos, Result, check_finite_fields, records_curve, require
+from drive_il.algos.base import Demos, Result, at_least, check_finite_fields, records_curve, require
 from drive_il.algos.reward.birl import BIRLConfig, BoltzmannData, boltzmann_data, q_values
 from drive_il.algos.reward.birl import train as birl_train
 from drive_il.algos.reward.posterior import (
@@ -123,23 +123,19 @@ class ActiveBIRLConfig:
             self.selection in SELECTIONS,
             f"unknown selection {self.selection!r}; choose from {SELECTIONS}",
         )
-        require(self.queries >= 1, f"queries must be >= 1, got {self.queries}")
-        require(
-            self.queries_per_round >= 1,
-            f"queries_per_round must be >= 1, got {self.queries_per_round}",
-        )
+        at_least(self, 1, "queries", "queries_per_round")
         require(
             self.queries_per_round <= self.queries,
             f"queries_per_round ({self.queries_per_round}) must not exceed queries "
             f"({self.queries})",
         )
-        require(self.pool_episodes >= 1, f"pool_episodes must be >= 1, got {self.pool_episodes}")
+        at_least(self, 1, "pool_episodes")
         require(
             self.pool_episodes <= MAX_POOL_EPISODES,
             f"pool_episodes must be <= {MAX_POOL_EPISODES}, got {self.pool_episodes}",
         )
-        require(self.score_samples >= 2, f"score_samples must be >= 2, got {self.score_samples}")
-        require(self.demo_prefix >= 0, f"demo_prefix must be >= 0, got {self.demo_prefix}")
+        at_least(self, 2, "score_samples")
+        at_least(self, 0, "demo_prefix")
         require(
             self.rounds * MAX_POOL_EPISODES <= DEMO_SEED_STRIDE,
             f"{self.rounds} rounds may need more pool episodes than the {DEMO_SEED_STRIDE} "

@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Literal
 
-from drive_il.algos.base import check_finite_fields, in_range, require
+from drive_il.algos.base import at_least, check_finite_fields, in_range, require
 from drive_il.algos.peers.config import Activation, check_activation
 from drive_il.algos.peers.config import check_widths as check_layers
 from drive_il.algos.reward.gcl import check_sampler, check_widths, sampler_config
@@ -167,30 +167,21 @@ class AdversarialConfig:
         check_sampler(self)
         check_widths("hidden_sizes", self.hidden_sizes)
         check_widths("shaping_hidden_sizes", self.shaping_hidden_sizes)
-        require(self.disc_steps >= 1, f"disc_steps must be >= 1, got {self.disc_steps}")
-        require(self.batch_size >= 1, f"batch_size must be >= 1, got {self.batch_size}")
+        at_least(self, 1, "disc_steps", "batch_size")
         require(self.level in LEVELS, f"unknown level {self.level!r}; choose from {LEVELS}")
         require(
             self.level == "none" or self.reward_bound == 0,
             "level demo-min shifts an unbounded reward: set reward_bound 0 or level none",
         )
-        require(
-            self.replay_iterations >= 0,
-            f"replay_iterations must be >= 0, got {self.replay_iterations}",
-        )
+        at_least(self, 0, "replay_iterations")
         self.check_ppo()
 
     def check_ppo(self) -> None:
         """The PPO generator's fields (checked whatever the generator)."""
-        for name in (
-            "ppo_n_envs",
-            "ppo_n_steps",
-            "ppo_epochs",
-            "ppo_disc_steps",
+        at_least(
+            self, 1, "ppo_n_envs", "ppo_n_steps", "ppo_epochs", "ppo_disc_steps",
             "ppo_disc_batch_size",
-        ):
-            value = getattr(self, name)
-            require(value >= 1, f"{name} must be >= 1, got {value}")
+        )  # fmt: skip
         require(
             self.ppo_n_envs <= DEMO_SEED_STRIDE,
             f"ppo_n_envs must be <= {DEMO_SEED_STRIDE}, got {self.ppo_n_envs}",
@@ -203,14 +194,11 @@ class AdversarialConfig:
         )
         for name in ("ppo_lr", "ppo_disc_lr"):
             require(getattr(self, name) > 0, f"{name} must be > 0, got {getattr(self, name)}")
-        require(self.ppo_ent_coef >= 0, f"ppo_ent_coef must be >= 0, got {self.ppo_ent_coef}")
+        at_least(self, 0, "ppo_ent_coef")
         in_range("ppo_gamma", self.ppo_gamma, 0.0, 1.0, lo_open=True)
         check_layers("ppo_hidden_sizes", self.ppo_hidden_sizes)
         check_activation("ppo_activation", self.ppo_activation)
-        require(
-            self.ppo_snapshot_every >= 0,
-            f"ppo_snapshot_every must be >= 0, got {self.ppo_snapshot_every}",
-        )
+        at_least(self, 0, "ppo_snapshot_every")
         if self.generator == "ppo":
             require(
                 self.env_step_budget >= rollout,

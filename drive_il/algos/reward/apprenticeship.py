@@ -52,7 +52,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from drive_il.algos.base import Demos, Result, check_finite_fields, records_curve, require
+from drive_il.algos.base import Demos, Result, at_least, check_finite_fields, records_curve, require
 from drive_il.algos.reward.model import feature_columns, full_weights
 from drive_il.errors import DriveILError
 from drive_il.planners.config import PlannerConfig, planner_field
@@ -132,8 +132,7 @@ class ApprenticeshipConfig:
             self.policy in POLICIES,
             f"unknown apprenticeship policy {self.policy!r}; choose mixture or best",
         )
-        require(self.iterations >= 1, f"iterations must be >= 1, got {self.iterations}")
-        require(self.episodes >= 1, f"episodes must be >= 1, got {self.episodes}")
+        at_least(self, 1, "iterations", "episodes")
         require(0.0 < self.gamma <= 1.0, f"gamma must lie in (0, 1], got {self.gamma}")
         require(self.eps >= 0.0, f"eps must be >= 0, got {self.eps}")
         require(self.weight_bound > 0.0, f"weight_bound must be > 0, got {self.weight_bound}")

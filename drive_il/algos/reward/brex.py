@@ -66,7 +66,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from drive_il.algos.base import Demos, Result, require
+from drive_il.algos.base import Demos, Result, at_least, require
 from drive_il.algos.reward.apprenticeship import DEFAULT_FEATURES
 from drive_il.algos.reward.model import (
     demo_min_offset,
@@ -194,8 +194,7 @@ class BREXConfig:
         bad = [e for e in self.noise if not 0.0 < e <= 1.0]
         require(not bad, f"noise levels must lie in (0, 1], got {bad}")
         require(len(set(self.noise)) == len(self.noise), f"noise levels repeat: {self.noise}")
-        require(self.noise_episodes >= 0, f"noise_episodes must be >= 0, got {self.noise_episodes}")
-        require(self.margin >= 0, f"margin must be >= 0, got {self.margin}")
+        at_least(self, 0, "noise_episodes", "margin")
         if self.feature_source == "trex":  # last: it reads the file
             load_trex_network(self.trex_model, self.trex_member)
 

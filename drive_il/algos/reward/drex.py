@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from drive_il.algos.base import Demos, Result, check_finite_fields, require
+from drive_il.algos.base import Demos, Result, at_least, check_finite_fields, require
 from drive_il.algos.cloning.bc import BCConfig
 from drive_il.algos.reward.trex import TREXConfig
 from drive_il.seeds import EVAL_SEED_BASE, ROLLOUT_SEED_BASE
@@ -95,7 +95,7 @@ class DREXConfig:
             len(levels) >= 2 or self.demos_on_top,
             "one noise level ranks nothing: give two or keep demos_on_top",
         )
-        require(self.rollouts >= 1, f"rollouts must be >= 1, got {self.rollouts}")
+        at_least(self, 1, "rollouts")
         require(
             ROLLOUT_SEED_BASE <= self.seed_base < EVAL_SEED_BASE - 400_000,
             f"seed_base must lie in [{ROLLOUT_SEED_BASE}, {EVAL_SEED_BASE - 400_000}) "

@@ -41,7 +41,7 @@ import dataclasses
 import time
 from typing import Any
 
-from drive_il.algos.base import Demos, Result, check_finite_fields, records_curve, require
+from drive_il.algos.base import Demos, Result, at_least, check_finite_fields, records_curve, require
 from drive_il.algos.reward.maxent import load_policy as load_policy
 from drive_il.errors import DriveILError
 from drive_il.planners.config import PlannerConfig, planner_field
@@ -133,8 +133,8 @@ class GCLConfig:
         check_finite_fields(self)
         check_widths("hidden_sizes", self.hidden_sizes)
         check_sampler(self)
-        require(self.reward_steps >= 1, f"reward_steps must be >= 1, got {self.reward_steps}")
-        require(self.reward_l2 >= 0, f"reward_l2 must be >= 0, got {self.reward_l2}")
+        at_least(self, 1, "reward_steps")
+        at_least(self, 0, "reward_l2")
 
 
 def sample_seeds(seed: int, iterations: int, samples: int) -> list[list[int]]:

@@ -59,7 +59,7 @@ import sys
 import time
 from typing import TYPE_CHECKING, Any, Literal
 
-from drive_il.algos.base import Demos, Result, check_finite_fields, records_curve, require
+from drive_il.algos.base import Demos, Result, at_least, check_finite_fields, records_curve, require
 from drive_il.errors import DriveILError
 from drive_il.planners.config import PlannerConfig, planner_field
 from drive_il.spaces import N_FEATURES
@@ -155,8 +155,7 @@ class MaxEntConfig:
             raise DriveILError("lr must be > 0, weight_decay and reward_l2 >= 0")
         if self.residual_l2 < 0 or (self.residual_l2 > 0 and not self.linear_skip):
             raise DriveILError("residual_l2 must be >= 0 and needs linear_skip")
-        require(self.epochs >= 1, f"epochs must be >= 1, got {self.epochs}")
-        require(self.batch_size >= 1, f"batch_size must be >= 1, got {self.batch_size}")
+        at_least(self, 1, "epochs", "batch_size")
         if not 0.0 <= self.gamma <= 1.0:
             raise DriveILError(f"gamma must lie in [0, 1], got {self.gamma}")
         if not self.temperature > 0:

@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from drive_il.algos.base import Demos, Result, check_finite_fields, records_curve, require
+from drive_il.algos.base import Demos, Result, at_least, check_finite_fields, records_curve, require
 from drive_il.errors import DriveILError
 from drive_il.planners.config import PlannerConfig, planner_field
 from drive_il.seeds import EVAL_SEED_BASE, ROLLOUT_SEED_BASE
@@ -118,10 +118,9 @@ class MWALConfig:
         )
         require(len(names) >= 2, "signs must name at least two features")
         require(all(s in (1.0, -1.0) for _, s in self.signs), "every sign must be +1 or -1")
-        require(self.iterations >= 1, f"iterations must be >= 1, got {self.iterations}")
-        require(self.episodes >= 1, f"episodes must be >= 1, got {self.episodes}")
+        at_least(self, 1, "iterations", "episodes")
         require(0.0 < self.gamma <= 1.0, f"gamma must lie in (0, 1], got {self.gamma}")
-        require(self.horizon >= 0, f"horizon must be >= 0, got {self.horizon}")
+        at_least(self, 0, "horizon")
         require(
             ROLLOUT_SEED_BASE <= self.seed_base < EVAL_SEED_BASE - 400_000,
             f"seed_base must lie in [{ROLLOUT_SEED_BASE}, {EVAL_SEED_BASE - 400_000}) "

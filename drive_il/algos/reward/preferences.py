@@ -45,7 +45,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from drive_il.algos.base import Demos, Result, check_finite_fields, require
+from drive_il.algos.base import Demos, Result, at_least, check_finite_fields, require
 from drive_il.algos.reward.trex import TREXConfig
 from drive_il.seeds import EVAL_SEED_BASE, ROLLOUT_SEED_BASE
 from drive_il.spaces import N_FEATURES
@@ -110,19 +110,12 @@ class PreferencesConfig:
 
     def validate(self) -> None:
         check_finite_fields(self)
-        require(self.rounds >= 1, f"rounds must be >= 1, got {self.rounds}")
+        at_least(self, 1, "rounds")
         require(
             self.queries >= self.rounds,
             f"queries must be >= rounds (one a round at least), got {self.queries}",
         )
-        require(
-            self.episodes_per_round >= 1,
-            f"episodes_per_round must be >= 1, got {self.episodes_per_round}",
-        )
-        require(
-            self.fragment_length >= 1, f"fragment_length must be >= 1, got {self.fragment_length}"
-        )
-        require(self.candidates >= 1, f"candidates must be >= 1, got {self.candidates}")
+        at_least(self, 1, "episodes_per_round", "fragment_length", "candidates")
         require(
             self.selection in SELECTIONS,
             f"unknown selection {self.selection!r}; choose from {SELECTIONS}",

@@ -56,6 +56,7 @@ import numpy as np
 from drive_il.algos.base import (
     Demos,
     Result,
+    at_least,
     check_finite_fields,
     in_range,
     records_curve,
@@ -153,22 +154,18 @@ class SufficiencyConfig:
         in_range("threshold", self.threshold, 0.0, 1.0, lo_open=True, hi_open=True)
         in_range("alpha", self.alpha, 0.0, 1.0, lo_open=True, hi_open=True)
         in_range("delta", self.delta, 0.0, 1.0, lo_open=True, hi_open=True)
-        require(self.max_demos >= 1, f"max_demos must be >= 1, got {self.max_demos}")
+        at_least(self, 1, "max_demos")
         require(
             1 <= self.initial_demos <= self.max_demos,
             f"initial_demos must lie in 1 .. max_demos ({self.max_demos}), "
             f"got {self.initial_demos}",
         )
-        require(self.rollouts >= 1, f"rollouts must be >= 1, got {self.rollouts}")
+        at_least(self, 1, "rollouts")
         require(
             self.reference in REFERENCES,
             f"unknown reference {self.reference!r}; choose from {REFERENCES}",
         )
-        require(
-            self.reference_samples >= 1,
-            f"reference_samples must be >= 1, got {self.reference_samples}",
-        )
-        require(self.warm_samples >= 1, f"warm_samples must be >= 1, got {self.warm_samples}")
+        at_least(self, 1, "reference_samples", "warm_samples")
         require(
             0 <= self.warm_burn_in < self.warm_samples,
             f"warm_burn_in must lie in 0 .. warm_samples - 1 ({self.warm_samples - 1}), "

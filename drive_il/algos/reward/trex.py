@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from drive_il.algos.base import Demos, Result, check_finite_fields, require
+from drive_il.algos.base import Demos, Result, at_least, check_finite_fields, require
 from drive_il.errors import DriveILError
 from drive_il.planners.config import PlannerConfig, planner_field
 
@@ -121,19 +121,14 @@ class TREXConfig:
             all(int(h) >= 1 for h in self.hidden_sizes),
             f"hidden_sizes must be positive widths, got {self.hidden_sizes}",
         )
-        require(self.ensemble >= 1, f"ensemble must be >= 1, got {self.ensemble}")
-        require(self.pairs >= 1, f"pairs must be >= 1, got {self.pairs}")
-        require(self.heldout_pairs >= 1, f"heldout_pairs must be >= 1, got {self.heldout_pairs}")
-        require(self.snippet_length >= 1, f"snippet_length must be >= 1, got {self.snippet_length}")
+        at_least(self, 1, "ensemble", "pairs", "heldout_pairs", "snippet_length")
         require(
             0.0 <= self.flip_share <= 0.5,
             f"flip_share must lie in [0, 0.5], got {self.flip_share}",
         )
         require(self.lr > 0, f"lr must be > 0, got {self.lr}")
-        require(self.weight_decay >= 0, f"weight_decay must be >= 0, got {self.weight_decay}")
-        require(self.reward_l2 >= 0, f"reward_l2 must be >= 0, got {self.reward_l2}")
-        require(self.epochs >= 1, f"epochs must be >= 1, got {self.epochs}")
-        require(self.batch_size >= 1, f"batch_size must be >= 1, got {self.batch_size}")
+        at_least(self, 0, "weight_decay", "reward_l2")
+        at_least(self, 1, "epochs", "batch_size")
         require(self.level in LEVELS, f"unknown level {self.level!r}; choose from {LEVELS}")
         require(self.labels in LABELS, f"unknown labels {self.labels!r}; choose from {LABELS}")
         if self.ranking:
