@@ -65,6 +65,7 @@ def offline(name: str, *options: str) -> tuple[str, ...]:
 def probes() -> list[Probe]:
     """The table: (name, arguments, a word of the expected error)."""
     tiny = ("--preset", "tiny")
+    m_pt = ("--out", "m.pt")
     rows = [
         # eval
         Probe("eval seed in training band", ("eval", "random", "--seed", "0", *tiny), "training"),
@@ -314,6 +315,22 @@ def probes() -> list[Probe]:
             ("ope", "--logged", "demos", "--policy", "random", "--delta", "1"),
             "(0, 1)",
         ),  # fmt: skip
+        # Bayesian IRL's uses
+        Probe(
+            "train birl-active negative demo prefix",
+            ("train", "birl-active", "--demos", "demos", "--demo-prefix", "-1", "--out", "m.pt"),
+            "demo_prefix",
+        ),
+        Probe(
+            "train birl-sufficient unknown reference",
+            ("train", "birl-sufficient", "--demos", "demos", "--reference", "x", "--out", "m.pt"),
+            "--reference",
+        ),
+        Probe(
+            "train birl-sufficient zero reference samples",
+            ("train", "birl-sufficient", "--demos", "demos", "--reference-samples", "0", *m_pt),
+            "reference_samples",
+        ),
         # the ranking learners and their ladders
         *_ranking_probes(),
         *_brex_embedding_probes(),
