@@ -87,6 +87,7 @@ def config_for(name: str, steps: int, sets: dict[str, float] | None = None) -> A
 def parse_sets(items: list[str], learners: list[str]) -> dict[str, float]:
     """``LEARNER.FIELD=NUMBER`` items (a top-level numeric field of a learner that runs)."""
     from drive_il.algos.registry import get
+    from drive_il.cli.options import field_value
     from drive_il.errors import DriveILError
 
     out: dict[str, float] = {}
@@ -96,12 +97,13 @@ def parse_sets(items: list[str], learners: list[str]) -> dict[str, float]:
         if not eq or not dot or name not in learners:
             raise DriveILError(f"--set {item!r}: use LEARNER.FIELD=NUMBER for one of {learners}")
         cfg = get(name).default_config()
-        if not isinstance(getattr(cfg, field, None), (int, float)):
+        cur = getattr(cfg, field, None)
+        if isinstance(cur, bool) or not isinstance(cur, (int, float)):
             raise DriveILError(f"--set {item!r}: {name} has no numeric field {field!r}")
         try:
-            out[key] = type(getattr(cfg, field))(text)
-        except ValueError:
-            raise DriveILError(f"--set {item!r}: {text!r} is not a number") from None
+            out[key] = field_value(cfg, field, text)
+        except DriveILError as e:
+            raise DriveILError(f"--set {item!r}: {e}") from None
     return out
 
 

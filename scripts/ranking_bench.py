@@ -15,7 +15,6 @@ Writes OUT/results.json, OUT/summary.md, OUT/manifest.json and OUT/extrapolation
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import time
 from pathlib import Path
@@ -66,16 +65,9 @@ def _heldout(ladder: str, seeds: list[int], cache: Path) -> list[Any]:
 
 def _config(learner: str, opts: list[str]) -> Any:
     from drive_il.algos.registry import get
+    from drive_il.cli.options import with_overrides
 
-    cfg = get(learner).default_config()
-    changes: dict[str, Any] = {}
-    for o in opts:
-        k, _, v = o.partition("=")
-        cur = getattr(cfg, k)
-        changes[k] = type(cur)(v) if not isinstance(cur, bool) else v == "true"
-    cfg = dataclasses.replace(cfg, **changes)
-    cfg.validate()
-    return cfg
+    return with_overrides(get(learner).default_config(), opts)
 
 
 def _plot(path: Path, demo: tuple, held: tuple, pol: tuple, title: str) -> None:

@@ -253,4 +253,38 @@ def config_from_args(cfg: Any, args: argparse.Namespace, *, prefix: str = "cfg."
         raise DriveILError(f"{cls.__name__}: {e}") from None
 
 
+def field_value(cfg: Any, name: str, text: str) -> Any:
+    """``text`` as the value of ``cfg``'s top-level scalar field ``name`` (bool: ``true`` or
+    ``false``; int, float, str), for ``FIELD=VALUE`` overrides; a one-line error for an unknown
+    or non-scalar field or a value of the wrong type."""
+    cls = type(cfg).__name__
+    if name not in {f.name for f in dataclasses.fields(cfg)}:
+        raise DriveILError(f"{cls} has no field {name!r}")
+    cur = getattr(cfg, name)
+    if isinstance(cur, bool):
+        if text not in ("true", "false"):
+            raise DriveILError(f"{cls}.{name} is true or false, got {text!r}")
+        return text == "true"
+    if not isinstance(cur, (int, float, str)):
+        raise DriveILError(f"{cls}.{name} is not a number or a word: it cannot be set here")
+    try:
+        return type(cur)(text)
+    except ValueError:
+        kind = "an integer" if isinstance(cur, int) else "a number"
+        raise DriveILError(f"{cls}.{name}: {text!r} is not {kind}") from None
+
+
+def with_overrides(cfg: Any, items: Collection[str]) -> Any:
+    """``cfg`` with each ``FIELD=VALUE`` of ``items`` applied (:func:`field_value`), checked."""
+    changes: dict[str, Any] = {}
+    for item in items:
+        name, eq, text = item.partition("=")
+        if not eq:
+            raise DriveILError(f"{item!r}: use FIELD=VALUE")
+        changes[name] = field_value(cfg, name, text)
+    cfg = dataclasses.replace(cfg, **changes)
+    cfg.validate()
+    return cfg
+
+
 OptionAdder = Callable[[argparse.ArgumentParser], None]

@@ -10,6 +10,7 @@ import pytest
 
 from drive_il.cli.common import Parser
 from drive_il.cli.options import add_config_options, config_from_args, field_flags, pairs
+from drive_il.errors import DriveILError
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,3 +82,45 @@ def test_bad_values_are_one_line_parser_errors(capsys):
         assert e.value.code == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and err.startswith("drive-il: error:")
+
+
+@dataclasses.dataclass(frozen=True)
+class Scalars:
+    lr: float = 0.1
+    steps: int = 3
+    greedy: bool = False
+    kind: str = "a"
+    inner: Inner = Inner()
+
+    def validate(self) -> None:
+        if self.steps < 1:
+            raise DriveILError(f"steps must be >= 1, got {self.steps}")
+
+
+def test_overrides_convert_each_scalar_field_and_validate():
+    from drive_il.cli.options import with_overrides
+
+    cfg = with_overrides(Scalars(), ["lr=0.5", "steps=7", "greedy=true", "kind=b"])
+    assert cfg == Scalars(lr=0.5, steps=7, greedy=True, kind="b")
+    assert with_overrides(Scalars(), []) == Scalars()
+    with pytest.raises(DriveILError, match="steps must be >= 1"):
+        with_overrides(Scalars(), ["steps=0"])
+
+
+@pytest.mark.parametrize(
+    ("item", "needle"),
+    [
+        ("nope=1", "has no field 'nope'"),
+        ("lr=x", "'x' is not a number"),
+        ("steps=0.5", "'0.5' is not an integer"),
+        ("greedy=yes", "true or false"),
+        ("inner=1", "cannot be set here"),
+        ("lr", "use FIELD=VALUE"),
+    ],
+)
+def test_bad_overrides_are_one_line_errors(item, needle):
+    from drive_il.cli.options import with_overrides
+
+    with pytest.raises(DriveILError) as e:
+        with_overrides(Scalars(), [item])
+    assert needle in str(e.value) and "\n" not in str(e.value)
