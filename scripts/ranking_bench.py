@@ -32,9 +32,9 @@ def _episodes(policy: Any, seeds: list[int]) -> list[Any]:
 def _references(path: Path, seeds: list[int]) -> dict[str, Any]:
     """Expert and random returns on the evaluation seeds (cached in ``path``)."""
     if path.exists():
-        ref = json.loads(path.read_text())
-        if ref["seeds"] == seeds:
-            return ref
+        cached: dict[str, Any] = json.loads(path.read_text())
+        if cached["seeds"] == seeds:
+            return cached
     from drive_il.policies import load_policy
 
     ref: dict[str, Any] = {"seeds": seeds}
@@ -182,7 +182,9 @@ def main() -> None:
             "demos": len(demos),
             "best_demo_return": max(demo_ret),
             "best_demo_normalized": float(normalized_score(max(demo_ret), r_rand, r_exp)),
-            "mean_demo_normalized": float(normalized_score(np.mean(demo_ret), r_rand, r_exp)),
+            "mean_demo_normalized": float(
+                normalized_score(float(np.mean(demo_ret)), r_rand, r_exp)
+            ),
             "return": float(rets.mean()),
             "normalized": float(normalized_score(rets.mean(), r_rand, r_exp)),
             "crash_rate": float(np.mean([e.trajectory.crashed for e in eps])),
