@@ -151,7 +151,13 @@ def summary_markdown(
     lines = [
         f"# Demonstration sufficiency: {summ['runs']} runs",
         "",
-        f"birl-sufficient (threshold {cfg['threshold']:g}, alpha {cfg['alpha']:g}, EVD on "
+        f"birl-sufficient (threshold {cfg['threshold']:g}, alpha {cfg['alpha']:g}, EVD against "
+        + (
+            f"each of {cfg['reference_samples']} posterior samples' optimal policy"
+            if cfg.get("reference") == "optimal"
+            else "the demonstrations"
+        )
+        + " on "
         + ("the demonstrations' own seeds" if cfg["paired"] else f"{cfg['rollouts']} fresh seeds")
         + f", policy {cfg['birl']['policy']}) against birl on "
         f"a fixed budget of {summ['fixed_budget']}; evaluation: {refs['episodes']} episodes from "
