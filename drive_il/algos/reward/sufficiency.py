@@ -306,7 +306,6 @@ def run_sufficiency(
             policy, demos.preset, seeds, b.value_gamma, columns, scales, workers=workers
         )
         env_steps += sum(len(e.trajectory) for e in eps)
-        ev = post.evaluate(mu_pi, alpha=1.0 - cfg.alpha, delta=cfg.delta)
         if cfg.reference == "optimal":
             nevd, evd, ref_eps = optimal_reference_evd(
                 post, mu_pi, mu_r, b, seeds, demos.preset, cfg.reference_samples, workers
@@ -318,6 +317,8 @@ def run_sufficiency(
                 "evd_var": var_bound(evd, cfg.alpha, cfg.delta),
                 "evd_mean": float(evd.mean()),
             }
+        else:
+            ev = post.evaluate(mu_pi, alpha=1.0 - cfg.alpha, delta=cfg.delta)
         diag = chains.diagnostics()
         state["chains"], state["post"] = chains, post
         return {
