@@ -11,8 +11,10 @@
 ``log --logger POLICY=SHARE`` (repeated) logs a mixture of loggers (:mod:`drive_il.ope.loggers`):
 each episode driven by one logger drawn with its share, every logger's full action distribution
 recorded at every step. ``ope`` reads either kind of log; on a log of several loggers it weights
-each episode by the balance heuristic (``--weighting balance``) or by its own logger
-(``own``), and ``--delta`` adds the high-confidence lower bounds of :mod:`drive_il.ope.bounds`.
+each episode by the balance heuristic (``--weighting balance``), by its own logger (``own``),
+or by the balance heuristic with the loggers' density ratios as control variates
+(``balance-cv``, :mod:`drive_il.ope.control_variates`), and ``--delta`` adds the
+high-confidence lower bounds of :mod:`drive_il.ope.bounds`.
 
 ``add_log_parser`` / ``add_ope_parser`` add the sub-commands to the ``drive-il`` parser; each sets
 ``func`` (args -> result dict). Every input is checked before work starts: option values while
@@ -491,9 +493,11 @@ def _ope_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--weighting",
         default="balance",
-        choices=("balance", "own"),
+        choices=("balance", "own", "balance-cv"),
         help="a log of several loggers: the balance heuristic (the share-weighted mixture of "
-        "every logger's probability of each episode) or each episode by its own logger",
+        "every logger's probability of each episode), each episode by its own logger, or the "
+        "balance heuristic with every logger's density ratio as a control variate (its lower "
+        "bounds are the balance heuristic's)",
     )
     p.add_argument(
         "--model-k",

@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import dataclasses
 import numbers
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Literal
 
 import numpy as np
@@ -215,19 +215,23 @@ def _bootstrap_ci(
     return float(low), float(high)
 
 
-def bootstrap_values(num: FloatArray, den: FloatArray, n_bootstrap: int, seed: int) -> FloatArray:
-    """The estimator sum_k (sum_i num_ik) / (sum_i den_ik) on ``n_bootstrap`` resamples of the
-    episodes with replacement (generator ``default_rng(seed)``), (n_bootstrap,)."""
+def bootstrap_counts(n: int, n_bootstrap: int, seed: int) -> Iterator[FloatArray]:
+    """``n_bootstrap`` resamples of n episodes with replacement (generator
+    ``default_rng(seed)``), as blocks (B, n) of how often each episode is drawn, about 8 MB a
+    block."""
     rng = np.random.default_rng(seed)
-    n = num.shape[0]
-    chunk = max(1, 2**20 // n)  # resamples per block, about 8 MB of counts
-    stats = []
+    chunk = max(1, 2**20 // n)
     for start in range(0, n_bootstrap, chunk):
         b = min(chunk, n_bootstrap - start)
         idx = rng.integers(0, n, size=(b, n)) + n * np.arange(b)[:, None]
-        counts = np.bincount(idx.ravel(), minlength=b * n).reshape(b, n).astype(np.float64)
-        stats.append(_ratio_sum(counts, num, den))
-    return np.concatenate(stats)
+        yield np.bincount(idx.ravel(), minlength=b * n).reshape(b, n).astype(np.float64)
+
+
+def bootstrap_values(num: FloatArray, den: FloatArray, n_bootstrap: int, seed: int) -> FloatArray:
+    """The estimator sum_k (sum_i num_ik) / (sum_i den_ik) on the resamples of
+    :func:`bootstrap_counts`, (n_bootstrap,)."""
+    counts = bootstrap_counts(num.shape[0], n_bootstrap, seed)
+    return np.concatenate([_ratio_sum(c, num, den) for c in counts])
 
 
 # --------------------------------------------------------------------------- validation

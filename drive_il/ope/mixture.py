@@ -18,9 +18,13 @@ whole prefixes, not step by step:
 sum_l s_l pi_l(a_t | s_t) at each step is the density of a behavior that redraws its logger at
 every step, which is not how the episodes were drawn, and gives a biased estimate.
 
-Both are plain importance sampling with the behavior density replaced, so every estimator and
-its bootstrap interval are :func:`drive_il.ope.estimators.result_from_log_weights` applied to
-:func:`logger_log_weights`. In log space:
+    balance-cv  the balance heuristic's terms with every logger's prefix density ratio as a
+             control variate (Owen & Zhou, 2000): :mod:`drive_il.ope.control_variates`
+
+The first two are plain importance sampling with the behavior density replaced, so every
+estimator and its bootstrap interval are :func:`drive_il.ope.estimators.result_from_log_weights`
+applied to :func:`logger_log_weights`; ``balance-cv`` uses the balance weights and
+:func:`drive_il.ope.control_variates.cv_result`. In log space:
 
     log w_{0:t} = -logsumexp_l (log s_l - D_{l,t}),   D_{l,t} = sum_{k<=t} (log pi_e - log pi_l)
 
@@ -54,8 +58,9 @@ from drive_il.ope.estimators import (
     result_from_log_weights,
 )
 
-WEIGHTINGS: tuple[str, ...] = ("balance", "own")
-"""Valid values of ``weighting``: the balance heuristic, or each episode by its own logger."""
+WEIGHTINGS: tuple[str, ...] = ("balance", "own", "balance-cv")
+"""Valid values of ``weighting``: the balance heuristic, each episode by its own logger, or the
+balance heuristic with the loggers' density ratios as control variates."""
 
 
 def check_shares(shares: npt.ArrayLike, n_loggers: int | None = None) -> FloatArray:
@@ -169,9 +174,9 @@ def logger_log_weights(
     """Cumulative log weights log w_{0:t}, (n, H), of episodes drawn from several loggers
     (module docstring): ``logger_probs`` per episode (T, L) pi_l of the logged actions,
     ``target_probs`` (T,) pi_e, ``shares`` (L,) s_l, ``logger`` (n,) the driving loggers (needed
-    by ``"own"``). Steps after an episode's end have ratio 1 under every logger; a zero target
-    probability gives weight 0 from that step on. Inputs are assumed checked
-    (:func:`estimate_loggers` does)."""
+    by ``"own"``); ``"balance-cv"`` has the balance weights. Steps after an episode's end have
+    ratio 1 under every logger; a zero target probability gives weight 0 from that step on.
+    Inputs are assumed checked (:func:`estimate_loggers` does)."""
     s = np.asarray(shares, dtype=np.float64)
     pe = pad(target_probs, 1.0)
     lp = np.ones((len(logger_probs), pe.shape[1], s.size))
@@ -224,8 +229,8 @@ def estimate_loggers(
         logger: per episode, the index of the logger that drove it. Required by ``"own"``;
             optional with ``"balance"``, and then checked (the driving logger gives every logged
             action probability > 0).
-        weighting: ``"balance"`` (the balance heuristic) or ``"own"`` (each episode by its own
-            logger).
+        weighting: ``"balance"`` (the balance heuristic), ``"own"`` (each episode by its own
+            logger) or ``"balance-cv"`` (the balance heuristic with control variates).
         gamma, q_values, v_values, n_bootstrap, seed: as in
             :func:`drive_il.ope.estimators.estimate`.
 
@@ -250,6 +255,13 @@ def estimate_loggers(
     check_logger_probs(lp, s.size, idx)
     q, v = q_and_v(spec, estimator, r, q_values, v_values)
     log_w = logger_log_weights(lp, pe, s, logger=idx, weighting=weighting)
+    if weighting == "balance-cv":
+        from drive_il.ope.control_variates import cv_result, density_ratios
+
+        return cv_result(
+            r, log_w, density_ratios(lp, s), q, v, spec, estimator=estimator, gamma=gamma,
+            n_bootstrap=n_bootstrap, seed=seed,
+        )  # fmt: skip
     return result_from_log_weights(
         r, log_w, q, v, spec, estimator=estimator, gamma=gamma, n_bootstrap=n_bootstrap, seed=seed
     )

@@ -302,7 +302,8 @@ def logged_bounds(
     :func:`evaluate_logged`. ``bernstein`` is defined when ``target_spec`` is one of the
     loggers under the balance heuristic (then every weight is at most 1 / s_k and rewards lie
     in [0, 1], so the per-decision terms lie in [0, H / s_k], H the longest logged episode);
-    otherwise it is nan."""
+    otherwise it is nan. ``"balance-cv"`` gives the balance heuristic's bounds (its
+    regression terms are not bounded, which the concentration bounds need)."""
     from drive_il.ope.bounds import check_delta, lower_bounds
     from drive_il.ope.mixture import check_weighting, logger_log_weights
 
@@ -315,7 +316,7 @@ def logged_bounds(
         weighting=weighting,
     )  # fmt: skip
     high = None
-    if weighting == "balance" and target_spec in log.specs:
+    if weighting != "own" and target_spec in log.specs:
         share = float(log.shares[log.specs.index(target_spec)])
         high = max(len(tr) for tr in log.trajectories) / share
     return lower_bounds(
