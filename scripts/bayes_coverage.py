@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +35,9 @@ import pandas as pd
 
 from drive_il.algos.reward.planner_policy import feature_expectations
 from drive_il.algos.reward.posterior import RewardPosterior, posterior_of_model
+from drive_il.cli.common import exit_code
 from drive_il.data.rollout import collect
+from drive_il.errors import DriveILError
 from drive_il.experts import load_spec
 from drive_il.policies import check_policy_spec, load_policy
 from drive_il.seeds import eval_seeds
@@ -73,10 +76,16 @@ def rollout_policies(
     return pd.DataFrame(prow).set_index("policy"), steps
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--model", action="append", required=True, metavar="NAME=PATH")
-    ap.add_argument("--policy", action="append", required=True, metavar="POLICY")
+    ap.add_argument(
+        "--policy",
+        action="append",
+        default=[],
+        metavar="POLICY",
+        help="a policy to roll out (repeat); with --policies, a row of that file (default: all)",
+    )
     ap.add_argument("--expert", default="fast", help="the demonstrator (normalization, reward)")
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--seed", type=int, default=3_300_000)
@@ -91,19 +100,35 @@ def main() -> None:
     )
     ap.add_argument("--policies", type=Path, help="an earlier run's policies.csv (no rollouts)")
     ap.add_argument("--out", type=Path, required=True)
-    args = ap.parse_args()
+    run(ap.parse_args(argv))
+
+
+def run(args: argparse.Namespace) -> None:
+    bad = [m for m in args.model if "=" not in m]
+    if bad:
+        raise DriveILError(f"--model {bad[0]!r}: expected NAME=PATH")
     models = dict(m.split("=", 1) for m in args.model)
     ref = [f"expert:{args.expert}", "random"]
-    specs = ref + [p for p in args.policy if p not in ref]
-    for s in specs:
-        check_policy_spec(s)
+    if args.policies:
+        known = pd.read_csv(args.policies)["policy"].tolist()
+        missing = [p for p in [*ref, *args.policy] if p not in known]
+        if missing:
+            raise DriveILError(f"{args.policies} has no row for {missing}")
+        chosen = args.policy or known
+    elif not args.policy:
+        raise DriveILError("give --policy (repeat) or --policies CSV")
+    else:
+        chosen = args.policy
+        for s in [*ref, *chosen]:
+            check_policy_spec(s)
+    specs = ref + [p for p in chosen if p not in ref]
     posts = {name: posterior_of_model(path) for name, path in models.items()}
     if any(p.value_gamma != 1.0 for p, _ in posts.values()):
-        raise SystemExit("drive-il: error: the bounds here need value_gamma = 1 posteriors")
+        raise DriveILError("the bounds here need value_gamma = 1 posteriors")
     embedded = [name for name, (p, _) in posts.items() if p.embedding is not None]
     if embedded and args.policies:
-        raise SystemExit(
-            f"drive-il: error: {embedded[0]} is a posterior over a T-REX embedding: it needs the "
+        raise DriveILError(
+            f"{embedded[0]} is a posterior over a T-REX embedding: it needs the "
             "policies' rollouts, not --policies (hand-crafted feature expectations only)"
         )
     steps: dict[str, list[np.ndarray]] = {}
@@ -195,4 +220,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(exit_code(main, "bayes_coverage"))

@@ -27,6 +27,7 @@ import argparse
 import dataclasses
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +36,7 @@ import pandas as pd
 
 from drive_il.bench.figures import pyplot, save_figure
 from drive_il.bench.report import write_summary
-from drive_il.cli import exit_code
+from drive_il.cli import comma_names, exit_code
 from drive_il.errors import DriveILError
 from drive_il.ope import ranking
 from drive_il.ope import tabular as tb
@@ -110,6 +111,7 @@ def driving_estimates(
     n: int,
     fqe_features: str,
     model_k: int,
+    weightings: Sequence[str] = WEIGHTINGS,
 ) -> pd.DataFrame:
     """One row per (log, weighting, policy, estimator): value, CI, ESS/n, truth, error; the
     model-based estimate as weighting and estimator ``model``."""
@@ -132,7 +134,7 @@ def driving_estimates(
                  "abs_error": abs(v - t), "rel_error": abs(v - t) / abs(t),
                  "ci_covers_truth": False}
             )  # fmt: skip
-            for weighting in WEIGHTINGS:
+            for weighting in weightings:
                 df = evaluate_logged(
                     log, sub, weighting=weighting, fqe_features=fqe_features,
                     on_uncovered="report", n_bootstrap=200, seed=k,
@@ -228,7 +230,9 @@ def bound_summary(raw: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
 
 
 # =============================================================================== tabular
-def tabular_part(reps: int, n: int, delta: float) -> dict[str, pd.DataFrame]:
+def tabular_part(
+    reps: int, n: int, delta: float, weightings: Sequence[str] = WEIGHTINGS
+) -> dict[str, pd.DataFrame]:
     """Independent logs of a 3-logger mixture on a random MDP (H = 10): each weighting's error
     per target and estimator against the exact value, and the bounds' coverage and width."""
     mdp = tb.random_mdp(seed=3, n_states=4, n_actions=3, horizon=10, max_terminate=0.1)
@@ -247,7 +251,7 @@ def tabular_part(reps: int, n: int, delta: float) -> dict[str, pd.DataFrame]:
         high = mdp.horizon * float(mdp.rewards.max()) * weight_bound(shares, rho, mdp.horizon)
         for rep in range(reps):
             b = tb.sample_loggers(mdp, loggers, shares, target, n, seed=1000 + rep)
-            for weighting in WEIGHTINGS:
+            for weighting in weightings:
                 for est in ("is", "pdis", "wis", "wpdis"):
                     res = estimate_loggers(
                         b.rewards, b.logger_probs, b.target_probs, shares=shares,
@@ -274,6 +278,37 @@ def tabular_part(reps: int, n: int, delta: float) -> dict[str, pd.DataFrame]:
 # =============================================================================== plots
 def _short(policy: str) -> str:
     return Path(policy).stem if policy.endswith(".pt") else policy.replace("expert:", "")
+
+
+def against_own(est: pd.DataFrame) -> pd.DataFrame:
+    """Per (weighting other than own, estimator): on how many candidates the mean absolute
+    error over logs exceeds own weighting's, and on how many of those the paired difference
+    (same log, same candidate) is more than 2 standard errors above 0 (its SE is the spread of
+    the per-log differences over sqrt(logs))."""
+    wide = est[est["weighting"] != "model"].pivot_table(
+        index=["policy", "estimator", "log"], columns="weighting", values="abs_error"
+    )
+    rows = []
+    for weighting in [w for w in WEIGHTINGS if w != "own" and w in wide.columns]:
+        diff = (wide[weighting] - wide["own"]).groupby(level=["estimator", "policy"], sort=False)
+        stats = pd.DataFrame({"mean": diff.mean(), "se": diff.std(ddof=1) / np.sqrt(diff.count())})
+        for name, g in stats.groupby(level="estimator", sort=False):
+            worse = g[g["mean"] > 0]
+            rows.append(
+                {
+                    "weighting": weighting,
+                    "estimator": name,
+                    "candidates": len(g),
+                    "at_most_own": len(g) - len(worse),
+                    "worse": len(worse),
+                    "worse_by_2se": int((worse["mean"] > 2 * worse["se"]).sum()),
+                    "worse_on": ", ".join(
+                        f"{_short(str(p))} {m:+.2f} ± {e:.2f}"
+                        for (_, p), m, e in zip(worse.index, worse["mean"], worse["se"])
+                    ),
+                }
+            )
+    return pd.DataFrame(rows)
 
 
 def plot_scatter(est: pd.DataFrame, single: pd.DataFrame | None, path: Path) -> Path:
@@ -389,12 +424,23 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--delta", type=float, default=0.05)
     p.add_argument("--fqe-features", default="action")
     p.add_argument("--model-k", type=int, default=5, help="neighbours of the model-based estimate")
+    p.add_argument(
+        "--weightings",
+        type=comma_names,
+        default=list(WEIGHTINGS),
+        help=f"comma-separated, among {', '.join(WEIGHTINGS)} (own is always included: the "
+        "tables compare with it); default all",
+    )
     args = p.parse_args(argv)
     return exit_code(lambda: run(args, argv if argv is not None else sys.argv[1:]))
 
 
 def run(args: argparse.Namespace, argv: list[str]) -> int:
     delta = check_delta(args.delta)
+    unknown = [w for w in args.weightings if w not in WEIGHTINGS]
+    if unknown:
+        raise DriveILError(f"unknown weighting {unknown[0]!r}; choose from {', '.join(WEIGHTINGS)}")
+    weightings = [w for w in WEIGHTINGS if w in {*args.weightings, "own"}]
     if min(args.logs, args.bound_logs, args.tabular_logs, args.workers) < 1:
         raise DriveILError("--logs, --bound-logs, --tabular-logs and --workers must be >= 1")
     from drive_il.policies import check_policy_spec, load_policy
@@ -422,8 +468,9 @@ def run(args: argparse.Namespace, argv: list[str]) -> int:
         zip(specs, target_dists_on_log(pool, specs, policies, preset="fast", workers=args.workers))
     )
     est = driving_estimates(
-        pool, dists, truth, args.logs, args.log_episodes, args.fqe_features, args.model_k
-    )
+        pool, dists, truth, args.logs, args.log_episodes, args.fqe_features, args.model_k,
+        weightings,
+    )  # fmt: skip
     times["estimates"] = time.perf_counter() - t0
     low = float(truth.set_index("policy").loc["random", "truth"])
     high = float(truth["truth"].max())
@@ -432,7 +479,7 @@ def run(args: argparse.Namespace, argv: list[str]) -> int:
     braw = driving_bounds(pool, dists, truth, args.bound_logs, args.bound_episodes, delta)
     times["bounds"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    tab = tabular_part(args.tabular_logs, 200, delta)
+    tab = tabular_part(args.tabular_logs, 200, delta, weightings)
     times["tabular"] = time.perf_counter() - t0
 
     est.to_csv(out / "driving_estimates.csv", index=False)
@@ -535,6 +582,11 @@ def summary_text(
         "## Per target, mean absolute error over logs: balance vs own",
         "",
         md(wide),
+        "",
+        "## Against own weighting: candidates where the error is larger (paired over logs, "
+        "difference ± its standard error)",
+        "",
+        md(against_own(est)),
         "",
         "## The model-based estimate beside WDR (balance), mean over logs",
         "",

@@ -384,6 +384,7 @@ def test_ppo_curve_bad_input_is_one_line_before_any_work(ppo_curve, tmp_path, ca
         (["--workers", "0"], "--workers must be >= 1"),
         (["--candidate", "expert:nosuch"], "unknown expert"),
         (["--candidate", "rung:ladder-fast/nope"], "has no rung 'nope'"),
+        (["--weightings", "own,mine"], "unknown weighting 'mine'"),
     ],
 )
 def test_bench_ope_loggers_checks_its_options_before_reading_the_pool(
@@ -419,3 +420,41 @@ def test_offline_rl_sets_replace_one_learners_field_and_refuse_the_rest(load_scr
             script.parse_sets([bad], ["bc", "cql"])
     with pytest.raises(DriveILError, match="alpha"):
         script.config_for("cql", 100, {"cql.alpha": -1.0})
+
+
+def test_bench_ope_loggers_counts_candidates_worse_than_own_with_paired_errors(load_script):
+    """Candidate a: balance's error above own's on both logs (by 1 and 3: mean 2, SE 1, not
+    2 SE above 0); candidate b: below. One worse, none by 2 standard errors."""
+    script = load_script("bench_ope_loggers")
+    rows = [
+        {"log": k, "policy": p, "estimator": "wpdis", "weighting": w, "abs_error": e}
+        for k, p, w, e in [
+            (0, "a", "balance", 2.0), (0, "a", "own", 1.0), (1, "a", "balance", 4.0),
+            (1, "a", "own", 1.0), (0, "b", "balance", 0.5), (0, "b", "own", 1.0),
+            (1, "b", "balance", 0.5), (1, "b", "own", 2.0),
+        ]
+    ]  # fmt: skip
+    est = pd.DataFrame(rows + [{**rows[0], "weighting": "model", "estimator": "model"}])
+    table = script.against_own(est).set_index("weighting")
+    assert table.loc["balance", "candidates"] == 2
+    assert table.loc["balance", "at_most_own"] == 1
+    assert table.loc["balance", "worse_by_2se"] == 0
+    assert table.loc["balance", "worse_on"] == "a +2.00 ± 1.00"
+
+
+def test_bayes_coverage_bad_input_is_one_line_before_any_work(load_script, tmp_path, capsys):
+    from drive_il.cli import exit_code
+
+    script = load_script("bayes_coverage")
+    csv = tmp_path / "policies.csv"
+    pd.DataFrame({"policy": ["expert:fast", "random"]}).to_csv(csv, index=False)
+    for argv, match in [
+        (["--model", "nameonly"], "expected NAME=PATH"),
+        (["--model", "a=x.pt"], "give --policy"),
+        (["--model", "a=x.pt", "--policies", str(csv), "--policy", "bc.pt"], "no row for"),
+    ]:
+        argv = [*argv, "--out", str(tmp_path / "out")]
+        assert exit_code(lambda a=argv: script.main(a), "bayes_coverage") == 2
+        err = capsys.readouterr().err
+        assert match in err and err.count("\n") == 1 and "Traceback" not in err
+        assert not (tmp_path / "out").exists()
