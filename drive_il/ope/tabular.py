@@ -284,10 +284,16 @@ def sample_loggers(
 
 
 def oracle_q_values(
-    mdp: TabularMDP, target: FloatArray, batch: EpisodeBatch, gamma: float = 1.0
+    mdp: TabularMDP,
+    target: FloatArray,
+    batch: EpisodeBatch,
+    gamma: float = 1.0,
+    q_policy: FloatArray | None = None,
 ) -> tuple[list[FloatArray], list[FloatArray]]:
-    """Exact (q_values, v_values) = (Q_t(s_t, a_t), V_t(s_t)) of the target along each episode."""
-    q = exact_q(mdp, target, gamma)
+    """Exact (q_values, v_values) = (Q_t(s_t, a_t), V_t(s_t)) of the target along each episode;
+    with ``q_policy``, that policy's exact Q instead (a wrong model for doubly robust
+    estimators), V still averaged under the target: V_t(s) = sum_a target(a | s) Q_t(s, a)."""
+    q = exact_q(mdp, target if q_policy is None else q_policy, gamma)
     q_values, v_values = [], []
     for s, a in zip(batch.states, batch.actions):
         t = np.arange(len(a))

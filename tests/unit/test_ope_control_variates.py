@@ -90,12 +90,7 @@ def test_consistent_on_a_large_log(name):
     batch = tb.sample_loggers(mdp, loggers, [0.5, 0.3, 0.2], target, 20_000, seed=11)
     kw = {}
     if name in ("dr", "wdr"):
-        q_other = tb.exact_q(mdp, loggers[1])
-        q, v = [], []
-        for s, a in zip(batch.states, batch.actions):
-            t = np.arange(len(a))
-            q.append(q_other[t, s[:-1], a])
-            v.append(np.sum(target[s[:-1]] * q_other[t, s[:-1]], axis=1))
+        q, v = tb.oracle_q_values(mdp, target, batch, q_policy=loggers[1])
         kw = {"q_values": q, "v_values": v}
     res = estimate_loggers(**batch.logger_inputs(), estimator=name, weighting="balance-cv",
                            n_bootstrap=50, **kw)  # fmt: skip

@@ -176,12 +176,7 @@ def test_unbiased_by_monte_carlo(big_log, weighting, name):
     mdp, loggers, target = three_loggers()
     kw = {}
     if name == "dr":
-        q_other = tb.exact_q(mdp, loggers[1])
-        q, v = [], []
-        for s, a in zip(big_log.states, big_log.actions):
-            t = np.arange(len(a))
-            q.append(q_other[t, s[:-1], a])
-            v.append(np.sum(target[s[:-1]] * q_other[t, s[:-1]], axis=1))
+        q, v = tb.oracle_q_values(mdp, target, big_log, q_policy=loggers[1])
         kw = {"q_values": q, "v_values": v}
     res = estimate_loggers(**big_log.logger_inputs(), estimator=name, weighting=weighting,
                            n_bootstrap=0, **kw)  # fmt: skip
