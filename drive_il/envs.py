@@ -29,7 +29,7 @@ from collections.abc import Callable, Iterable, Iterator, Mapping
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
-from drive_il.errors import DriveILError
+from drive_il.errors import DriveILError, one_of
 
 if TYPE_CHECKING:
     import gymnasium as gym
@@ -79,10 +79,8 @@ def get_preset(preset: str | EnvPreset) -> EnvPreset:
     """Look a preset up by name (an :class:`EnvPreset` passes through)."""
     if isinstance(preset, EnvPreset):
         return preset
-    try:
-        return PRESETS[preset]
-    except KeyError:
-        raise DriveILError(f"unknown preset {preset!r}; choose from {', '.join(PRESETS)}") from None
+    one_of(preset, PRESETS, "preset")
+    return PRESETS[preset]
 
 
 @functools.cache

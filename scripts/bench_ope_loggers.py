@@ -37,7 +37,7 @@ import pandas as pd
 from drive_il.bench.figures import pyplot, save_figure
 from drive_il.bench.report import write_summary
 from drive_il.cli import comma_names, exit_code
-from drive_il.errors import DriveILError
+from drive_il.errors import DriveILError, one_of
 from drive_il.ope import ranking
 from drive_il.ope import tabular as tb
 from drive_il.ope.bounds import BOUNDS, check_delta, lower_bounds, weight_bound
@@ -437,9 +437,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def run(args: argparse.Namespace, argv: list[str]) -> int:
     delta = check_delta(args.delta)
-    unknown = [w for w in args.weightings if w not in WEIGHTINGS]
-    if unknown:
-        raise DriveILError(f"unknown weighting {unknown[0]!r}; choose from {', '.join(WEIGHTINGS)}")
+    for w in args.weightings:
+        one_of(w, WEIGHTINGS, "weighting")
     weightings = [w for w in WEIGHTINGS if w in {*args.weightings, "own"}]
     if min(args.logs, args.bound_logs, args.tabular_logs, args.workers) < 1:
         raise DriveILError("--logs, --bound-logs, --tabular-logs and --workers must be >= 1")

@@ -11,7 +11,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from drive_il.errors import DriveILError
+from drive_il.errors import DriveILError, one_of
 
 if TYPE_CHECKING:  # the table loads without numpy: the command line lists it at start-up
     from drive_il.algos.base import Demos, LearnerModule
@@ -356,18 +356,15 @@ LEARNERS: dict[str, Learner] = {
 
 def get(name: str) -> Learner:
     """The registered learner ``name``; a one-line error listing the known ones otherwise."""
-    try:
-        return LEARNERS[name]
-    except KeyError:
-        raise DriveILError(f"unknown learner {name!r}; choose from {', '.join(LEARNERS)}") from None
+    one_of(name, LEARNERS, "learner")
+    return LEARNERS[name]
 
 
 def register(entry: Learner) -> Learner:
     """Add a learner at run time (an example or a plug-in); the name must be new."""
     if entry.name in LEARNERS:
         raise DriveILError(f"learner {entry.name!r} is already registered")
-    if entry.family not in FAMILIES:
-        raise DriveILError(f"unknown learner family {entry.family!r}; choose from {list(FAMILIES)}")
+    one_of(entry.family, FAMILIES, "learner family")
     LEARNERS[entry.name] = entry
     return entry
 

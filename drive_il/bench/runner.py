@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from drive_il.bench.store import RUNNER_KEYS, RowStore, RunContext, RunSpec
-from drive_il.errors import DriveILError
+from drive_il.errors import DriveILError, one_of
 
 BACKENDS = ("local", "ray")
 COST_HINT = {
@@ -139,8 +139,7 @@ def run_sweep(
     on_row: Callable[[dict[str, Any]], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Execute the unfinished specs, phase by phase; return the rows of every spec."""
-    if backend not in BACKENDS:
-        raise DriveILError(f"unknown backend {backend!r}; choose from {', '.join(BACKENDS)}")
+    one_of(backend, BACKENDS, "backend")
     store = RowStore(Path(out))
     store.check_version()
     ctx = RunContext(str(out))

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from drive_il.bench.store import RunSpec, make_spec
-from drive_il.errors import DriveILError
+from drive_il.errors import DriveILError, one_of
 
 REFERENCE_ALGOS = ("expert", "random", "demos", "ope")
 """Registered run kinds that are not learners (references, data, the OPE phase)."""
@@ -174,8 +174,7 @@ def sweep_preset(name: str, overrides: dict[str, Any] | None = None) -> SweepPre
 
     algos = algorithms()
 
-    if name not in SWEEPS:
-        raise DriveILError(f"unknown bench preset {name!r}; choose from {', '.join(SWEEPS)}")
+    one_of(name, SWEEPS, "bench preset")
     ov = {k: v for k, v in (overrides or {}).items() if v is not None}
     bad = sorted(set(ov) - set(OVERRIDABLE))
     if bad:
@@ -196,8 +195,7 @@ def sweep_preset(name: str, overrides: dict[str, Any] | None = None) -> SweepPre
     if styles:
         raise DriveILError(f"unknown expert style(s) {styles}; choose from {available_experts()}")
     expert = ov.get("expert", DEFAULT_EXPERT)
-    if expert not in available_experts():
-        raise DriveILError(f"unknown expert {expert!r}; choose from {available_experts()}")
+    one_of(expert, available_experts(), "expert")
     styles_now = ov.get("styles", SWEEPS[name].styles)
     if expert not in styles_now:
         # The normalized score is measured against the demonstrator on the same seeds.

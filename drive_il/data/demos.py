@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from drive_il.algos.base import Demos
-from drive_il.errors import DriveILError
+from drive_il.errors import DriveILError, one_of
 from drive_il.seeds import check_count, demo_seeds
 
 PROVENANCE_KEYS = ("expert", "policy", "preset", "obs_type", "temperature", "seeds")
@@ -108,10 +108,7 @@ class ExpertSource:
         from drive_il.ladder import is_ladder, load_ladder
 
         get_preset(self.preset)
-        if self.obs_type not in OBS_TYPES:
-            raise DriveILError(
-                f"unknown observation type {self.obs_type!r}; choose from {OBS_TYPES}"
-            )
+        one_of(self.obs_type, OBS_TYPES, "observation type")
         if is_ladder(self.expert):
             load_ladder(self.expert)
             if self.temperature:

@@ -47,6 +47,7 @@ import numbers
 import numpy as np
 import numpy.typing as npt
 
+from drive_il.errors import one_of
 from drive_il.ope.estimators import (
     _SPECS,
     FloatArray,
@@ -249,8 +250,7 @@ def lower_bounds(
     when there are too few episodes to set its threshold apart (fewer than 4)."""
     delta = check_delta(delta)
     for name in names:
-        if name not in BOUNDS:
-            raise OPEInputError(f"unknown bound {name!r}; valid: {', '.join(BOUNDS)}")
+        one_of(name, BOUNDS, "bound", OPEInputError)
     x = episode_terms(rewards, log_w, estimator, gamma)
     out = []
     for name in names:

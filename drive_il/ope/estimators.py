@@ -46,7 +46,7 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from drive_il.errors import DriveILError
+from drive_il.errors import DriveILError, one_of
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -316,8 +316,7 @@ def _check_probabilities(name: str, eps: list[np.ndarray], *, distributions: boo
 
 
 def _check_estimator(estimator: str) -> _Spec:
-    if estimator not in _SPECS:
-        raise OPEInputError(f"unknown estimator {estimator!r}; valid: {', '.join(ESTIMATORS)}")
+    one_of(estimator, ESTIMATORS, "estimator", OPEInputError)
     return _SPECS[estimator]
 
 

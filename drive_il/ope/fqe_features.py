@@ -26,7 +26,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from drive_il.errors import DriveILError
+from drive_il.errors import one_of
 from drive_il.ope.estimators import OPEInputError
 from drive_il.spaces import N_ACTIONS, OBS_DIM, OBS_STATE_DIM
 from drive_il.types import Trajectory
@@ -89,8 +89,7 @@ def fqe_feature_map(spec: FQEFeatures | str | None) -> FQEFeatures:
     """A feature map from :data:`FQE_FEATURES` by name (None: "state"), or ``spec`` itself."""
     if spec is None or isinstance(spec, str):
         name = spec or "state"
-        if name not in FQE_FEATURES:
-            raise DriveILError(f"unknown FQE features {name!r}; valid: {', '.join(FQE_FEATURES)}")
+        one_of(name, FQE_FEATURES, "FQE features")
         return FQE_FEATURES[name]
     return spec
 

@@ -41,6 +41,7 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 
+from drive_il.errors import one_of
 from drive_il.ope.estimators import (
     SUM_TOL,
     Episodes,
@@ -87,8 +88,7 @@ def check_shares(shares: npt.ArrayLike, n_loggers: int | None = None) -> FloatAr
 
 def check_weighting(weighting: str) -> str:
     """``weighting`` if it is one of :data:`WEIGHTINGS`."""
-    if weighting not in WEIGHTINGS:
-        raise OPEInputError(f"unknown weighting {weighting!r}; valid: {', '.join(WEIGHTINGS)}")
+    one_of(weighting, WEIGHTINGS, "weighting", OPEInputError)
     return weighting
 
 

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from drive_il.errors import DriveILError
+from drive_il.errors import DriveILError, one_of
 from drive_il.ope.classes import lumped, merge_equivalent
 from drive_il.ope.estimators import (
     ESTIMATORS,
@@ -70,10 +70,9 @@ def parse_estimators(spec: str | Sequence[str]) -> tuple[str, ...]:
     names = [s.strip() for s in spec.split(",")] if isinstance(spec, str) else list(spec)
     names = [s for s in names if s]
     if not names:
-        raise DriveILError(f"no estimator given; valid: {', '.join(ESTIMATORS)}")
+        raise DriveILError(f"no estimator given; choose from {', '.join(ESTIMATORS)}")
     for s in names:
-        if s not in ESTIMATORS:
-            raise DriveILError(f"unknown estimator {s!r}; valid: {', '.join(ESTIMATORS)}")
+        one_of(s, ESTIMATORS, "estimator")
     return tuple(dict.fromkeys(names))
 
 

@@ -453,7 +453,7 @@ def greedy_logged_dir(tmp_path_factory, logged):
         (("--n-bootstrap", "0"), "--n-bootstrap: must be >= 1"),
         (("--gamma", "1.5"), "--gamma: must be in [0, 1]"),
         (("--gamma", "nan"), "--gamma: must be a finite number"),
-        (("--estimators", "is,foo"), "unknown estimator 'foo'; valid: is, pdis"),
+        (("--estimators", "is,foo"), "unknown estimator 'foo'; choose from is, pdis"),
         (("--estimators", ","), "no estimator given"),
         (("--workers", "-2"), "--workers"),
         (("--bootstrap-seed", "-1"), "--bootstrap-seed: must be >= 0"),

@@ -216,7 +216,7 @@ def test_feature_subset_validation():
         feature_columns(["collision", "speed", "speed"])
     with pytest.raises(DriveILError, match="variant"):
         ApprenticeshipConfig(variant="gradient").validate()  # type: ignore[arg-type]
-    with pytest.raises(DriveILError, match="mixture or best"):
+    with pytest.raises(DriveILError, match="choose from mixture, best"):
         ApprenticeshipConfig(policy="worst").validate()  # type: ignore[arg-type]
     bad_planner = dataclasses.replace(ApprenticeshipConfig().planner, lookahead_steps=-1)
     with pytest.raises(DriveILError, match="lookahead_steps"):
@@ -336,7 +336,7 @@ def test_checkpoint_round_trip_weights_only(tmp_path):
     from drive_il.policies import load_policy as load_any
 
     assert isinstance(load_any(str(path)), PlannerMixture)
-    with pytest.raises(DriveILError, match="mixture or best"):
+    with pytest.raises(DriveILError, match="choose from mixture, best"):
         load_policy({**res.model, "policy": "worst"}, "c")
 
 

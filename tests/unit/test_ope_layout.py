@@ -25,9 +25,12 @@ def _imports(path: Path) -> set[str]:
     return out
 
 
-@pytest.mark.parametrize("name", ["estimators", "fqe", "tabular", "mixture", "classes"])
+@pytest.mark.parametrize(
+    "name", ["estimators", "fqe", "tabular", "mixture", "control_variates", "classes"]
+)
 def test_estimators_fqe_and_tabular_are_pure_numpy(name: str) -> None:
     allowed = {"drive_il.errors", "drive_il.ope.estimators", "numpy", "numpy.typing"}
+    allowed |= {"drive_il.ope.control_variates"}  # pure numpy itself (its own case)
     others = {
         m for m in _imports(OPE / f"{name}.py") if m.split(".")[0] not in sys.stdlib_module_names
     }

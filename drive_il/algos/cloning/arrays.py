@@ -8,8 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from drive_il.envs import OBS_TYPES
-from drive_il.errors import DriveILError
+from drive_il.errors import DriveILError, one_of
 from drive_il.spaces import N_ACTIONS, OBS_DIM
 from drive_il.types import Trajectory
 
@@ -88,8 +87,7 @@ def demos_to_arrays(
 
 def check_obs_shape(obs_type: str, shape: tuple[int, ...]) -> None:
     """One-line error unless ``shape`` is the observation shape of ``obs_type``."""
-    if obs_type not in OBS_SHAPES:
-        raise DriveILError(f"unknown observation type {obs_type!r}; choose from {OBS_TYPES}")
+    one_of(obs_type, OBS_SHAPES, "observation type")
     if tuple(shape) != OBS_SHAPES[obs_type]:
         raise DriveILError(
             f"{obs_type!r} observations must have shape {OBS_SHAPES[obs_type]}, got {tuple(shape)}"

@@ -60,7 +60,7 @@ from drive_il.algos.cloning.labels import (
     tie_labeler,
     training_seeds,
 )
-from drive_il.errors import DriveILError
+from drive_il.errors import DriveILError, one_of
 from drive_il.planners.config import q_to_probs
 from drive_il.policies import Greedy
 from drive_il.seeds import episode_block
@@ -145,10 +145,7 @@ class DAggerConfig:
     def validate(self) -> None:
         check_finite_fields(self)
         check_round_fields(self, self.episode_seeds())
-        require(
-            self.queries in QUERY_MODES,
-            f"unknown queries {self.queries!r}; choose from {QUERY_MODES}",
-        )
+        one_of(self.queries, QUERY_MODES, "queries")
         in_range("query_share", self.query_share, 0.0, 1.0)
         require(
             self.max_episodes_per_round >= self.episodes_per_round,

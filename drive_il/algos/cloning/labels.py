@@ -25,7 +25,7 @@ import numpy as np
 
 from drive_il.algos.base import Demos, in_range, require
 from drive_il.algos.cloning.arrays import label_costs
-from drive_il.errors import DriveILError
+from drive_il.errors import DriveILError, one_of
 from drive_il.policies import observation_probs
 from drive_il.seeds import DEMO_SEED_STRIDE, MAX_EPISODES, episode_block
 from drive_il.spaces import LANE_CHANGE_ACTIONS
@@ -252,10 +252,7 @@ def check_round_fields(cfg: Any, episode_seeds: int, *, positive_decay: bool = F
         cfg.episodes_per_round >= 1,
         f"episodes_per_round must be >= 1, got {cfg.episodes_per_round}",
     )
-    require(
-        cfg.beta in BETA_SCHEDULES,
-        f"unknown beta schedule {cfg.beta!r}; choose from {BETA_SCHEDULES}",
-    )
+    one_of(cfg.beta, BETA_SCHEDULES, "beta schedule")
     require(cfg.beta_rampdown >= 1, f"beta_rampdown must be >= 1, got {cfg.beta_rampdown}")
     in_range("beta_decay", cfg.beta_decay, 0.0, 1.0, lo_open=positive_decay)
     require(

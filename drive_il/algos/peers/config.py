@@ -10,6 +10,7 @@ import typing
 from typing import Literal
 
 from drive_il.algos.base import at_least, check_finite_fields, require
+from drive_il.errors import one_of
 
 Activation = Literal["relu", "tanh"]
 ACTIVATION_NAMES: tuple[str, ...] = typing.get_args(Activation)
@@ -24,10 +25,7 @@ def check_widths(name: str, widths: tuple[int, ...]) -> None:
 
 
 def check_activation(name: str, value: str) -> None:
-    require(
-        value in ACTIVATION_NAMES,
-        f"unknown {name} {value!r}; choose from {', '.join(ACTIVATION_NAMES)}",
-    )
+    one_of(value, ACTIVATION_NAMES, name)
 
 
 @dataclasses.dataclass(frozen=True)

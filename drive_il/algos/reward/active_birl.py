@@ -54,6 +54,7 @@ from drive_il.algos.reward.posterior import (
     spread,
 )
 from drive_il.algos.reward.posterior import describe as describe_posterior
+from drive_il.errors import one_of
 from drive_il.planners.config import PlannerConfig
 from drive_il.seeds import DEMO_SEED_STRIDE, episode_block
 
@@ -119,10 +120,7 @@ class ActiveBIRLConfig:
 
     def validate(self) -> None:
         check_finite_fields(self)
-        require(
-            self.selection in SELECTIONS,
-            f"unknown selection {self.selection!r}; choose from {SELECTIONS}",
-        )
+        one_of(self.selection, SELECTIONS, "selection")
         at_least(self, 1, "queries", "queries_per_round")
         require(
             self.queries_per_round <= self.queries,

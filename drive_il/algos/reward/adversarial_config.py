@@ -14,6 +14,7 @@ from drive_il.algos.peers.config import Activation, check_activation
 from drive_il.algos.peers.config import check_widths as check_layers
 from drive_il.algos.reward.gcl import check_sampler, check_widths, sampler_config
 from drive_il.algos.reward.trex import LEVELS
+from drive_il.errors import one_of
 from drive_il.planners.config import PlannerConfig, planner_field
 from drive_il.seeds import DEMO_SEED_STRIDE
 
@@ -155,11 +156,8 @@ class AdversarialConfig:
 
     def validate(self) -> None:
         check_finite_fields(self)
-        require(self.variant in VARIANTS, f"unknown variant {self.variant!r}; choose {VARIANTS}")
-        require(
-            self.generator in GENERATORS,
-            f"unknown generator {self.generator!r}; choose from {', '.join(GENERATORS)}",
-        )
+        one_of(self.variant, VARIANTS, "variant")
+        one_of(self.generator, GENERATORS, "generator")
         require(
             self.env_step_budget >= 1,
             f"env_step_budget must be >= 1 environment step, got {self.env_step_budget}",
@@ -168,7 +166,7 @@ class AdversarialConfig:
         check_widths("hidden_sizes", self.hidden_sizes)
         check_widths("shaping_hidden_sizes", self.shaping_hidden_sizes)
         at_least(self, 1, "disc_steps", "batch_size")
-        require(self.level in LEVELS, f"unknown level {self.level!r}; choose from {LEVELS}")
+        one_of(self.level, LEVELS, "level")
         require(
             self.level == "none" or self.reward_bound == 0,
             "level demo-min shifts an unbounded reward: set reward_bound 0 or level none",

@@ -54,7 +54,7 @@ import numpy as np
 
 from drive_il.algos.base import Demos, Result, at_least, check_finite_fields, records_curve, require
 from drive_il.algos.reward.model import feature_columns, full_weights
-from drive_il.errors import DriveILError
+from drive_il.errors import DriveILError, one_of
 from drive_il.planners.config import PlannerConfig, planner_field
 from drive_il.seeds import EVAL_SEED_BASE
 from drive_il.spaces import N_FEATURES, REWARD_FEATURES
@@ -124,14 +124,8 @@ class ApprenticeshipConfig:
 
     def validate(self) -> None:
         check_finite_fields(self)
-        require(
-            self.variant in VARIANTS,
-            f"unknown variant {self.variant!r}; choose from {VARIANTS}",
-        )
-        require(
-            self.policy in POLICIES,
-            f"unknown apprenticeship policy {self.policy!r}; choose mixture or best",
-        )
+        one_of(self.variant, VARIANTS, "variant")
+        one_of(self.policy, POLICIES, "apprenticeship policy")
         at_least(self, 1, "iterations", "episodes")
         require(0.0 < self.gamma <= 1.0, f"gamma must lie in (0, 1], got {self.gamma}")
         require(self.eps >= 0.0, f"eps must be >= 0, got {self.eps}")
@@ -229,11 +223,10 @@ class Apprentice:
         return self.mixture_policy().components(name)
 
     def policy(self, which: str, name: str | None = None) -> Policy:
+        one_of(which, POLICIES, "apprenticeship policy")
         if which == "mixture":
             return self.mixture_policy(name or "apprenticeship-mixture")
-        if which == "best":
-            return self.best_policy(name or "apprenticeship-best")
-        raise DriveILError(f"unknown apprenticeship policy {which!r}; choose mixture or best")
+        return self.best_policy(name or "apprenticeship-best")
 
     def model(self) -> dict[str, Any]:
         """Plain data: the rewards (:func:`~drive_il.algos.reward.model.reward_state`), the
@@ -459,8 +452,7 @@ def train(
 def load_policy(model: dict[str, Any], name: str) -> Policy:
     """The saved mixture, or the best single planner (the model's ``policy``)."""
     which = str(model["policy"])
-    if which not in POLICIES:
-        raise DriveILError(f"unknown apprenticeship policy {which!r}; choose mixture or best")
+    one_of(which, POLICIES, "apprenticeship policy")
     return Apprentice.from_model(model).policy(which, name)
 
 

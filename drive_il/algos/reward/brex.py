@@ -87,7 +87,7 @@ from drive_il.algos.reward.posterior import (
     validate_posterior_fields,
 )
 from drive_il.algos.reward.trex import LEVELS
-from drive_il.errors import DriveILError
+from drive_il.errors import DriveILError, one_of
 from drive_il.planners.config import PlannerConfig, planner_field
 
 __all__ = ["bench_curves", "bench_tables", "describe", "load_policy", "train"]
@@ -164,11 +164,8 @@ class BREXConfig:
 
     def validate(self) -> None:
         validate_posterior_fields(self)
-        require(self.rank_by in RANK_BY, f"unknown rank_by {self.rank_by!r}; choose {RANK_BY}")
-        require(
-            self.feature_source in FEATURE_SOURCES,
-            f"unknown feature_source {self.feature_source!r}; choose from {FEATURE_SOURCES}",
-        )
+        one_of(self.rank_by, RANK_BY, "rank_by")
+        one_of(self.feature_source, FEATURE_SOURCES, "feature_source")
         if self.feature_source == "trex":
             require(
                 self.features == DEFAULT_FEATURES and self.feature_scales == DEFAULT_SCALES,
@@ -181,10 +178,7 @@ class BREXConfig:
                 "(drive-il train trex --hidden-sizes ...)",
             )
             require(self.trex_member >= -1, f"trex_member must be >= -1, got {self.trex_member}")
-            require(
-                self.trex_level in LEVELS,
-                f"unknown trex_level {self.trex_level!r}; choose from {LEVELS}",
-            )
+            one_of(self.trex_level, LEVELS, "trex_level")
         else:
             require(
                 not self.trex_model and self.trex_member == 0 and self.trex_level == "demo-min",

@@ -59,8 +59,8 @@ import sys
 import time
 from typing import TYPE_CHECKING, Any, Literal
 
-from drive_il.algos.base import Demos, Result, at_least, check_finite_fields, records_curve, require
-from drive_il.errors import DriveILError
+from drive_il.algos.base import Demos, Result, at_least, check_finite_fields, records_curve
+from drive_il.errors import DriveILError, one_of
 from drive_il.planners.config import PlannerConfig, planner_field
 from drive_il.spaces import N_FEATURES
 
@@ -146,7 +146,7 @@ class MaxEntConfig:
 
     def validate(self) -> None:
         check_finite_fields(self)
-        require(self.model in MODELS, f"unknown reward model {self.model!r}; choose from {MODELS}")
+        one_of(self.model, MODELS, "reward model")
         if self.model == "deep" and (
             not self.hidden_sizes or any(int(h) < 1 for h in self.hidden_sizes)
         ):

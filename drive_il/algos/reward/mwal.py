@@ -39,7 +39,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 
 from drive_il.algos.base import Demos, Result, at_least, check_finite_fields, records_curve, require
-from drive_il.errors import DriveILError
+from drive_il.errors import DriveILError, one_of
 from drive_il.planners.config import PlannerConfig, planner_field
 from drive_il.seeds import EVAL_SEED_BASE, ROLLOUT_SEED_BASE
 from drive_il.spaces import FEATURE_INDEX, N_FEATURES
@@ -126,7 +126,7 @@ class MWALConfig:
             f"seed_base must lie in [{ROLLOUT_SEED_BASE}, {EVAL_SEED_BASE - 400_000}) "
             "(the rollout band)",
         )
-        require(self.policy in POLICIES, f"unknown policy {self.policy!r}; choose {POLICIES}")
+        one_of(self.policy, POLICIES, "policy")
         self.planner.validate()
 
     def columns(self, horizon: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

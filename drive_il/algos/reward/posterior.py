@@ -45,7 +45,7 @@ from drive_il.algos.reward.model import (
     subset_scales,
 )
 from drive_il.algos.reward.model import embedding as embedding_of
-from drive_il.errors import DriveILError
+from drive_il.errors import DriveILError, one_of
 from drive_il.planners.config import PlannerConfig
 from drive_il.spaces import N_FEATURES, REWARD_FEATURES
 
@@ -90,9 +90,7 @@ class SamplerConfig:
 
     def validate(self) -> None:
         check_sampler_args(self.chains, self.samples, self.burn_in, self.thin, self.step)
-        require(
-            self.proposal in PROPOSALS, f"unknown proposal {self.proposal!r}; choose {PROPOSALS}"
-        )
+        one_of(self.proposal, PROPOSALS, "proposal")
         require(
             self.init_candidates == 0 or self.init_candidates >= self.chains,
             f"init_candidates must be 0 or >= chains ({self.chains}), got {self.init_candidates}",
@@ -105,7 +103,7 @@ def validate_posterior_fields(cfg: Any) -> tuple[np.ndarray, np.ndarray]:
     returns the feature columns and scales."""
     check_finite_fields(cfg)
     require(cfg.beta > 0, f"beta must be finite and > 0, got {cfg.beta}")
-    require(cfg.policy in POLICIES, f"unknown policy {cfg.policy!r}; choose from {POLICIES}")
+    one_of(cfg.policy, POLICIES, "policy")
     in_range("value_gamma", cfg.value_gamma, 0.0, 1.0, lo_open=True)
     require(cfg.random_episodes >= 0, f"random_episodes must be >= 0, got {cfg.random_episodes}")
     cfg.sampler.validate()

@@ -47,6 +47,7 @@ import numpy as np
 
 from drive_il.algos.base import Demos, Result, at_least, check_finite_fields, require
 from drive_il.algos.reward.trex import TREXConfig
+from drive_il.errors import one_of
 from drive_il.seeds import EVAL_SEED_BASE, ROLLOUT_SEED_BASE
 from drive_il.spaces import N_FEATURES
 
@@ -116,14 +117,8 @@ class PreferencesConfig:
             f"queries must be >= rounds (one a round at least), got {self.queries}",
         )
         at_least(self, 1, "episodes_per_round", "fragment_length", "candidates")
-        require(
-            self.selection in SELECTIONS,
-            f"unknown selection {self.selection!r}; choose from {SELECTIONS}",
-        )
-        require(
-            self.after_crash in AFTER_CRASH,
-            f"unknown after_crash {self.after_crash!r}; choose from {AFTER_CRASH}",
-        )
+        one_of(self.selection, SELECTIONS, "selection")
+        one_of(self.after_crash, AFTER_CRASH, "after_crash")
         require(self.rationality > 0, f"rationality must be > 0, got {self.rationality}")
         require(
             0.0 <= self.label_noise <= 0.5,

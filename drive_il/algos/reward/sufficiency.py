@@ -82,7 +82,7 @@ from drive_il.algos.reward.posterior import (
     spread,
 )
 from drive_il.algos.reward.posterior import describe as describe_posterior
-from drive_il.errors import DriveILError
+from drive_il.errors import DriveILError, one_of
 
 __all__ = ["SufficiencyConfig", "bench_curves", "describe", "for_budget", "load_policy", "train"]
 
@@ -161,10 +161,7 @@ class SufficiencyConfig:
             f"got {self.initial_demos}",
         )
         at_least(self, 1, "rollouts")
-        require(
-            self.reference in REFERENCES,
-            f"unknown reference {self.reference!r}; choose from {REFERENCES}",
-        )
+        one_of(self.reference, REFERENCES, "reference")
         at_least(self, 1, "reference_samples", "warm_samples")
         require(
             0 <= self.warm_burn_in < self.warm_samples,

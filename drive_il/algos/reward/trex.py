@@ -45,7 +45,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 
 from drive_il.algos.base import Demos, Result, at_least, check_finite_fields, require
-from drive_il.errors import DriveILError
+from drive_il.errors import DriveILError, one_of
 from drive_il.planners.config import PlannerConfig, planner_field
 
 if TYPE_CHECKING:
@@ -129,8 +129,8 @@ class TREXConfig:
         require(self.lr > 0, f"lr must be > 0, got {self.lr}")
         at_least(self, 0, "weight_decay", "reward_l2")
         at_least(self, 1, "epochs", "batch_size")
-        require(self.level in LEVELS, f"unknown level {self.level!r}; choose from {LEVELS}")
-        require(self.labels in LABELS, f"unknown labels {self.labels!r}; choose from {LABELS}")
+        one_of(self.level, LEVELS, "level")
+        one_of(self.labels, LABELS, "labels")
         if self.ranking:
             from drive_il.algos.reward.ranking import parse_ranking
 
