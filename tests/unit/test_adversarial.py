@@ -251,9 +251,11 @@ def test_each_generator_reads_its_own_discriminator_schedule():
     cfg = dataclasses.replace(AdversarialConfig(), disc_steps=7, batch_size=9, lr=0.5)
     assert cfg.disc_schedule() == DiscSchedule(7, 9, 0.5)
     ppo = dataclasses.replace(cfg, generator="ppo")
-    assert ppo.disc_schedule() == DiscSchedule(4, 256, 1e-3)  # the ppo_disc_* fields
+    assert ppo.disc_schedule() == DiscSchedule(4, 256, 1e-3, "ppo_disc_batch_size")  # ppo_disc_*
     airl = get("airl").default_config()
-    assert dataclasses.replace(airl, generator="ppo").disc_schedule() == DiscSchedule(50, 128, 3e-3)
+    assert dataclasses.replace(airl, generator="ppo").disc_schedule() == DiscSchedule(
+        50, 128, 3e-3, "ppo_disc_batch_size"
+    )
     assert airl.ppo_ent_coef == 0.0 and get("gail").default_config().ppo_ent_coef == 0.01
 
 

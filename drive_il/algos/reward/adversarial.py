@@ -97,8 +97,8 @@ def check_demos(cfg: AdversarialConfig, demos: Demos) -> None:
             demos.obs_type == "features",
             f"the PPO generator acts on the 'features' observation, not {demos.obs_type!r}",
         )
-    batch = cfg.disc_schedule().batch_size
-    field = "ppo_disc_batch_size" if cfg.generator == "ppo" else "batch_size"
+    schedule = cfg.disc_schedule()
+    batch, field = schedule.batch_size, schedule.batch_field
     require(
         demos.steps >= batch,
         f"{name} needs at least {field}={batch} demonstrated transitions (one "

@@ -25,11 +25,13 @@ GENERATORS = ("planner", "ppo")
 @dataclasses.dataclass(frozen=True)
 class DiscSchedule:
     """The discriminator's update in each round: ``steps`` Adam steps at ``lr``, each on
-    ``batch_size`` demonstrated and as many generator transitions."""
+    ``batch_size`` demonstrated and as many generator transitions; ``batch_field`` names the
+    config field ``batch_size`` comes from (for error messages)."""
 
     steps: int
     batch_size: int
     lr: float
+    batch_field: str = "batch_size"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -143,7 +145,10 @@ class AdversarialConfig:
         """The generator's discriminator schedule: ``disc_steps``, ``batch_size``, ``lr`` with
         the planner, ``ppo_disc_steps``, ``ppo_disc_batch_size``, ``ppo_disc_lr`` with PPO."""
         if self.generator == "ppo":
-            return DiscSchedule(self.ppo_disc_steps, self.ppo_disc_batch_size, self.ppo_disc_lr)
+            return DiscSchedule(
+                self.ppo_disc_steps, self.ppo_disc_batch_size, self.ppo_disc_lr,
+                batch_field="ppo_disc_batch_size",
+            )  # fmt: skip
         return DiscSchedule(self.disc_steps, self.batch_size, self.lr)
 
     def rollout_steps(self) -> int:
