@@ -254,9 +254,10 @@ def config_from_args(cfg: Any, args: argparse.Namespace, *, prefix: str = "cfg."
 
 
 def field_value(cfg: Any, name: str, text: str) -> Any:
-    """``text`` as the value of ``cfg``'s top-level scalar field ``name`` (bool: ``true`` or
-    ``false``; int, float, str), for ``FIELD=VALUE`` overrides; a one-line error for an unknown
-    or non-scalar field or a value of the wrong type."""
+    """``text`` as the value of ``cfg``'s top-level field ``name`` (bool: ``true`` or
+    ``false``; int, float, str; a tuple of words, comma-separated), for ``FIELD=VALUE``
+    overrides; a one-line error for an unknown field, one of another type, or a value of the
+    wrong type."""
     cls = type(cfg).__name__
     if name not in {f.name for f in dataclasses.fields(cfg)}:
         raise DriveILError(f"{cls} has no field {name!r}")
@@ -265,8 +266,12 @@ def field_value(cfg: Any, name: str, text: str) -> Any:
         if text not in ("true", "false"):
             raise DriveILError(f"{cls}.{name} is true or false, got {text!r}")
         return text == "true"
+    if isinstance(cur, tuple) and all(isinstance(x, str) for x in cur):
+        return names(text)  # a list of words, comma-separated
     if not isinstance(cur, (int, float, str)):
-        raise DriveILError(f"{cls}.{name} is not a number or a word: it cannot be set here")
+        raise DriveILError(
+            f"{cls}.{name} is not a number, a word or a list of words: it cannot be set here"
+        )
     try:
         return type(cur)(text)
     except ValueError:

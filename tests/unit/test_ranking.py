@@ -169,3 +169,62 @@ def test_rung_policy_spec_builds_the_rung_and_checks_its_names():
     ]:
         with pytest.raises(DriveILError, match=msg):
             check_policy_spec(bad)
+
+
+def test_restricted_reward_ignores_the_features_outside_its_columns():
+    rng = np.random.default_rng(3)
+    mean, std = rng.normal(size=14), rng.uniform(0.5, 2, size=14)
+    layers = [
+        (rng.normal(size=(14, 4)), rng.normal(size=4)),
+        (rng.normal(size=(4, 1)), rng.normal(size=1)),
+    ]
+    full = LearnedReward(mean, std, 0.0, layers, (rng.normal(size=(14, 1)), rng.normal(size=1)))
+    cols = np.array([0, 2, 5])
+    part = full.restricted(cols)
+    x = rng.normal(size=(6, 14))
+    y = x.copy()
+    y[:, [c for c in range(14) if c not in cols]] = rng.normal(size=(6, 11)) * 10
+    np.testing.assert_allclose(part(y), part(x))  # blind to the other columns
+    at_mean = x.copy()
+    at_mean[:, [c for c in range(14) if c not in cols]] = mean[
+        [c for c in range(14) if c not in cols]
+    ]
+    np.testing.assert_allclose(part(at_mean), full(at_mean))  # and unchanged where they are 0
+
+
+def test_trex_on_a_feature_subset_weights_only_those_features():
+    """Trajectories ranked by their summed speed, with a distractor (speed_high) equal to the
+    speed: on every feature the fit may use either; on (collision, speed) only the speed."""
+    from drive_il.algos.reward.trex import TREXConfig, fit_ranking
+    from drive_il.spaces import FEATURE_INDEX, REWARD_FEATURES
+
+    rng = np.random.default_rng(0)
+    feats = []
+    for level in np.linspace(0.1, 0.9, 8):
+        f = rng.uniform(0, 1, size=(20, len(REWARD_FEATURES))) * 0.1
+        f[:, FEATURE_INDEX["speed"]] = level + rng.normal(0, 0.01, 20)
+        f[:, FEATURE_INDEX["speed_high"]] = f[:, FEATURE_INDEX["speed"]]
+        feats.append(f)
+    pairs = np.array([(i, j) for i in range(8) for j in range(i + 1, 8)])  # (worse, better)
+    cfg = TREXConfig(features=("collision", "speed"), ensemble=2, pairs=500, heldout_pairs=50,
+                     snippet_length=10, lr=0.03)  # fmt: skip
+    fit = fit_ranking(cfg, feats, pairs, seed=0)
+    w = fit.reward.linear_weights()
+    assert w["speed"] > 0
+    assert all(w[n] == 0.0 for n in REWARD_FEATURES if n not in ("collision", "speed"))
+    assert fit.heldout_accuracy > 0.9
+
+
+def test_trex_feature_subset_is_checked():
+    from drive_il.algos.reward.preferences import PreferencesConfig
+    from drive_il.algos.reward.trex import TREXConfig
+    from drive_il.cli.options import field_value
+
+    with pytest.raises(DriveILError, match="must include 'collision'"):
+        TREXConfig(features=("speed",)).validate()
+    with pytest.raises(DriveILError, match="unknown reward feature"):
+        TREXConfig(features=("collision", "nope")).validate()
+    subset = TREXConfig(features=("collision", "speed"))
+    with pytest.raises(DriveILError, match="fits the reward on every feature"):
+        PreferencesConfig(trex=subset).validate()
+    assert field_value(TREXConfig(), "features", "collision, speed") == ("collision", "speed")

@@ -130,6 +130,32 @@ class LearnedReward:
             r = self.bound * np.tanh(r / self.bound)
         return r
 
+    def restricted(self, columns: np.ndarray) -> LearnedReward:
+        """The same model with the input weights of every feature outside ``columns`` set to 0,
+        so that it ignores those features wherever it is evaluated (the planner's grid
+        included). Fitted on steps whose excluded features are constant (standardized to 0),
+        it is the same function on them."""
+        off = np.setdiff1d(np.arange(self.mean.size), np.asarray(columns, dtype=int))
+        (w0, b0), *rest = self.layers
+        w0 = w0.copy()
+        w0[off] = 0.0
+        skip = None
+        if self.skip is not None:
+            skip = (self.skip[0].copy(), self.skip[1])
+            skip[0][off] = 0.0
+        return LearnedReward(self.mean, self.std, self.bound, [(w0, b0), *rest], skip)
+
+
+def without_columns(features: Sequence[np.ndarray], columns: np.ndarray) -> list[np.ndarray]:
+    """Copies of per-step feature arrays (..., k) with every column outside ``columns`` set to
+    0 (a constant: :func:`~drive_il.algos.reward.bradley_terry.standardization` maps it to 0)."""
+    out = []
+    for f in features:
+        g = np.zeros_like(np.asarray(f, dtype=np.float64))
+        g[..., columns] = np.asarray(f, dtype=np.float64)[..., columns]
+        out.append(g)
+    return out
+
 
 RewardModel = LinearReward | LearnedReward
 """What :func:`reward_state` saves."""

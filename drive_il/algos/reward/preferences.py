@@ -49,7 +49,7 @@ from drive_il.algos.base import Demos, Result, at_least, check_finite_fields, re
 from drive_il.algos.reward.trex import TREXConfig
 from drive_il.errors import one_of
 from drive_il.seeds import EVAL_SEED_BASE, ROLLOUT_SEED_BASE
-from drive_il.spaces import N_FEATURES
+from drive_il.spaces import N_FEATURES, REWARD_FEATURES
 
 if TYPE_CHECKING:
     from drive_il.algos.reward.model import LearnedReward
@@ -119,6 +119,11 @@ class PreferencesConfig:
         at_least(self, 1, "episodes_per_round", "fragment_length", "candidates")
         one_of(self.selection, SELECTIONS, "selection")
         one_of(self.after_crash, AFTER_CRASH, "after_crash")
+        require(
+            tuple(self.trex.features) == REWARD_FEATURES,
+            "the preference learner fits the reward on every feature; --fit-features is T-REX's "
+            "and D-REX's",
+        )
         require(self.rationality > 0, f"rationality must be > 0, got {self.rationality}")
         require(
             0.0 <= self.label_noise <= 0.5,

@@ -45,8 +45,10 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 
 from drive_il.algos.base import Demos, Result, at_least, check_finite_fields, require
+from drive_il.algos.reward.model import feature_columns
 from drive_il.errors import DriveILError, one_of
 from drive_il.planners.config import PlannerConfig, planner_field
+from drive_il.spaces import REWARD_FEATURES
 
 if TYPE_CHECKING:
     from drive_il.algos.reward.model import LearnedReward
@@ -100,6 +102,9 @@ class TREXConfig:
     labels: Literal["ranking", "returns"] = "ranking"
     """What decides a snippet pair (see the module doc): the trajectories' ranking (T-REX), or
     a synthetic labeler on the snippets' true returns (the preference peers' setting)."""
+    features: tuple[str, ...] = REWARD_FEATURES
+    """The per-step features the reward sees (names from REWARD_FEATURES, ``collision``
+    among them); the others get no weight. Default: all."""
     planner: PlannerConfig = planner_field()
     """The planner the learned reward drives (the experts' settings)."""
 
@@ -131,6 +136,7 @@ class TREXConfig:
         at_least(self, 1, "epochs", "batch_size")
         one_of(self.level, LEVELS, "level")
         one_of(self.labels, LABELS, "labels")
+        feature_columns(self.features)
         if self.ranking:
             from drive_il.algos.reward.ranking import parse_ranking
 
@@ -198,12 +204,16 @@ def fit_ranking(
     trajectory indices) of trajectories with per-step ``features`` (see the module doc);
     ``rewards``, the per-step environment rewards, where ``cfg.labels == "returns"``."""
     from drive_il.algos.reward import bradley_terry as bt
-    from drive_il.algos.reward.model import demo_min_offset, mean_reward
+    from drive_il.algos.reward.model import demo_min_offset, mean_reward, without_columns
     from drive_il.algos.reward.ranking import check_snippet_length, flip_pairs, sample_snippets
 
     t0 = time.perf_counter()
     lens = [len(f) for f in features]
     check_snippet_length(cfg.snippet_length, lens)
+    columns = feature_columns(cfg.features)
+    subset = len(columns) < len(REWARD_FEATURES)
+    if subset:
+        features = without_columns(features, columns)
     rng = np.random.default_rng([seed, 0])
     pairs = flip_pairs(true_pairs, cfg.flip_share, rng)
     mean, std = bt.standardization(features)
@@ -226,7 +236,7 @@ def fit_ranking(
         member, acc = bt.fit_member(
             snips, mean, std, settings, seed=seed * 1000 + m, labels=answers
         )
-        members.append(member)
+        members.append(member.restricted(columns) if subset else member)
         accs.append(acc)
     held = sample_snippets(
         features,
