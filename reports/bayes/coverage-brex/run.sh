@@ -22,3 +22,6 @@ P=(); for p in expert:fast+eps=0.1 expert:fast+eps=0.25 expert:fast+eps=0.5 expe
     "$O/bc-fast-s3.pt" "$O/dagger-fast-s3.pt" "$O/birl-fast-s0.pt"; do P+=(--policy "$p"); done
 python scripts/bayes_coverage.py "${M[@]}" "${P[@]}" --expert fast --episodes 20 --seed 3320000 \
   --reference rollouts --out reports/bayes/coverage-brex
+# a replication on a second fresh range, the same posteriors and policies
+python scripts/bayes_coverage.py "${M[@]}" "${P[@]}" --expert fast --episodes 20 --seed 3330000 \
+  --reference rollouts --out reports/bayes/coverage-brex/replication
