@@ -197,7 +197,8 @@ def add_config_options(
     """One option per field of the config instance ``cfg`` (its values are the defaults shown)
     but the top-level fields named in ``fixed``; ``dest`` is ``prefix + field``, default None
     (unset). Nested configs get their own group with ``dest`` ``prefix + field + '.' +
-    subfield`` (and flags prefixed by the field's ``flag_prefix`` metadata, if any)."""
+    subfield`` (and flags prefixed by the field's ``flag_prefix`` metadata, if any; its
+    ``fixed`` metadata names subfields that get no option)."""
     cls: type = type(cfg)
     hints = typing.get_type_hints(cls)
     docs = field_docs(cls)
@@ -215,6 +216,7 @@ def add_config_options(
                 prefix=f"{prefix}{f.name}.",
                 title=docs.get(f.name) or f.name,
                 flag_prefix=flag_prefix + f.metadata.get("flag_prefix", ""),
+                fixed=f.metadata.get("fixed", ()),
             )
             continue
         kw = _kwargs(hint)

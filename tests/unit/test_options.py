@@ -124,3 +124,17 @@ def test_bad_overrides_are_one_line_errors(item, needle):
     with pytest.raises(DriveILError) as e:
         with_overrides(Scalars(), [item])
     assert needle in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_nested_configs_fixed_subfields_get_no_option():
+    @dataclasses.dataclass(frozen=True)
+    class Holder:
+        inner: Inner = dataclasses.field(
+            default=Inner(), metadata={"flag_prefix": "in-", "fixed": ("steps",)}
+        )
+
+    p = Parser(prog="drive-il test")
+    add_config_options(p, Holder())
+    assert config_from_args(Holder(), p.parse_args(["--in-gamma", "0.5"])).inner.gamma == 0.5
+    with pytest.raises(SystemExit):
+        p.parse_args(["--in-steps", "4"])

@@ -92,7 +92,7 @@ class PreferencesConfig:
     seed_base: int = ROLLOUT_SEED_BASE + 5_000
     """First reset seed of the rollouts (training seed s adds 10000 (s mod 40)); rollout band."""
     trex: TREXConfig = dataclasses.field(
-        default_factory=TREXConfig, metadata={"flag_prefix": "fit-"}
+        default_factory=TREXConfig, metadata={"flag_prefix": "fit-", "fixed": ("features",)}
     )
     """The reward ensemble, its Bradley-Terry fit, level and planner (T-REX's; its snippet,
     ranking and flip options are unused here)."""
