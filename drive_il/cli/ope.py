@@ -466,6 +466,7 @@ def add_ope_parser(subparsers: Any) -> argparse.ArgumentParser:
 def _ope_arguments(p: argparse.ArgumentParser) -> None:
     from drive_il.ope.estimators import ESTIMATORS
     from drive_il.ope.fqe_features import FQE_FEATURES
+    from drive_il.ope.mixture import WEIGHTINGS
 
     p.add_argument("--logged", required=True, help="dataset folder written by 'drive-il log'")
     p.add_argument(
@@ -493,7 +494,7 @@ def _ope_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--weighting",
         default="balance",
-        choices=("balance", "own", "balance-cv"),
+        choices=WEIGHTINGS,
         help="a log of several loggers: the balance heuristic (the share-weighted mixture of "
         "every logger's probability of each episode), each episode by its own logger, or the "
         "balance heuristic with every logger's density ratio as a control variate (its lower "

@@ -41,7 +41,7 @@ fit uses the pseudo-inverse. The bootstrap refits beta on every resample.
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -56,23 +56,6 @@ from drive_il.ope.estimators import (
 
 RCOND = 1e-10
 """Relative cut-off of the pseudo-inverse of the (standardized) normal equations."""
-
-
-def density_ratios(logger_probs: Sequence[np.ndarray], shares: FloatArray) -> FloatArray:
-    """c_{l,t} = p_l(prefix) / sum_m s_m p_m(prefix), (n, H, L), from per-episode (T, L)
-    probabilities of the logged actions; steps after an episode's end have probability 1 under
-    every logger, so its ratios are carried forward. Inputs are assumed checked (some logger
-    gives every whole episode probability > 0)."""
-    horizon = max(len(e) for e in logger_probs)
-    lp = np.ones((len(logger_probs), horizon, shares.size))
-    for i, e in enumerate(logger_probs):
-        lp[i, : len(e)] = e
-    with np.errstate(divide="ignore"):
-        log_p = np.cumsum(np.log(lp), axis=1)  # -inf once a logger cannot take an action
-    x = np.log(shares)[None, None, :] + log_p
-    top = np.max(x, axis=2, keepdims=True)
-    log_mix = top + np.log(np.sum(np.exp(x - top), axis=2, keepdims=True))
-    return np.exp(log_p - log_mix)
 
 
 def _shift(a: FloatArray, first: float) -> FloatArray:
@@ -112,7 +95,7 @@ def regression_terms(
         if spec.weighted:
             controls.append((w - 1.0)[:, :, None])
             if spec.doubly_robust:
-                controls.append((_shift(w, 1.0) - 1.0)[:, :, None])
+                controls.append((w_prev - 1.0)[:, :, None])
         x = np.concatenate(controls, axis=2)
     ones = np.ones((n, x.shape[1], 1))
     return y, np.concatenate([ones, x], axis=2)
@@ -160,7 +143,7 @@ def cv_result(
     """The regression estimate (module docstring), its percentile bootstrap interval (beta
     refitted on each resample, the resamples of :func:`~drive_il.ope.estimators.bootstrap_values`)
     and the balance weights' diagnostics, from checked rewards, balance log weights (n, H) and
-    :func:`density_ratios`."""
+    the loggers' density ratios (n, H, L) (:func:`~drive_il.ope.mixture.density_ratios`)."""
     y, x = regression_terms(pad(rewards), log_w, ratios, q, v, spec, float(gamma))
     x = _standardized(x)
     n = len(rewards)
@@ -175,4 +158,4 @@ def cv_result(
     return OPEResult(value=value, ess=ess, ci=ci, max_weight=max_weight, n=n, estimator=estimator)
 
 
-__all__ = ["RCOND", "cv_result", "density_ratios", "intercepts", "regression_terms"]
+__all__ = ["RCOND", "cv_result", "intercepts", "regression_terms"]

@@ -201,6 +201,18 @@ def logger_log_weights(
     return np.where(dead, -np.inf, log_w)
 
 
+def density_ratios(logger_probs: Sequence[np.ndarray], shares: FloatArray) -> FloatArray:
+    """c_{l,t} = p_l(prefix) / sum_m s_m p_m(prefix), (n, H, L), the control variates of
+    ``"balance-cv"``: each logger's own balance-heuristic weight, as if it were the target
+    (:func:`logger_log_weights`; 0 once it could not have taken a logged action, carried forward
+    past an episode's end). Inputs are assumed checked."""
+    per_logger = [
+        logger_log_weights(logger_probs, [e[:, k] for e in logger_probs], shares)
+        for k in range(shares.size)
+    ]
+    return np.exp(np.stack(per_logger, axis=2))
+
+
 def estimate_loggers(
     rewards: Episodes,
     logger_probs: Episodes,
@@ -256,7 +268,7 @@ def estimate_loggers(
     q, v = q_and_v(spec, estimator, r, q_values, v_values)
     log_w = logger_log_weights(lp, pe, s, logger=idx, weighting=weighting)
     if weighting == "balance-cv":
-        from drive_il.ope.control_variates import cv_result, density_ratios
+        from drive_il.ope.control_variates import cv_result
 
         return cv_result(
             r, log_w, density_ratios(lp, s), q, v, spec, estimator=estimator, gamma=gamma,
@@ -269,6 +281,7 @@ def estimate_loggers(
 
 __all__ = [
     "WEIGHTINGS",
+    "density_ratios",
     "check_logger_index",
     "check_logger_probs",
     "check_shares",

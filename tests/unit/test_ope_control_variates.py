@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from drive_il.ope import tabular as tb
-from drive_il.ope.control_variates import _standardized, density_ratios, intercepts
+from drive_il.ope.control_variates import _standardized, intercepts
 from drive_il.ope.estimators import OPEInputError, estimate
-from drive_il.ope.mixture import estimate_loggers
+from drive_il.ope.mixture import density_ratios, estimate_loggers
 
 # The two episodes of test_ope_mixture: shares 1/2 each. Episode 0: the loggers give 0.5, 0.25
 # then 0.5, 1; episode 1, one step: 0.2, 0.8.

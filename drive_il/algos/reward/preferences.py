@@ -121,8 +121,8 @@ class PreferencesConfig:
         one_of(self.after_crash, AFTER_CRASH, "after_crash")
         require(
             tuple(self.trex.features) == REWARD_FEATURES,
-            "the preference learner fits the reward on every feature; --fit-features is T-REX's "
-            "and D-REX's",
+            "the preference learner fits the reward on every feature: trex.features must be "
+            "all of REWARD_FEATURES (a subset is T-REX's and D-REX's)",
         )
         require(self.rationality > 0, f"rationality must be > 0, got {self.rationality}")
         require(
