@@ -18,6 +18,15 @@ estimator of the OPE literature (e.g. Voloshin et al. 2021, "Empirical study of 
 evaluation"): no importance weights, so no variance from them, but a bias wherever the target
 goes where the log's states are few or far apart -- "the limitations of model and model-free
 methods": the model's bias against importance sampling's variance.
+
+With a learned termination model (``hazard``: h(i, a), the probability that action a at s_i ends
+the episode in a crash, e.g. a classifier fitted on the log) the crash is taken out of the
+neighbours and put into the model explicitly:
+
+    Q(i, a) = h(i, a) r_crash + (1 - h(i, a)) (1/k) sum_{j in N_k(i, a), j no crash}
+              [ r_j + gamma (1 - done_j) V(j + 1) ]
+
+with r_crash the log's mean reward on a crash step.
 """
 
 from __future__ import annotations
@@ -42,12 +51,15 @@ def knn_model_value(
     classes: Sequence[np.ndarray] | None = None,
     k: int = 5,
     gamma: float = 1.0,
+    hazard: Sequence[np.ndarray] | None = None,
+    crashed: Sequence[bool] | None = None,
 ) -> float:
     """The model-based value (module docstring) of a target from logged episodes: per episode
     ``obs`` (T, d) the observation at each step (before its action), ``acts`` (T,), ``rews``
     (T,), ``target_dists`` (T, N_ACTIONS) the target's distribution at each logged state and
     optionally ``classes`` (T, N_ACTIONS) the action classes. An episode's successor after its
-    last step is the end (a crash or the horizon)."""
+    last step is the end (a crash or the horizon). ``hazard`` (T, N_ACTIONS) per episode, with
+    ``crashed`` (whether each episode's last step was a crash), adds the termination model."""
     if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
         raise OPEInputError(f"k must be an integer >= 1, got {k!r}")
     if not 0.0 <= gamma <= 1.0:
@@ -66,6 +78,7 @@ def knn_model_value(
     starts = np.cumsum(lengths) - lengths
     last = np.zeros(len(a_all), dtype=bool)
     last[starts + lengths - 1] = True
+    h, crash, r_crash = _termination(hazard, crashed, starts + lengths - 1, r_all)
     succ = np.where(last, -1, np.arange(len(a_all)) + 1)
     # a_j "is" action a at s_j when a is equivalent to it there
     if classes is None:
@@ -81,9 +94,9 @@ def knn_model_value(
         nodes = np.flatnonzero(t_all == t)
         q = np.zeros((len(nodes), N_ACTIONS))
         for a in range(N_ACTIONS):
-            pool = np.flatnonzero(takes[:, a] & (t_all == t))
+            pool = np.flatnonzero(takes[:, a] & (t_all == t) & ~crash)
             if pool.size == 0:
-                pool = np.flatnonzero(takes[:, a])
+                pool = np.flatnonzero(takes[:, a] & ~crash)
             if pool.size == 0:  # no logged step ever took a: no model of it
                 q[:, a] = np.nan
                 continue
@@ -91,12 +104,39 @@ def knn_model_value(
             d2 = ((z[nodes, None, :] - z[None, pool, :]) ** 2).sum(axis=2)
             kk = min(k, pool.size)
             near = np.argpartition(d2, kk - 1, axis=1)[:, :kk]
-            q[:, a] = target[near].mean(axis=1)
+            q[:, a] = h[nodes, a] * r_crash + (1.0 - h[nodes, a]) * target[near].mean(axis=1)
         p = pi[nodes]
         if np.isnan(q[p > 0]).any():
             return float("nan")
         value[nodes] = np.sum(p * np.nan_to_num(q), axis=1)
     return float(value[starts].mean())
+
+
+def _termination(
+    hazard: Sequence[np.ndarray] | None,
+    crashed: Sequence[bool] | None,
+    ends: np.ndarray,
+    r_all: FloatArray,
+) -> tuple[FloatArray, npt.NDArray[np.bool_], float]:
+    """The termination model's h (steps, N_ACTIONS), the crash steps the neighbours leave out,
+    and r_crash; without ``hazard`` h is 0 and no step is left out (the plain model)."""
+    none = np.zeros(len(r_all), dtype=bool)
+    if hazard is None:
+        if crashed is not None:
+            raise OPEInputError("crashed is only used with a hazard")
+        return np.zeros((len(r_all), N_ACTIONS)), none, 0.0
+    if crashed is None or len(crashed) != len(ends) or len(hazard) != len(ends):
+        raise OPEInputError(
+            "a hazard needs one (T, N_ACTIONS) array and one crashed flag per episode"
+        )
+    h = np.concatenate([np.asarray(x, np.float64) for x in hazard])
+    if h.shape != (len(r_all), N_ACTIONS) or not np.all((h >= 0.0) & (h <= 1.0)):
+        raise OPEInputError("hazard must be (T, N_ACTIONS) per episode with values in [0, 1]")
+    crash = none.copy()
+    crash[ends[np.asarray(crashed, dtype=bool)]] = True
+    if not crash.any():
+        raise OPEInputError("a hazard needs at least one logged crash (its reward is r_crash)")
+    return h, crash, float(r_all[crash].mean())
 
 
 __all__ = ["knn_model_value"]

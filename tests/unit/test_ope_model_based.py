@@ -62,3 +62,44 @@ def test_close_to_the_exact_value_on_a_covered_tabular_target():
 def test_bad_k(k):
     with pytest.raises(OPEInputError, match="k must be"):
         knn_model_value([np.zeros((1, 1))], [np.array([1])], [np.ones(1)], [_onehot([1])], k=k)
+
+
+def _crash_log() -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
+    # two episodes from obs 0 under FASTER: one drives on (rewards 1, 1), one crashes (reward 0)
+    obs = [np.array([[0.0], [1.0]]), np.array([[0.0]])]
+    return obs, [np.array([3, 3]), np.array([3])], [np.array([1.0, 1.0]), np.array([0.0])]
+
+
+def test_the_termination_model_by_hand():
+    obs, acts, rews = _crash_log()
+    dists = [_onehot([3, 3]), _onehot([3])]
+    plain = knn_model_value(obs, acts, rews, dists, k=2)
+    assert plain == pytest.approx((2.0 + 0.0) / 2)
+    for h in (0.0, 0.25, 1.0):
+        hazard = [np.full((2, N_ACTIONS), h), np.full((1, N_ACTIONS), h)]
+        v = knn_model_value(obs, acts, rews, dists, k=2, hazard=hazard, crashed=[False, True])
+        # the crash leaves the neighbours; at both steps Q = h * r_crash + (1 - h) * (r + V)
+        assert v == pytest.approx((1.0 - h) * (1.0 + (1.0 - h) * 1.0))
+    # the log's own crash frequency per time step (1 of 2 at t = 0, none at t = 1) is the
+    # plain model again
+    empirical = [np.array([[0.5] * N_ACTIONS, [0.0] * N_ACTIONS]), np.full((1, N_ACTIONS), 0.5)]
+    v = knn_model_value(obs, acts, rews, dists, k=2, hazard=empirical, crashed=[False, True])
+    assert v == pytest.approx(plain)
+
+
+@pytest.mark.parametrize(
+    ("hazard", "crashed", "match"),
+    [
+        (None, [True, False], "only used with a hazard"),
+        ([np.zeros((2, N_ACTIONS))], [False, True], "one crashed flag per episode"),
+        ([np.zeros((2, N_ACTIONS)), np.zeros((1, N_ACTIONS))], None, "one crashed flag"),
+        ([np.full((2, N_ACTIONS), 1.5), np.zeros((1, N_ACTIONS))], [False, True], r"in \[0, 1\]"),
+        ([np.zeros((2, 3)), np.zeros((1, 3))], [False, True], r"\(T, N_ACTIONS\)"),
+        ([np.zeros((2, N_ACTIONS)), np.zeros((1, N_ACTIONS))], [False, False], "one logged crash"),
+    ],
+)
+def test_bad_termination_model(hazard, crashed, match):
+    obs, acts, rews = _crash_log()
+    with pytest.raises(OPEInputError, match=match):
+        dists = [_onehot([3, 3]), _onehot([3])]
+        knn_model_value(obs, acts, rews, dists, hazard=hazard, crashed=crashed)

@@ -458,3 +458,23 @@ def test_bayes_coverage_bad_input_is_one_line_before_any_work(load_script, tmp_p
         err = capsys.readouterr().err
         assert match in err and err.count("\n") == 1 and "Traceback" not in err
         assert not (tmp_path / "out").exists()
+
+
+def test_ope_model_probe_bad_input_is_one_line_before_any_work(load_script, tmp_path, capsys):
+    from drive_il.cli import exit_code
+
+    script = load_script("ope_model_probe")
+    bad_csv = tmp_path / "truth.csv"
+    pd.DataFrame({"policy": ["random"], "value": [1.0]}).to_csv(bad_csv, index=False)
+    base = ["--pool", str(tmp_path / "no-pool"), "--candidate", "random"]
+    for argv, match in [
+        (["--truth", str(bad_csv), "--logs", "0"], "--logs, --log-episodes"),
+        (["--truth", str(bad_csv), "--epochs", "-1"], "must be >= 1"),
+        (["--truth", str(tmp_path / "none.csv")], "no truth CSV"),
+        (["--truth", str(bad_csv)], "needs the columns policy and truth"),
+    ]:
+        argv = [*base, *argv, "--out", str(tmp_path / "out")]
+        assert exit_code(lambda a=argv: script.main(a), "ope_model_probe") == 2
+        err = capsys.readouterr().err
+        assert match in err and err.count("\n") == 1 and "Traceback" not in err
+        assert not (tmp_path / "out").exists()
