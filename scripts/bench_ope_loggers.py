@@ -15,10 +15,11 @@ evaluation seeds); ``--truth-model PATH=CSV`` adds a model's truth from the per-
 Driving logs: log k is the k-th disjoint block of ``--log-episodes`` episodes of the pools
 (independent logs) while there is one; the logs after that are drawn with replacement from the
 whole pool (episodes resampled, as a bootstrap would), and the summary says how many of each
-there were. The bounds' coverage over ``--bound-logs`` logs of
-``--bound-episodes`` episodes is drawn the same way; it is therefore coverage conditional on
-the pool, and the tabular part measures it over fully independent logs, against the exact
-value. Writes under ``--out``: summary.md, CSV tables, plots/*.png, manifest.json.
+there were. The bounds' coverage over ``--bound-logs`` logs of ``--bound-episodes`` episodes
+is over logs resampled from the pool (with ``--independent-bounds``: drawn as the estimates'
+logs, the independent ones' coverage apart); resampled, it is coverage conditional on the
+pool, and the tabular part measures it over fully independent logs, against the exact value.
+Writes under ``--out``: summary.md, CSV tables, plots/*.png, manifest.json.
 """
 
 from __future__ import annotations
@@ -200,33 +201,50 @@ def driving_bounds(
     reps: int,
     n: int,
     delta: float,
+    independent: bool = False,
 ) -> pd.DataFrame:
-    """One row per (rep, policy, bound): the lower bound on a log resampled from the pool."""
+    """One row per (rep, policy, bound): the lower bound on a log resampled from the pool, or,
+    with ``independent``, on the logs :func:`log_indices` draws (disjoint blocks first); the
+    column ``independent`` says whether the rep's log shares no episode with another's."""
     by_policy = truth.set_index("policy")
     rows = []
+    size = len(pool.trajectories)
     for rep in range(reps):
-        idx = np.random.default_rng([11, rep]).integers(0, len(pool.trajectories), n).tolist()
+        if independent:
+            idx = log_indices(size, n, rep)
+        else:
+            idx = np.random.default_rng([11, rep]).integers(0, size, n).tolist()
+        disjoint = independent and rep < independent_logs(size, n)
         log = pool.subset(idx)
         for spec, d in dists.items():
             sub = [d[i] for i in idx]
             for b in logged_bounds(log, sub, delta, target_spec=spec, n_bootstrap=500, seed=rep):
                 rows.append(
                     {"rep": rep, "policy": spec, "bound": b.name, "lower": b.lower,
-                     "truth": float(by_policy.loc[spec, "truth"])}
+                     "truth": float(by_policy.loc[spec, "truth"]), "independent": disjoint}
                 )  # fmt: skip
     return pd.DataFrame(rows)
 
 
 def bound_summary(raw: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
     """Coverage (share of logs with lower <= truth, nan bounds left out) and width (truth -
-    lower), mean over logs."""
+    lower), mean over logs; where some logs are independent (column ``independent``), their
+    count and coverage too."""
     ok = raw.dropna(subset=["lower"])
     g = ok.assign(below=ok["lower"] <= ok["truth"], width=ok["truth"] - ok["lower"])
-    return (
+    out = (
         g.groupby(keys, sort=False)
         .agg(logs=("below", "size"), coverage=("below", "mean"), width=("width", "mean"))
         .reset_index()
     )
+    if "independent" in g and g["independent"].any():
+        ind = g[g["independent"]].groupby(keys, sort=False)["below"]
+        out = out.merge(
+            ind.agg(independent_logs="size", independent_coverage="mean").reset_index(),
+            on=keys,
+            how="left",
+        )
+    return out
 
 
 # =============================================================================== tabular
@@ -420,6 +438,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--log-episodes", type=int, default=200)
     p.add_argument("--bound-logs", type=int, default=100)
     p.add_argument("--bound-episodes", type=int, default=200)
+    p.add_argument(
+        "--independent-bounds", action="store_true",
+        help="draw the bounds' logs as the estimates' (disjoint blocks of the pool first, then "
+        "resampled) instead of all resampled, and report the independent ones' coverage apart",
+    )  # fmt: skip
     p.add_argument("--tabular-logs", type=int, default=500)
     p.add_argument("--delta", type=float, default=0.05)
     p.add_argument("--fqe-features", default="action")
@@ -475,7 +498,9 @@ def run(args: argparse.Namespace, argv: list[str]) -> int:
     high = float(truth["truth"].max())
     sel = selection(est, low, high)
     t0 = time.perf_counter()
-    braw = driving_bounds(pool, dists, truth, args.bound_logs, args.bound_episodes, delta)
+    braw = driving_bounds(
+        pool, dists, truth, args.bound_logs, args.bound_episodes, delta, args.independent_bounds
+    )
     times["bounds"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     tab = tabular_part(args.tabular_logs, 200, delta, weightings)
@@ -502,6 +527,18 @@ def run(args: argparse.Namespace, argv: list[str]) -> int:
     text = summary_text(argv, pool, truth, est, sel, side, mvw, bsum, tab, times, args.log_episodes)
     write_summary(out, text, {"argv": argv, "pool": meta, "times_s": times})
     return 0
+
+
+def bound_logs_line(bsum: pd.DataFrame) -> str:
+    """How the bounds' logs were drawn, from :func:`bound_summary`'s columns."""
+    logs = int(bsum["logs"].max())
+    if "independent_logs" not in bsum:
+        return f"{logs} logs resampled with replacement from the pool."
+    ind = int(bsum["independent_logs"].max())
+    return (
+        f"{logs} logs: the first {ind} independent (disjoint blocks of the pool; their coverage "
+        f"in `independent_coverage`), {logs - ind} resampled with replacement from the pool."
+    )
 
 
 def summary_text(
@@ -595,7 +632,9 @@ def summary_text(
         "",
         md(per_target),
         "",
-        "## Lower bounds on driving (logs resampled from the pool)",
+        "## Lower bounds on driving",
+        "",
+        bound_logs_line(bsum),
         "",
         md(bsum),
         "",

@@ -478,3 +478,24 @@ def test_ope_model_probe_bad_input_is_one_line_before_any_work(load_script, tmp_
         err = capsys.readouterr().err
         assert match in err and err.count("\n") == 1 and "Traceback" not in err
         assert not (tmp_path / "out").exists()
+
+
+def test_bound_summary_counts_the_independent_logs_apart(load_script):
+    script = load_script("bench_ope_loggers")
+    raw = pd.DataFrame(
+        {
+            "rep": [0, 1, 2, 3],
+            "policy": ["a"] * 4,
+            "bound": ["t"] * 4,
+            "lower": [1.0, 3.0, 1.0, np.nan],  # a nan bound is left out
+            "truth": [2.0] * 4,
+            "independent": [True, True, False, False],
+        }
+    )
+    r = script.bound_summary(raw, ["policy", "bound"]).iloc[0]
+    assert (r["logs"], r["coverage"]) == (3, pytest.approx(2 / 3))
+    assert (r["independent_logs"], r["independent_coverage"]) == (2, 0.5)
+    assert "first 2 independent" in script.bound_logs_line(script.bound_summary(raw, ["policy"]))
+    plain = script.bound_summary(raw.drop(columns="independent"), ["policy", "bound"])
+    assert "independent_logs" not in plain
+    assert script.bound_logs_line(plain) == "3 logs resampled with replacement from the pool."
