@@ -12,3 +12,7 @@ M6=/tmp/ope-loggers/m6
 python scripts/bench_ope_loggers.py --pool $M4/pool1000 --pool $M6/pool3000 --logs 20 --weightings balance,own \
     --workers 2 "${TRUTHS[@]}" --out $M6/out > $M6/bench.log 2>&1
 # committed: $M6/out, with driving_estimates.csv gzipped (1.2 MB)
+# the bounds on the 20 independent logs (the estimates come out the same as above):
+python scripts/bench_ope_loggers.py --pool $M4/pool1000 --pool $M6/pool3000 --logs 20 --weightings balance,own \
+    --workers 2 "${TRUTHS[@]}" --independent-bounds --out $M6/out-ind > $M6/bench-ind.log 2>&1
+# committed: $M6/out-ind/driving_bounds.csv, manifest.json, plots/driving_bounds.png under independent-bounds/
