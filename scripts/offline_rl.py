@@ -30,7 +30,12 @@ import numpy as np
 
 LEARNERS = ("bc", "bc-greedy", "filtered-bc", "fqi", "cql", "bcq")
 """What every log is given to; filtered-bc acts greedily (see the report)."""
-SPLIT_NAMES = {"expert:fast": "clean", "expert:nasty": "nasty"}
+SPLIT_NAMES = {"expert:fast": "clean"}
+"""A logger's sub-log name where it is not the style's own (``expert:cautious`` -> ``cautious``)."""
+
+
+def split_name(policy: str) -> str:
+    return SPLIT_NAMES.get(policy, policy.removeprefix("expert:"))
 
 
 def load_logs(specs: list[str], split: list[str]) -> dict[str, Any]:
@@ -49,7 +54,7 @@ def load_logs(specs: list[str], split: list[str]) -> dict[str, Any]:
                     tr for tr, ex in zip(demos.trajectories, extras) if int(ex["logger"]) == i
                 )
                 _, hash_, index = name.partition("#")
-                sub = SPLIT_NAMES.get(policy, policy) + hash_ + index
+                sub = split_name(policy) + hash_ + index
                 logs[sub] = dataclasses.replace(demos, trajectories=keep)
     return logs
 
@@ -150,6 +155,10 @@ def main() -> None:
     ap.add_argument("--eval-episodes", type=int, default=50)
     ap.add_argument("--eval-seed", type=int, default=4_100_000)
     ap.add_argument("--steps", type=int, default=5_000, help="Q-learners' gradient steps")
+    ap.add_argument(
+        "--expert", default="fast",
+        help="the expert whose return is the normalized score's 1 (rolled out on the same seeds)",
+    )  # fmt: skip
     ap.add_argument("--set", action="append", default=[], metavar="LEARNER.FIELD=X",
                     help="a learner's config value, e.g. cql.alpha=0.3 (repeatable)")  # fmt: skip
     ap.add_argument("--out", required=True)
@@ -159,21 +168,31 @@ def main() -> None:
     import torch
 
     from drive_il.algos.registry import get
+    from drive_il.errors import DriveILError
     from drive_il.experts import load_expert
     from drive_il.seeds import eval_seeds
     from drive_il.types import RandomPolicy
 
     torch.set_num_threads(1)
+    load_expert(args.expert)  # an unknown name is bad input, before any work
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     res: dict[str, Any] = json.loads(out.read_text()) if out.exists() else {}
     res.setdefault("runs", [])
+    # results files from before --expert hold the fast expert's references
+    reference = res.get("reference_expert", "fast" if res.get("references") else args.expert)
+    if reference != args.expert:
+        raise DriveILError(
+            f"{out} normalizes by expert {reference!r}; --expert {args.expert!r} would mix two"
+        )
+    res["reference_expert"] = reference
+    out.parent.mkdir(parents=True, exist_ok=True)
     command = "python scripts/offline_rl.py " + " ".join(
         [f"--log {s}" for s in args.log]
         + [f"--split-loggers {s}" for s in args.split_loggers]
         + [f"--plan {args.plan}", f"--learners {args.learners}"]
         + [f"--eval-episodes {args.eval_episodes}", f"--eval-seed {args.eval_seed}"]
         + [f"--steps {args.steps}"]
+        + ([f"--expert {args.expert}"] if args.expert != "fast" else [])
         + [f"--set {s}" for s in args.set]
         + [f"--out {args.out}"]
     )
@@ -199,7 +218,7 @@ def main() -> None:
         out.write_text(json.dumps(res, indent=1))
 
     refs = res.setdefault("references", {})
-    for name, make in (("random", RandomPolicy), ("expert", lambda: load_expert("fast"))):
+    for name, make in (("random", RandomPolicy), ("expert", lambda: load_expert(args.expert))):
         if name not in refs:
             t0 = time.perf_counter()
             rows = rollout(make(), seeds, gamma)

@@ -422,6 +422,14 @@ def test_offline_rl_sets_replace_one_learners_field_and_refuse_the_rest(load_scr
         script.config_for("cql", 100, {"cql.alpha": -1.0})
 
 
+def test_offline_rl_names_each_loggers_sub_log_after_its_style(load_script):
+    script = load_script("offline_rl")
+    assert script.split_name("expert:fast") == "clean"  # the reports' name for it
+    assert script.split_name("expert:cautious") == "cautious"
+    assert script.split_name("expert:nasty") == "nasty"
+    assert script.plan_item("cautious#2:2") == ("cautious#2", None, 2)
+
+
 def test_bench_ope_loggers_counts_candidates_worse_than_own_with_paired_errors(load_script):
     """Candidate a: balance's error above own's on both logs (by 1 and 3: mean 2, SE 1, not
     2 SE above 0); candidate b: below. One worse, none by 2 standard errors."""
