@@ -242,7 +242,8 @@ def main() -> None:
     path = paths[0]
     refs = res["references"]
     print(
-        f"expert return {refs['expert']['return']:.2f} (crash {refs['expert']['crash_rate']:.2f}),"
+        f"expert ({res.get('reference_expert', 'fast')}) return {refs['expert']['return']:.2f}"
+        f" (crash {refs['expert']['crash_rate']:.2f}),"
         f" random {refs['random']['return']:.2f}, {refs['expert']['episodes']} episodes\n"
     )
     print(score_table(res), "\n")
