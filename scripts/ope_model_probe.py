@@ -191,6 +191,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=3, help="rollouts per first observation")
     p.add_argument("--epochs", type=int, default=60, help="of the MLP dynamics model")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--hazard-only", action="store_true",
+        help="fit and score the termination model only (no value estimates)",
+    )  # fmt: skip
     args = p.parse_args(argv)
     return exit_code(lambda: run(args))
 
@@ -244,6 +248,8 @@ def run(args: argparse.Namespace) -> int:
         seed = args.seed + k
         clf = fit_hazard(s, seed)
         hazard_rows += [{"log": k, **r} for r in hazard_table(clf, held, pool.specs)]
+        if args.hazard_only:
+            continue
         h = all_actions(clf, s.z)
         lengths = np.cumsum([len(tr.acts) for tr in log.trajectories])[:-1]
         hazard = np.split(h, lengths)
@@ -275,28 +281,39 @@ def run(args: argparse.Namespace) -> int:
                              "rel_error": abs(v - t) / abs(t),
                              "step_hazard": step_hazard.get(model, np.nan)})  # fmt: skip
         print(f"log {k} done", file=sys.stderr, flush=True)
-    probe = pd.DataFrame(rows)
     haz = pd.DataFrame(hazard_rows)
+    cal = haz.groupby("logger", sort=False)[["steps", "predicted", "actual", "auc"]].mean()
+    calibration = [
+        "## The termination model on the next log (held out): crash rate per step", "",
+        "Per logger: the classifier's mean crash probability at the logger's own steps of the "
+        "next log, and the crash rate there; AUC over all its steps.", "",
+        md(cal.reset_index()), "",
+    ]  # fmt: skip
     args.out.mkdir(parents=True, exist_ok=True)
-    probe.to_csv(args.out / "probe.csv", index=False)
     haz.to_csv(args.out / "hazard.csv", index=False)
+    if args.hazard_only:
+        summary = "\n".join([
+            "# The termination model alone", "",
+            f"{args.logs} independent logs of {args.log_episodes} episodes.", "", *calibration,
+        ])  # fmt: skip
+        write_summary(args.out, summary, {"argv": sys.argv[1:], "logs": args.logs})
+        print(summary)
+        return 0
+    probe = pd.DataFrame(rows)
+    probe.to_csv(args.out / "probe.csv", index=False)
     table = probe.pivot_table(index="policy", columns="model", values="value", aggfunc="mean")
     table.insert(0, "truth", probe.groupby("policy")["truth"].first())
     for model in [c for c in ("knn", "knn+hazard", "mlp") if c in table]:
         table[f"{model} rel. error"] = (table[model] - table["truth"]).abs() / table["truth"]
     mlp = probe[probe["model"] == "mlp"]
     table["mlp crash prob. per step"] = mlp.groupby("policy")["step_hazard"].mean()
-    cal = haz.groupby("logger", sort=False)[["steps", "predicted", "actual", "auc"]].mean()
     summary = "\n".join([
         "# Model-based OPE: the nearest-neighbour model, with a termination model, and a "
         "parametric model", "",
-        f"{args.logs} independent logs of {args.log_episodes} episodes; means over the logs.", "",
-        md(table.reset_index()), "",
-        "## The termination model on the next log (held out): crash rate per step", "",
-        "Per logger: the classifier's mean crash probability at the logger's own steps of the "
-        "next log, and the crash rate there; AUC over all its steps. The last column above is "
-        "the same probability along the parametric model's rollouts.", "",
-        md(cal.reset_index()), "",
+        f"{args.logs} independent logs of {args.log_episodes} episodes; means over the logs. "
+        "The last column: the termination model's crash probability along the parametric "
+        "model's rollouts.", "",
+        md(table.reset_index()), "", *calibration,
     ])  # fmt: skip
     write_summary(args.out, summary, {"argv": sys.argv[1:], "logs": args.logs})
     print(summary)

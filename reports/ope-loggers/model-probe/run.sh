@@ -12,3 +12,7 @@ R=(); for s in random $M/bc50.pt $M/dagger4x4.pt $M3/cql.pt; do R+=(--rollout $s
 python scripts/ope_model_probe.py --pool $M4/pool1000 --pool $M6/pool3000 \
     --truth reports/ope-loggers/learner-loggers-20/driving_truth.csv "${C[@]}" "${R[@]}" \
     --out reports/ope-loggers/model-probe
+# the termination model alone, fitted on 2000 episodes and scored on the next 2000 (1 minute)
+python scripts/ope_model_probe.py --pool $M4/pool1000 --pool $M6/pool3000 \
+    --truth reports/ope-loggers/learner-loggers-20/driving_truth.csv --candidate random \
+    --hazard-only --logs 1 --log-episodes 2000 --out reports/ope-loggers/model-probe/hazard-2000
