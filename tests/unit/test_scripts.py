@@ -507,3 +507,22 @@ def test_bound_summary_counts_the_independent_logs_apart(load_script):
     plain = script.bound_summary(raw.drop(columns="independent"), ["policy", "bound"])
     assert "independent_logs" not in plain
     assert script.bound_logs_line(plain) == "3 logs resampled with replacement from the pool."
+
+
+def test_ope_model_probe_flattens_a_log_with_its_crash_steps(load_script, make_trajectory):
+    from drive_il.ope.loggers import LoggerLog
+    from drive_il.spaces import N_ACTIONS
+
+    script = load_script("ope_model_probe")
+    crashed = make_trajectory(np.array([[0.0], [2.0], [4.0]]), terminated=True)
+    survived = make_trajectory(np.array([[2.0], [2.0]]), truncated=True)
+    uniform = [np.full((t, 1, N_ACTIONS), 1 / N_ACTIONS) for t in (2, 1)]
+    log = LoggerLog([crashed, survived], ("random",), np.ones(1), np.zeros(2, int), uniform)
+    s = script.steps(log)
+    assert s.crash.tolist() == [False, True, False]  # only a crashed episode's last step
+    assert s.first.tolist() == [True, False, True]
+    assert s.mean.tolist() == [pytest.approx(4 / 3)]
+    np.testing.assert_allclose(s.z[:, 0] * s.sd + s.mean, [0.0, 2.0, 2.0])
+    np.testing.assert_allclose(s.z_next[:, 0] * s.sd + s.mean, [2.0, 4.0, 2.0])
+    x = script.with_action(s.z, s.acts)
+    assert x.shape == (3, 1 + N_ACTIONS) and (x[:, 1:].sum(axis=1) == 1).all()
