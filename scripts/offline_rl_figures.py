@@ -146,7 +146,8 @@ def plots(res: dict[str, Any], folder: Path) -> None:
                 xs.append(j + (i - len(ORDER) / 2 + 0.5) * width)
                 ys.append(np.mean(s))
                 es.append(np.std(s, ddof=1) if len(s) > 1 else 0.0)
-        ax.bar(xs, ys, width, yerr=es, label=name, capsize=2)
+        if xs:  # a learner that never ran gets no legend entry (and keeps its colour)
+            ax.bar(xs, ys, width, yerr=es, label=name, capsize=2, color=f"C{i}")
     for j, lg in enumerate(logs):
         y = norm(data_of(res, [r for k, rs in g.items() if k[0] == lg for r in rs])[1], refs)
         label = "log's own average" if j == 0 else None
