@@ -174,7 +174,7 @@ def main() -> None:
     from drive_il.types import RandomPolicy
 
     torch.set_num_threads(1)
-    load_expert(args.expert)  # an unknown name is bad input, before any work
+    expert = load_expert(args.expert)  # an unknown name is bad input, before any work
     out = Path(args.out)
     res: dict[str, Any] = json.loads(out.read_text()) if out.exists() else {}
     res.setdefault("runs", [])
@@ -218,7 +218,7 @@ def main() -> None:
         out.write_text(json.dumps(res, indent=1))
 
     refs = res.setdefault("references", {})
-    for name, make in (("random", RandomPolicy), ("expert", lambda: load_expert(args.expert))):
+    for name, make in (("random", RandomPolicy), ("expert", lambda: expert)):
         if name not in refs:
             t0 = time.perf_counter()
             rows = rollout(make(), seeds, gamma)

@@ -235,7 +235,7 @@ def run(args: argparse.Namespace) -> int:
                 f"--rollout {spec!r} needs the simulator; the parametric model rolls out "
                 "policies that decide from the observation alone"
             ) from None
-    specs = list(args.candidate)
+    specs = [] if args.hazard_only else list(args.candidate)
     dists = dict(zip(specs, target_dists_on_log(pool, specs, [None] * len(specs), preset="fast")))
     horizon = max(len(tr.acts) for tr in pool.trajectories)
     rows: list[dict[str, Any]] = []
@@ -264,22 +264,23 @@ def run(args: argparse.Namespace) -> int:
         for spec in specs:
             sub = [dists[spec][i] for i in idx]
             common = dict(classes=log.action_classes, k=args.model_k)
+            # (value, crash probability per step along the model's rollouts, if it rolls out)
             values = {
-                "knn": knn_model_value(obs, acts, rews, sub, **common),
-                "knn+hazard": knn_model_value(
-                    obs, acts, rews, sub, **common, hazard=hazard, crashed=crashed
+                "knn": (knn_model_value(obs, acts, rews, sub, **common), np.nan),
+                "knn+hazard": (
+                    knn_model_value(obs, acts, rews, sub, **common, hazard=hazard, crashed=crashed),
+                    np.nan,
                 ),
             }
-            step_hazard = {}
             if spec in rollers and models is not None:
-                values["mlp"], step_hazard["mlp"] = mlp_value(
+                values["mlp"] = mlp_value(
                     rollers[spec], s, models, horizon, r_crash, args.repeats, seed
                 )
-            for model, v in values.items():
-                t = float(truth[spec])
+            t = float(truth[spec])
+            for model, (v, step_hazard) in values.items():
                 rows.append({"log": k, "policy": spec, "model": model, "value": v, "truth": t,
                              "rel_error": abs(v - t) / abs(t),
-                             "step_hazard": step_hazard.get(model, np.nan)})  # fmt: skip
+                             "step_hazard": step_hazard})  # fmt: skip
         print(f"log {k} done", file=sys.stderr, flush=True)
     haz = pd.DataFrame(hazard_rows)
     cal = haz.groupby("logger", sort=False)[["steps", "predicted", "actual", "auc"]].mean()

@@ -5,7 +5,6 @@
 set -e
 # run from the repository root
 source reports/ope-loggers/learner-loggers/common.sh
-M6=/tmp/ope-loggers/m6
 [ -e $M4/pool1000/done ] || { echo "first run reports/ope-loggers/learner-loggers/run.sh"; exit 2; }
 [ -e $M6/pool3000/done ] || { python -m drive_il log --preset fast --episodes 3000 --seed 5011000 --workers 2 \
     --out $M6/pool3000 --overwrite "${MIXTURE[@]}" --json --quiet > $M6/log.json 2> $M6/log.err; touch $M6/pool3000/done; }

@@ -1,7 +1,9 @@
-# The learner-loggers mixture (13 loggers and their shares, 6 recorded targets) and the truths of
-# the 19 candidates, shared by learner-loggers/run.sh and learner-loggers-20/run.sh (sourced).
+# The learner-loggers mixture (13 loggers and their shares, 6 recorded targets), the pools'
+# folders and the truths of the 19 candidates, shared by learner-loggers/run.sh,
+# learner-loggers-20/run.sh and model-probe/run.sh (sourced).
 export PYTHONDONTWRITEBYTECODE=1 OMP_NUM_THREADS=1
 M=/tmp/ope-loggers/models; M2=/tmp/ope-loggers/m2; M3=/tmp/ope-loggers/m3; M4=/tmp/ope-loggers/m4
+M6=/tmp/ope-loggers/m6
 MIXTURE=(--logger expert:fast@0.05=0.15 --logger expert:fast@0.3=0.15 --logger expert:fast+eps=0.3=0.1
     --logger $M/bc50.pt=0.1 --logger $M/dagger4x4.pt=0.08 --logger random=0.07
     --logger $M2/apprenticeship.pt=0.05 --logger $M2/maxent.pt=0.05

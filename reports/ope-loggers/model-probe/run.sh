@@ -5,7 +5,6 @@
 set -e
 # run from the repository root
 source reports/ope-loggers/learner-loggers/common.sh
-M6=/tmp/ope-loggers/m6
 C=(); for s in expert:fast@0.05 expert:fast@0.2 expert:fast@0.3 expert:fast+eps=0.3 $M/bc50.pt \
     $M/dagger4x4.pt random expert:fast+eps=0.6 $M3/cql.pt expert:fast; do C+=(--candidate $s); done
 R=(); for s in random $M/bc50.pt $M/dagger4x4.pt $M3/cql.pt; do R+=(--rollout $s); done
